@@ -1,0 +1,718 @@
+"""Read OpenSim model files (.osim, document versions 20303 to 4xxxx) into a
+plain ``Model`` description.
+
+Format 4.x (Version >= 40000): joints in a JointSet, connected through
+sockets to PhysicalOffsetFrames. Format 3.x: joints nested in their child
+body, with ``location_in_parent``/``orientation_in_parent`` (the parent
+frame) and ``location``/``orientation`` (the child frame). Orientations are
+body-fixed XYZ Euler angles in both. Units as in the file: metres, radians.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from lxml import etree
+
+from muscleopt.errors import ModelError, UnsupportedError
+from muscleopt.io.xml import parse_xml
+from muscleopt.model import functions as fn
+from muscleopt.model.description import (
+    Body, Coordinate, CoordinateCoupler, Frame, Joint, Model, Muscle, PathPoint, PathWrap,
+    Source, Transform, TransformAxis, WrapObject)
+
+MUSCLE_TYPES = (
+    "Thelen2003Muscle", "Millard2012EquilibriumMuscle", "Millard2012AccelerationMuscle",
+    "Schutte1993Muscle_Deprecated", "Delp1990Muscle_Deprecated", "RigidTendonMuscle",
+    "DeGrooteFregly2016Muscle",
+)
+WRAP_TYPES = ("WrapCylinder", "WrapSphere", "WrapEllipsoid", "WrapTorus")
+JOINT_TYPES = ("CustomJoint", "PinJoint", "SliderJoint", "WeldJoint", "UniversalJoint",
+               "BallJoint", "GimbalJoint", "FreeJoint", "PlanarJoint")
+_X, _Y, _Z = np.eye(3)
+
+
+def body_fixed_xyz(angles) -> np.ndarray:
+    """Rotation matrix of body-fixed X-Y-Z Euler angles (Simbody's BodyRotationSequence XYZ)."""
+    a, b, c = angles
+    ca, sa, cb, sb, cc, sc = math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(c), math.sin(c)
+    rx = np.array([[1, 0, 0], [0, ca, -sa], [0, sa, ca]])
+    ry = np.array([[cb, 0, sb], [0, 1, 0], [-sb, 0, cb]])
+    rz = np.array([[cc, -sc, 0], [sc, cc, 0], [0, 0, 1]])
+    return rx @ ry @ rz
+
+
+class _Reader:
+    def __init__(self, path: str):
+        self.path = path
+        self.tree = parse_xml(path)
+        root = self.tree.getroot()
+        if not isinstance(root.tag, str) or root.tag != "OpenSimDocument":
+            raise ModelError(f"not an OpenSim model (root element is <{root.tag}>, "
+                             "expected <OpenSimDocument>)", path, root.sourceline)
+        try:
+            self.version = int(root.get("Version", "0"))
+        except ValueError:
+            raise ModelError("OpenSimDocument Version is not a number", path, root.sourceline) from None
+        models = [child for child in root if child.tag == "Model"]
+        if len(models) != 1:
+            raise ModelError("expected exactly one <Model> element", path, root.sourceline)
+        self.model = models[0]
+        self.unsupported: list[str] = []
+
+    # -- small element helpers -------------------------------------------------
+    def source(self, element) -> Source:
+        name = element.get("name")
+        label = f"<{element.tag}{' name=' + repr(name) if name else ''}>"
+        return Source(self.path, element.sourceline, label)
+
+    def error(self, element, message: str, kind=ModelError) -> ModelError:
+        source = self.source(element)
+        return kind(message, self.path, source.line, source.element)
+
+    def child(self, element, tag: str):
+        for node in element:
+            if node.tag == tag:
+                return node
+        return None
+
+    def text(self, element, tag: str, default: str | None = None) -> str | None:
+        node = self.child(element, tag)
+        if node is None or node.text is None or not node.text.strip():
+            return default
+        return node.text.strip()
+
+    def floats(self, element, tag: str, count: int | None = None, default=None) -> np.ndarray | None:
+        node = self.child(element, tag)
+        if node is None or node.text is None or not node.text.strip():
+            if default is None:
+                return None
+            return np.asarray(default, dtype=float)
+        return self.parse_floats(node, count)
+
+    def parse_floats(self, node, count: int | None = None) -> np.ndarray:
+        try:
+            values = np.array([float(v) for v in node.text.split()])
+        except ValueError:
+            raise self.error(node, f"<{node.tag}> must hold numbers, got {node.text.strip()!r}") from None
+        if count is not None and values.size != count:
+            raise self.error(node, f"<{node.tag}> must hold {count} numbers, got {values.size}")
+        if not np.all(np.isfinite(values)):
+            raise self.error(node, f"<{node.tag}> holds a value that is not finite")
+        return values
+
+    def number(self, element, tag: str, default: float | None = None) -> float | None:
+        values = self.floats(element, tag, 1, None if default is None else [default])
+        return None if values is None else float(values[0])
+
+    def flag(self, element, tag: str, default: bool) -> bool:
+        value = self.text(element, tag)
+        if value is None:
+            return default
+        lowered = value.lower()
+        if lowered in ("true", "1"):
+            return True
+        if lowered in ("false", "0"):
+            return False
+        raise self.error(self.child(element, tag), f"<{tag}> must be true or false, got {value!r}")
+
+    def objects(self, element, set_tag: str):
+        """Children of <set_tag><objects>...; nothing when absent."""
+        holder = self.child(element, set_tag) if element is not None else None
+        if holder is None:
+            return []
+        objects = self.child(holder, "objects")
+        if objects is None:
+            return []
+        return [node for node in objects if isinstance(node.tag, str)]
+
+    # -- functions ---------------------------------------------------------------
+    def function_in(self, holder) -> fn.Function | None:
+        """The function held by ``holder`` (e.g. <function><LinearFunction>...)."""
+        if holder is None:
+            return None
+        nodes = [node for node in holder if isinstance(node.tag, str)]
+        if not nodes:
+            return None
+        if len(nodes) > 1:
+            raise self.error(holder, "expected one function")
+        return self.function(nodes[0])
+
+    def function_property(self, element, name: str) -> fn.Function | None:
+        """The function property ``name`` of ``element``: either wrapped,
+        <name><SimmSpline>..</name> (3.x), or named, <SimmSpline name="name"> (4.x)."""
+        holder = self.child(element, name)
+        if holder is not None:
+            return self.function_in(holder)
+        for node in element:
+            if node.tag in _FUNCTION_TAGS and node.get("name") == name:
+                return self.function(node)
+        return None
+
+    def function(self, node) -> fn.Function:
+        tag = node.tag
+        if tag == "Constant":
+            return fn.Constant(self.number(node, "value", 0.0))
+        if tag == "LinearFunction":
+            coefficients = self.floats(node, "coefficients", default=[1.0, 0.0])
+            if coefficients.size != 2:
+                raise self.error(node, "LinearFunction needs 2 coefficients (slope, intercept)")
+            return fn.LinearFunction(float(coefficients[0]), float(coefficients[1]))
+        if tag == "PolynomialFunction":
+            coefficients = self.floats(node, "coefficients", default=[1.0])
+            return fn.PolynomialFunction(tuple(float(c) for c in coefficients))
+        if tag == "MultiplierFunction":
+            inner = self.function_property(node, "function")
+            if inner is None:
+                raise self.error(node, "MultiplierFunction without a function")
+            return fn.MultiplierFunction(inner, self.number(node, "scale", 1.0))
+        if tag in ("SimmSpline", "NaturalCubicSpline", "PiecewiseLinearFunction",
+                   "PiecewiseConstantFunction"):
+            x = self.floats(node, "x")
+            y = self.floats(node, "y")
+            if x is None or y is None or x.size != y.size or x.size < 1:
+                raise self.error(node, f"{tag} needs <x> and <y> of the same, nonzero length")
+            if np.any(np.diff(x) <= 0):
+                raise self.error(node, f"{tag} <x> values must increase")
+            if tag == "PiecewiseConstantFunction":
+                return fn.PiecewiseConstantFunction(x, y)
+            if tag == "PiecewiseLinearFunction":
+                return fn.PiecewiseLinearFunction.fit(x, y)
+            if x.size < 2:
+                raise self.error(node, f"{tag} needs at least 2 points")
+            return (fn.SimmSpline if tag == "SimmSpline" else fn.NaturalCubicSpline).fit(x, y)
+        raise self.error(node, f"function type {tag} is not supported", UnsupportedError)
+
+    # -- frames ------------------------------------------------------------------
+    def offset_frame(self, node) -> tuple[str, Transform]:
+        """A PhysicalOffsetFrame: (socket_parent path, transform)."""
+        parent = self.text(node, "socket_parent")
+        if parent is None:
+            raise self.error(node, "PhysicalOffsetFrame without <socket_parent>")
+        translation = self.floats(node, "translation", 3, [0, 0, 0])
+        orientation = self.floats(node, "orientation", 3, [0, 0, 0])
+        return parent, Transform(body_fixed_xyz(orientation), translation)
+
+    # -- the model -----------------------------------------------------------------
+    def read(self) -> Model:
+        model = self.model
+        name = model.get("name", Path(self.path).stem)
+        if self.version >= 40000:
+            bodies, ground, joints, coordinates, frames = self.read_skeleton_4()
+        else:
+            bodies, ground, joints, coordinates, frames = self.read_skeleton_3()
+        joints = self.order_joints(joints, ground, bodies)
+        couplers = self.read_couplers(coordinates)
+        wraps = self.read_wrap_objects(bodies, ground)
+        muscles = self.read_muscles(bodies, coordinates, wraps, frames, ground)
+        return Model(name=name, file=self.path, format="osim4" if self.version >= 40000 else "osim3",
+                     version=self.version, bodies=bodies, joints=tuple(joints),
+                     coordinates=coordinates, couplers=tuple(couplers), muscles=muscles,
+                     wrap_objects=wraps, unsupported=tuple(self.unsupported), ground=ground)
+
+    def read_skeleton_4(self):
+        model = self.model
+        ground_node = self.child(model, "Ground")
+        ground = ground_node.get("name", "ground") if ground_node is not None else "ground"
+        bodies = {ground: Body(ground, self.source(ground_node) if ground_node is not None
+                               else Source(self.path))}
+        for node in self.objects(model, "BodySet"):
+            if node.tag != "Body":
+                raise self.error(node, f"body type {node.tag} is not supported", UnsupportedError)
+            body_name = self.required_name(node)
+            if body_name in bodies:
+                raise self.error(node, f"duplicate body name {body_name!r}")
+            bodies[body_name] = Body(body_name, self.source(node))
+        # Frames known by path: bodies, ground, offset frames on joints and bodies.
+        frames: dict[str, Frame] = {f"/bodyset/{b}": Frame(b) for b in bodies}
+        frames[f"/{ground}"] = Frame(ground)
+        pending: dict[str, tuple[Any, str, Transform, str]] = {}
+        for node in self.objects(model, "BodySet"):
+            for frame_node in self.components(node):
+                if frame_node.tag == "PhysicalOffsetFrame":
+                    parent, transform = self.offset_frame(frame_node)
+                    base = f"/bodyset/{node.get('name')}"
+                    pending[f"{base}/{frame_node.get('name')}"] = (frame_node, parent, transform, base)
+        joint_nodes = self.objects(model, "JointSet")
+        for node in joint_nodes:
+            base = f"/jointset/{node.get('name')}"
+            frames_holder = self.child(node, "frames")
+            if frames_holder is not None:
+                for frame_node in frames_holder:
+                    if frame_node.tag == "PhysicalOffsetFrame":
+                        parent, transform = self.offset_frame(frame_node)
+                        pending[f"{base}/{frame_node.get('name')}"] = (frame_node, parent, transform, base)
+        self.resolve_pending(frames, pending)
+        joints, coordinates = [], {}
+        for node in joint_nodes:
+            base = f"/jointset/{node.get('name')}"
+            parent = self.resolve_frame(frames, self.text(node, "socket_parent_frame"), base, node)
+            child = self.resolve_frame(frames, self.text(node, "socket_child_frame"), base, node)
+            holder = self.child(node, "coordinates")
+            coordinate_nodes = [c for c in (holder if holder is not None else []) if c.tag == "Coordinate"]
+            joint = self.joint(node, parent, child, coordinate_nodes, coordinates)
+            joints.append(joint)
+        return bodies, ground, joints, coordinates, frames
+
+    def components(self, node):
+        found = []
+        for holder_tag in ("components", "frames"):
+            holder = self.child(node, holder_tag)
+            if holder is not None:
+                found.extend(n for n in holder if isinstance(n.tag, str))
+        return found
+
+    def resolve_pending(self, frames, pending):
+        # Offset frames may sit on other offset frames: resolve until stable.
+        while pending:
+            progressed = False
+            for path, (node, parent, transform, base) in list(pending.items()):
+                target = self.lookup_frame(frames, parent, base)
+                if target is not None:
+                    frames[path] = Frame(target.body, target.offset.compose(transform))
+                    del pending[path]
+                    progressed = True
+            if not progressed:
+                path, (node, parent, _, _) = next(iter(pending.items()))
+                raise self.error(node, f"frame {parent!r} does not exist (or frames form a cycle)")
+
+    def lookup_frame(self, frames, reference: str | None, base: str) -> Frame | None:
+        if reference is None:
+            return None
+        if reference in frames:
+            return frames[reference]
+        if reference.startswith("../"):
+            # relative to the owner of the socket: "../x" from /jointset/j/f is /jointset/j/x
+            candidate = f"{base}/{reference[3:]}"
+            if candidate in frames:
+                return frames[candidate]
+            parts = base.rsplit("/", 1)[0]
+            candidate = f"{parts}/{reference[3:]}"
+            if candidate in frames:
+                return frames[candidate]
+        for candidate in (f"{base}/{reference}", f"/bodyset/{reference}", f"/{reference}"):
+            if candidate in frames:
+                return frames[candidate]
+        return None
+
+    def resolve_frame(self, frames, reference, base, node) -> Frame:
+        frame = self.lookup_frame(frames, reference, base)
+        if frame is None:
+            raise self.error(node, f"frame {reference!r} does not exist")
+        return frame
+
+    def read_skeleton_3(self):
+        model = self.model
+        body_nodes = [n for n in self.objects(model, "BodySet")]
+        bodies: dict[str, Body] = {}
+        for node in body_nodes:
+            if node.tag != "Body":
+                raise self.error(node, f"body type {node.tag} is not supported", UnsupportedError)
+            body_name = self.required_name(node)
+            if body_name in bodies:
+                raise self.error(node, f"duplicate body name {body_name!r}")
+            bodies[body_name] = Body(body_name, self.source(node))
+        ground = "ground" if "ground" in bodies else (body_nodes[0].get("name") if body_nodes else "ground")
+        bodies.setdefault(ground, Body(ground, Source(self.path)))
+        joints, coordinates = [], {}
+        for node in body_nodes:
+            holder = self.child(node, "Joint")
+            joint_nodes = [j for j in (holder if holder is not None else []) if isinstance(j.tag, str)]
+            if not joint_nodes:
+                continue
+            joint_node = joint_nodes[0]
+            parent_body = self.text(joint_node, "parent_body")
+            if parent_body is None or parent_body not in bodies:
+                raise self.error(joint_node, f"parent body {parent_body!r} does not exist")
+            frame_values = {tag: self.legacy_frame_value(self.floats(joint_node, tag, 3, [0, 0, 0]))
+                            for tag in ("orientation_in_parent", "location_in_parent",
+                                        "orientation", "location")}
+            parent = Frame(parent_body, Transform(body_fixed_xyz(frame_values["orientation_in_parent"]),
+                                                  frame_values["location_in_parent"]))
+            child = Frame(node.get("name"), Transform(body_fixed_xyz(frame_values["orientation"]),
+                                                      frame_values["location"]))
+            coordinate_nodes = self.objects(joint_node, "CoordinateSet")
+            joints.append(self.joint(joint_node, parent, child, coordinate_nodes, coordinates))
+        frames = {f"/bodyset/{b}": Frame(b) for b in bodies}
+        return bodies, ground, joints, coordinates, frames
+
+    def legacy_frame_value(self, values: np.ndarray) -> np.ndarray:
+        """OpenSim 4 converts a pre-30505 joint's location/orientation into
+        PhysicalOffsetFrames by printing them with C++'s default stream
+        precision (Joint::updateFromXMLNode, XMLDocument::
+        addPhysicalOffsetFrame30505_30517): 6 significant digits. Reproduce
+        that rounding so that our kinematics are OpenSim 4's."""
+        if self.version >= 30505:
+            return values
+        return np.array([float(f"{v:.6g}") for v in values])
+
+    def required_name(self, node) -> str:
+        name = node.get("name")
+        if not name:
+            raise self.error(node, "missing name attribute")
+        return name
+
+    # -- joints and coordinates ---------------------------------------------------
+    def joint(self, node, parent: Frame, child: Frame, coordinate_nodes, coordinates) -> Joint:
+        joint_name = self.required_name(node)
+        if node.tag not in JOINT_TYPES:
+            raise self.error(node, f"joint type {node.tag} is not supported", UnsupportedError)
+        if self.flag(node, "reverse", False):
+            raise self.error(node, "reversed joints are not supported", UnsupportedError)
+        names = []
+        for coordinate_node in coordinate_nodes:
+            coordinate = self.coordinate(coordinate_node, joint_name)
+            if coordinate.name in coordinates:
+                raise self.error(coordinate_node, f"duplicate coordinate name {coordinate.name!r}")
+            coordinates[coordinate.name] = coordinate
+            names.append(coordinate.name)
+        names = tuple(names)
+        if node.tag == "CustomJoint":
+            rotations, translations = self.spatial_transform(node, names)
+        else:
+            rotations, translations = self.standard_joint(node, names)
+        return Joint(joint_name, node.tag, parent, child, names, rotations, translations,
+                     self.source(node))
+
+    def coordinate(self, node, joint_name: str) -> Coordinate:
+        name = self.required_name(node)
+        value_range = self.floats(node, "range", 2, [-10.0, 10.0])
+        if value_range[0] > value_range[1]:
+            raise self.error(node, f"range minimum {value_range[0]} exceeds maximum {value_range[1]}")
+        motion = self.text(node, "motion_type", "rotational")
+        return Coordinate(name=name, joint=joint_name, motion_type=motion,
+                          default_value=self.number(node, "default_value", 0.0),
+                          range=(float(value_range[0]), float(value_range[1])),
+                          locked=self.flag(node, "locked", False),
+                          clamped=self.flag(node, "clamped", False), source=self.source(node))
+
+    def spatial_transform(self, node, names):
+        transform = self.child(node, "SpatialTransform")
+        if transform is None:
+            raise self.error(node, "CustomJoint without <SpatialTransform>")
+        axes = {a.get("name"): a for a in transform if a.tag == "TransformAxis"}
+        rotations, translations = [], []
+        for kind, labels, out in (("rotation", ("rotation1", "rotation2", "rotation3"), rotations),
+                                  ("translation", ("translation1", "translation2", "translation3"),
+                                   translations)):
+            for label in labels:
+                axis_node = axes.get(label)
+                if axis_node is None:
+                    out.append(TransformAxis(label, kind, np.zeros(3), (), fn.Constant(0.0)))
+                    continue
+                axis = self.floats(axis_node, "axis", 3, [1, 0, 0])
+                norm = np.linalg.norm(axis)
+                coordinate_names = tuple((self.text(axis_node, "coordinates") or "").split())
+                for coordinate_name in coordinate_names:
+                    if coordinate_name not in names:
+                        raise self.error(axis_node, f"coordinate {coordinate_name!r} is not a "
+                                         f"coordinate of joint {node.get('name')!r}")
+                function = self.function_property(axis_node, "function")
+                if function is None:
+                    # SpatialTransform::connectToJoint: identity for one coordinate, else zero.
+                    if len(coordinate_names) == 1:
+                        function = fn.LinearFunction(1.0, 0.0)
+                    elif coordinate_names:
+                        raise self.error(axis_node, "several coordinates but no function")
+                    else:
+                        function = fn.Constant(0.0)
+                if len(coordinate_names) > 1 and not function.is_constant():
+                    raise self.error(axis_node, "transform axes of several coordinates are not "
+                                     "supported", UnsupportedError)
+                if not coordinate_names and not function.is_constant():
+                    function = fn.Constant(float(function(np.zeros(1))[0]))
+                if norm == 0.0:
+                    if function.is_constant() and float(function()) == 0.0:
+                        axis = np.zeros(3)
+                    else:
+                        raise self.error(axis_node, "axis has zero length")
+                else:
+                    axis = axis / norm
+                out.append(TransformAxis(label, kind, axis, coordinate_names, function))
+        return tuple(rotations), tuple(translations)
+
+    def standard_joint(self, node, names):
+        """Express the standard joints in CustomJoint terms (the Simbody mobilizers
+        they build: Pin about Z, Slider along X, Universal X then Y, Gimbal and
+        Ball body-fixed X-Y-Z, Free rotations then translations, Planar Z, X, Y)."""
+        def axis(kind, vector, coordinate):
+            return TransformAxis(f"{kind}{coordinate}", kind, vector, (coordinate,),
+                                 fn.LinearFunction(1.0, 0.0))
+
+        def zero(kind):
+            return TransformAxis(kind, kind, np.zeros(3), (), fn.Constant(0.0))
+
+        layout = {
+            "WeldJoint": ((), ()),
+            "PinJoint": ((_Z,), ()),
+            "SliderJoint": ((), (_X,)),
+            "UniversalJoint": ((_X, _Y), ()),
+            "GimbalJoint": ((_X, _Y, _Z), ()),
+            "BallJoint": ((_X, _Y, _Z), ()),
+            "FreeJoint": ((_X, _Y, _Z), (_X, _Y, _Z)),
+            "PlanarJoint": ((_Z,), (_X, _Y)),
+        }[node.tag]
+        rotation_axes, translation_axes = layout
+        expected = len(rotation_axes) + len(translation_axes)
+        if len(names) != expected:
+            raise self.error(node, f"{node.tag} needs {expected} coordinates, has {len(names)}")
+        rotations = [axis("rotation", v, names[i]) for i, v in enumerate(rotation_axes)]
+        translations = [axis("translation", v, names[len(rotation_axes) + i])
+                        for i, v in enumerate(translation_axes)]
+        rotations += [zero("rotation")] * (3 - len(rotations))
+        translations += [zero("translation")] * (3 - len(translations))
+        return tuple(rotations), tuple(translations)
+
+    def order_joints(self, joints, ground, bodies):
+        """Joints from ground outwards; each body has at most one joint."""
+        by_child: dict[str, Joint] = {}
+        for joint in joints:
+            if joint.child.body not in bodies:
+                raise ModelError(f"child body {joint.child.body!r} does not exist", self.path,
+                                 joint.source.line, joint.source.element)
+            if joint.parent.body not in bodies:
+                raise ModelError(f"parent body {joint.parent.body!r} does not exist", self.path,
+                                 joint.source.line, joint.source.element)
+            if joint.child.body in by_child:
+                raise ModelError(f"body {joint.child.body!r} is the child of two joints "
+                                 "(closed loops are not supported)", self.path,
+                                 joint.source.line, joint.source.element)
+            if joint.child.body == ground:
+                raise ModelError("ground cannot be a joint's child", self.path, joint.source.line,
+                                 joint.source.element)
+            by_child[joint.child.body] = joint
+        ordered, placed = [], {ground}
+        remaining = dict(by_child)
+        while remaining:
+            ready = [j for b, j in remaining.items() if j.parent.body in placed]
+            if not ready:
+                joint = next(iter(remaining.values()))
+                raise ModelError(f"body {joint.child.body!r} is not connected to ground "
+                                 "(a cycle in the body tree)", self.path, joint.source.line,
+                                 joint.source.element)
+            for joint in ready:
+                ordered.append(joint)
+                placed.add(joint.child.body)
+                del remaining[joint.child.body]
+        for body in bodies:
+            if body not in placed:
+                self.unsupported.append(f"body {body!r} has no joint and is not part of the skeleton")
+        return ordered
+
+    def read_couplers(self, coordinates):
+        couplers = []
+        for node in self.objects(self.model, "ConstraintSet"):
+            if node.tag != "CoordinateCouplerConstraint":
+                self.unsupported.append(f"{self.source(node)}: constraint type {node.tag} is ignored")
+                continue
+            if self.flag(node, "isDisabled", False) or not self.flag(node, "isEnforced", True):
+                continue
+            dependent = self.text(node, "dependent_coordinate_name")
+            independents = tuple((self.text(node, "independent_coordinate_names") or "").split())
+            for coordinate in (dependent, *independents):
+                if coordinate not in coordinates:
+                    raise self.error(node, f"coordinate {coordinate!r} does not exist")
+            if len(independents) != 1:
+                raise self.error(node, "couplers with several independent coordinates are not "
+                                 "supported", UnsupportedError)
+            function = self.function_property(node, "coupled_coordinates_function")
+            if function is None:
+                raise self.error(node, "coupler without <coupled_coordinates_function>")
+            scale = self.number(node, "scale_factor", 1.0)
+            if scale != 1.0:
+                function = fn.MultiplierFunction(function, scale)
+            couplers.append(CoordinateCoupler(node.get("name", dependent), dependent, independents,
+                                              function, self.source(node)))
+        # Order couplers so that a coupler's independent is resolved before use.
+        dependents = {c.dependent: c for c in couplers}
+        if len(dependents) != len(couplers):
+            raise ModelError("a coordinate is the dependent of two couplers", self.path)
+        ordered, done = [], set()
+
+        def visit(coupler, trail):
+            if coupler.dependent in done:
+                return
+            if coupler.dependent in trail:
+                raise ModelError(f"couplers form a cycle through {coupler.dependent!r}", self.path,
+                                 coupler.source.line, coupler.source.element)
+            for independent in coupler.independents:
+                if independent in dependents:
+                    visit(dependents[independent], trail | {coupler.dependent})
+            ordered.append(coupler)
+            done.add(coupler.dependent)
+
+        for coupler in couplers:
+            visit(coupler, frozenset())
+        return ordered
+
+    # -- wrap objects ----------------------------------------------------------------
+    def read_wrap_objects(self, bodies, ground):
+        wraps: dict[str, WrapObject] = {}
+        holders = [(b, n) for n in self.objects(self.model, "BodySet") for b in [n.get("name")]]
+        ground_node = self.child(self.model, "Ground")
+        if ground_node is not None:
+            holders.append((ground, ground_node))
+        for body, node in holders:
+            for wrap_node in self.objects(node, "WrapObjectSet"):
+                name = self.required_name(wrap_node)
+                if wrap_node.tag not in WRAP_TYPES:
+                    self.unsupported.append(f"{self.source(wrap_node)}: wrap type {wrap_node.tag} "
+                                            "is not supported")
+                    continue
+                if name in wraps:
+                    raise self.error(wrap_node, f"duplicate wrap object name {name!r}")
+                dimensions: dict[str, Any] = {}
+                for tag in ("radius", "length", "inner_radius", "outer_radius"):
+                    value = self.number(wrap_node, tag)
+                    if value is not None:
+                        dimensions[tag] = value
+                radii = self.floats(wrap_node, "dimensions", 3)
+                if radii is not None:
+                    dimensions["dimensions"] = radii
+                for value in dimensions.values():
+                    if np.any(np.asarray(value) < 0):
+                        raise self.error(wrap_node, "wrap object dimensions must not be negative")
+                placement = Transform(
+                    body_fixed_xyz(self.floats(wrap_node, "xyz_body_rotation", 3, [0, 0, 0])),
+                    self.floats(wrap_node, "translation", 3, [0, 0, 0]))
+                wraps[name] = WrapObject(name, wrap_node.tag, body, placement,
+                                         self.flag(wrap_node, "active", True),
+                                         self.text(wrap_node, "quadrant", "all"), dimensions,
+                                         self.source(wrap_node))
+        return wraps
+
+    # -- muscles -------------------------------------------------------------------
+    def read_muscles(self, bodies, coordinates, wraps, frames, ground):
+        muscles: dict[str, Muscle] = {}
+        for node in self.objects(self.model, "ForceSet"):
+            if node.tag not in MUSCLE_TYPES:
+                if node.tag.endswith("Muscle") or "Muscle_" in node.tag:
+                    self.unsupported.append(f"{self.source(node)}: muscle type {node.tag} is not "
+                                            "supported; the muscle is left out")
+                continue
+            name = self.required_name(node)
+            if name in muscles:
+                raise self.error(node, f"duplicate muscle name {name!r}")
+            muscles[name] = self.muscle(node, bodies, coordinates, wraps, frames)
+        return muscles
+
+    def muscle(self, node, bodies, coordinates, wraps, frames) -> Muscle:
+        path_node = self.child(node, "GeometryPath")
+        if path_node is None:
+            raise self.error(node, "muscle without <GeometryPath>")
+        points = tuple(self.path_point(p, bodies, coordinates, frames)
+                       for p in self.objects(path_node, "PathPointSet"))
+        if len(points) < 2:
+            raise self.error(path_node, "a muscle path needs at least 2 points")
+        names = [p.name for p in points]
+        path_wraps = []
+        for wrap_node in self.objects(path_node, "PathWrapSet"):
+            wrap_name = self.text(wrap_node, "wrap_object")
+            if wrap_name not in wraps:
+                raise self.error(wrap_node, f"wrap object {wrap_name!r} does not exist")
+            value_range = self.floats(wrap_node, "range", 2, [-1, -1])
+            path_wraps.append(PathWrap(wrap_name, self.text(wrap_node, "method", "hybrid"),
+                                       (int(value_range[0]), int(value_range[1])),
+                                       self.source(wrap_node)))
+        del names
+        properties = {self.property_name(child): self.property_value(child)
+                      for child in node if isinstance(child.tag, str) and child.tag != "GeometryPath"}
+        values = {}
+        for tag, default in (("max_isometric_force", None), ("optimal_fiber_length", None),
+                             ("tendon_slack_length", None), ("pennation_angle_at_optimal", 0.0),
+                             ("max_contraction_velocity", 10.0)):
+            value = self.number(node, tag, default)
+            if value is None:
+                raise self.error(node, f"missing <{tag}>")
+            values[tag] = value
+        for tag in ("max_isometric_force", "optimal_fiber_length", "tendon_slack_length"):
+            if not values[tag] > 0:
+                raise self.error(self.child(node, tag), f"<{tag}> must be positive, got {values[tag]}")
+        if not 0 <= values["pennation_angle_at_optimal"] < math.pi / 2:
+            raise self.error(self.child(node, "pennation_angle_at_optimal"),
+                             "pennation angle must be in [0, pi/2)")
+        return Muscle(name=node.get("name"), type=node.tag, path=points, wraps=tuple(path_wraps),
+                      properties=properties, source=self.source(node), **values)
+
+    def property_name(self, node) -> str:
+        if node.tag in _FUNCTION_TAGS and node.get("name"):
+            return node.get("name")
+        return node.tag
+
+    def property_value(self, node):
+        if node.tag in _FUNCTION_TAGS:
+            return self.function(node)
+        children = [c for c in node if isinstance(c.tag, str)]
+        if children:
+            if len(children) == 1 and children[0].tag in _FUNCTION_TAGS:
+                return self.function(children[0])
+            return {self.property_name(c): self.property_value(c) for c in children}
+        text = (node.text or "").strip()
+        if text.lower() in ("true", "false"):
+            return text.lower() == "true"
+        parts = text.split()
+        try:
+            numbers = [float(p) for p in parts]
+        except ValueError:
+            return text
+        if len(numbers) == 1:
+            return numbers[0]
+        return np.array(numbers) if numbers else text
+
+    def path_point(self, node, bodies, coordinates, frames) -> PathPoint:
+        name = node.get("name", "")
+        if self.version >= 40000:
+            reference = self.text(node, "socket_parent_frame")
+            frame = self.lookup_frame(frames, reference, "")
+            if frame is None:
+                raise self.error(node, f"frame {reference!r} does not exist")
+        else:
+            body = self.text(node, "body")
+            if body not in bodies:
+                raise self.error(node, f"body {body!r} does not exist")
+            frame = Frame(body)
+        location = self.floats(node, "location", 3, [0, 0, 0])
+        if node.tag == "PathPoint":
+            return PathPoint(name, "fixed", frame, location, self.source(node))
+        if node.tag == "ConditionalPathPoint":
+            coordinate = self.coordinate_reference(node, "socket_coordinate", "coordinate", coordinates)
+            value_range = self.floats(node, "range", 2, [-0.1, 0.1])
+            return PathPoint(name, "conditional", frame, location, self.source(node), coordinate,
+                             (float(value_range[0]), float(value_range[1])))
+        if node.tag == "MovingPathPoint":
+            functions = []
+            for axis in "xyz":
+                function = self.function_property(node, f"{axis}_location")
+                coordinate = self.coordinate_reference(node, f"socket_{axis}_coordinate",
+                                                       f"{axis}_coordinate", coordinates,
+                                                       required=False)
+                if function is None:
+                    function = fn.Constant(0.0)
+                functions.append((coordinate, function))
+            return PathPoint(name, "moving", frame, location, self.source(node),
+                             location_functions=tuple(functions))
+        raise self.error(node, f"path point type {node.tag} is not supported", UnsupportedError)
+
+    def coordinate_reference(self, node, socket_tag, old_tag, coordinates, required=True):
+        reference = self.text(node, socket_tag) or self.text(node, old_tag)
+        if reference is None:
+            if required:
+                raise self.error(node, f"missing <{socket_tag if self.version >= 40000 else old_tag}>")
+            return None
+        coordinate = reference.rsplit("/", 1)[-1]
+        if coordinate not in coordinates:
+            raise self.error(node, f"coordinate {reference!r} does not exist")
+        return coordinate
+
+
+_FUNCTION_TAGS = ("Constant", "LinearFunction", "PolynomialFunction", "MultiplierFunction",
+                  "SimmSpline", "NaturalCubicSpline", "PiecewiseLinearFunction",
+                  "PiecewiseConstantFunction", "GCVSpline", "StepFunction", "Sine",
+                  "ExpressionBasedFunction")
+
+
+def read_osim(path) -> Model:
+    """Read an OpenSim model file into a ``Model`` description."""
+    return _Reader(str(path)).read()

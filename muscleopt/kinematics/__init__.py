@@ -1,0 +1,1 @@
+"""Forward kinematics of the skeleton over arrays of poses."""

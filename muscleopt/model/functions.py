@@ -1,0 +1,199 @@
+"""OpenSim's one-dimensional functions, vectorized over arrays of arguments.
+
+Each function is immutable and callable: ``f(x)`` takes an array of argument
+values (any shape) and returns an array of the same shape. Multi-argument
+functions (``arity > 1``) take a sequence of arrays. Evaluation follows
+OpenSim/Common/<Name>.cpp: splines and piecewise-linear functions extrapolate
+linearly with the slope at the end knot.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+# OpenSim/Common/SimmMacros.h: knot spacings are floored at TINY_NUMBER.
+_TINY_NUMBER = 1e-7
+
+
+class Function:
+    arity: int = 1
+
+    def __call__(self, x):  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def is_constant(self) -> bool:
+        return False
+
+
+@dataclass(frozen=True, eq=False)
+class Constant(Function):
+    value: float = 0.0
+    arity: int = 0
+
+    def __call__(self, x=None):
+        if x is None:
+            return np.float64(self.value)
+        return np.full(np.shape(_first(x)), self.value)
+
+    def is_constant(self) -> bool:
+        return True
+
+
+@dataclass(frozen=True, eq=False)
+class LinearFunction(Function):
+    slope: float = 1.0
+    intercept: float = 0.0
+
+    def __call__(self, x):
+        return self.slope * np.asarray(x, dtype=float) + self.intercept
+
+
+@dataclass(frozen=True, eq=False)
+class PolynomialFunction(Function):
+    coefficients: tuple[float, ...] = (1.0,)  # highest power first
+
+    def __call__(self, x):
+        return np.polyval(np.asarray(self.coefficients), np.asarray(x, dtype=float))
+
+
+@dataclass(frozen=True, eq=False)
+class MultiplierFunction(Function):
+    function: Function = field(default_factory=Constant)
+    scale: float = 1.0
+
+    @property
+    def arity(self) -> int:  # type: ignore[override]
+        return self.function.arity
+
+    def __call__(self, x=None):
+        return self.function(x) * self.scale
+
+    def is_constant(self) -> bool:
+        return self.function.is_constant()
+
+
+@dataclass(frozen=True, eq=False)
+class _Knotted(Function):
+    """Shared evaluation of piecewise cubics y + dx (b + dx (c + dx d))."""
+
+    x: np.ndarray
+    y: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    d: np.ndarray
+
+    def __call__(self, x):
+        x = np.asarray(x, dtype=float)
+        knots, n = self.x, self.x.size
+        k = np.clip(np.searchsorted(knots, x, side="right") - 1, 0, max(n - 2, 0))
+        dx = x - knots[k]
+        inside = self.y[k] + dx * (self.b[k] + dx * (self.c[k] + dx * self.d[k]))
+        below = self.y[0] + (x - knots[0]) * self.b[0]
+        above = self.y[-1] + (x - knots[-1]) * self.b[-1]
+        return np.where(x < knots[0], below, np.where(x > knots[-1], above, inside))
+
+
+class SimmSpline(_Knotted):
+    """SIMM's cubic spline (OpenSim/Common/SimmSpline.cpp, after Forsythe,
+    Malcolm & Moler): end conditions from third-derivative divided differences."""
+
+    @classmethod
+    def fit(cls, x: Sequence[float], y: Sequence[float]) -> "SimmSpline":
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
+        n = x.size
+        if n < 2:
+            raise ValueError("a spline needs at least 2 points")
+        if n == 2:
+            slope = (y[1] - y[0]) / max(_TINY_NUMBER, x[1] - x[0])
+            zeros = np.zeros(2)
+            return cls(x, y, np.full(2, slope), zeros, zeros)
+        h = np.maximum(_TINY_NUMBER, np.diff(x))
+        diag = np.empty(n)
+        rhs = np.empty(n)
+        off = np.empty(n)
+        off[:-1] = h
+        secant = np.diff(y) / h
+        diag[1:-1] = 2.0 * (h[:-1] + h[1:])
+        rhs[1:-1] = np.diff(secant)
+        diag[0] = -h[0]
+        diag[-1] = -h[-1]
+        rhs[0] = rhs[-1] = 0.0
+        if n > 3:
+            d31 = max(_TINY_NUMBER, x[3] - x[1])
+            d20 = max(_TINY_NUMBER, x[2] - x[0])
+            d1 = max(_TINY_NUMBER, x[-1] - x[-3])
+            d2 = max(_TINY_NUMBER, x[-2] - x[-4])
+            d30 = max(_TINY_NUMBER, x[3] - x[0])
+            d3 = max(_TINY_NUMBER, x[-1] - x[-4])
+            rhs[0] = (rhs[2] / d31 - rhs[1] / d20) * h[0] * h[0] / d30
+            rhs[-1] = -(rhs[-2] / d1 - rhs[-3] / d2) * h[-1] * h[-1] / d3
+        # Symmetric tridiagonal solve, in the same order as SIMM (the system is
+        # tiny; a Python loop over knots is fine).
+        for i in range(1, n):
+            t = off[i - 1] / diag[i - 1]
+            diag[i] -= t * off[i - 1]
+            rhs[i] -= t * rhs[i - 1]
+        c = np.empty(n)
+        c[-1] = rhs[-1] / diag[-1]
+        for i in range(n - 2, -1, -1):
+            c[i] = (rhs[i] - off[i] * c[i + 1]) / diag[i]
+        b = np.empty(n)
+        d = np.empty(n)
+        b[-1] = secant[-1] + h[-1] * (c[-2] + 2.0 * c[-1])
+        b[:-1] = secant - h * (c[1:] + 2.0 * c[:-1])
+        d[:-1] = (c[1:] - c[:-1]) / h
+        d[-1] = d[-2]
+        return cls(x, y, b, 3.0 * c, d)
+
+
+class NaturalCubicSpline(_Knotted):
+    """Natural cubic spline (zero second derivative at both ends)."""
+
+    @classmethod
+    def fit(cls, x: Sequence[float], y: Sequence[float]) -> "NaturalCubicSpline":
+        from scipy.interpolate import CubicSpline
+
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
+        if x.size < 2:
+            raise ValueError("a spline needs at least 2 points")
+        spline = CubicSpline(x, y, bc_type="natural")
+        coefficients = spline.c  # (4, n-1): d, c, b, a
+        b = np.append(coefficients[2], spline(x[-1], 1))
+        c = np.append(coefficients[1], 0.0)
+        d = np.append(coefficients[0], 0.0)
+        return cls(x, y, b, c, d)
+
+
+class PiecewiseLinearFunction(_Knotted):
+    @classmethod
+    def fit(cls, x: Sequence[float], y: Sequence[float]) -> "PiecewiseLinearFunction":
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
+        if x.size == 1:
+            zeros = np.zeros(1)
+            return cls(x, y, zeros, zeros, zeros)
+        slopes = np.diff(y) / np.maximum(_TINY_NUMBER, np.diff(x))
+        b = np.append(slopes, slopes[-1])
+        zeros = np.zeros_like(b)
+        return cls(x, y, b, zeros, zeros)
+
+
+@dataclass(frozen=True, eq=False)
+class PiecewiseConstantFunction(Function):
+    x: np.ndarray
+    y: np.ndarray
+
+    def __call__(self, x):
+        x = np.asarray(x, dtype=float)
+        k = np.clip(np.searchsorted(self.x, x, side="right") - 1, 0, self.x.size - 1)
+        return self.y[k]
+
+
+def _first(x):
+    if isinstance(x, (list, tuple)):
+        return x[0] if x else np.float64(0.0)
+    return x

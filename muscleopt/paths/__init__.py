@@ -1,0 +1,1 @@
+"""Muscle path geometry: path points, wrapping, musculotendon length."""

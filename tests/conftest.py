@@ -1,0 +1,49 @@
+"""Shared test fixtures: the real models in ../shared/models and OpenSim."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED_MODELS = REPO.parent / "shared" / "models"
+SAMPLE_MODELS = REPO / "sample_models"
+
+
+def shared_model_paths() -> list[Path]:
+    if not SHARED_MODELS.is_dir():
+        return []
+    return sorted(SHARED_MODELS.glob("*/*.osim"))
+
+
+def shared_model(relative: str) -> Path:
+    path = SHARED_MODELS / relative
+    if not path.exists():
+        pytest.skip(f"{path} is not here (the real models live in ../shared/models)")
+    return path
+
+
+def require_shared() -> None:
+    if not SHARED_MODELS.is_dir():
+        pytest.skip("../shared/models is not here: the real-model tests need it")
+
+
+def opensim_or_skip():
+    try:
+        import opensim
+    except ImportError:
+        pytest.skip("opensim is not installed (pip install -e '.[test]')")
+    opensim.Logger.setLevelString("error")
+    return opensim
+
+
+# Parametrize over the shared models; one explicit skip when they are absent.
+SHARED_PARAMS = [pytest.param(p, id=p.name) for p in shared_model_paths()] or [
+    pytest.param(None, id="no-shared-models",
+                 marks=pytest.mark.skip(reason="../shared/models is not here"))]
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(20161)
