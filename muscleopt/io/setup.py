@@ -1,0 +1,106 @@
+"""The OpenSim MuscleOptimizer plugin's setup file (<MuscleOptimizeTool>):
+read it to run the same job, write one from a run's settings.
+
+Paths in the file are relative to the setup file; empty or ALL coordinates
+and muscles mean all of them.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from xml.sax.saxutils import escape
+
+from muscleopt.errors import ModelError
+from muscleopt.io.xml import parse_xml
+
+
+@dataclass(frozen=True)
+class SetupSettings:
+    name: str
+    model: Path
+    reference_model: Path
+    coordinates: list[str] | None
+    muscles: list[str] | None
+    n_eval: int
+    min_increment_degrees: float | None
+    output_model_file: Path | None
+
+
+def _names(text: str | None) -> list[str] | None:
+    names = (text or "").split()
+    if not names or any(n.upper() == "ALL" for n in names):
+        return None
+    return names
+
+
+def read_setup(path) -> SetupSettings:
+    path = Path(path)
+    root = parse_xml(path).getroot()
+    tool = root if root.tag == "MuscleOptimizeTool" else root.find("MuscleOptimizeTool")
+    if tool is None:
+        raise ModelError("not a MuscleOptimizeTool setup file (no <MuscleOptimizeTool>)",
+                         str(path), root.sourceline)
+    optimizer = tool.find("MuscleOptimizer")
+    holder = optimizer if optimizer is not None else tool
+    base = path.parent
+
+    def text(element, tag):
+        node = element.find(tag)
+        return node.text.strip() if node is not None and node.text and node.text.strip() else None
+
+    def required_path(tag):
+        value = text(tool, tag)
+        if value is None:
+            node = tool.find(tag)
+            raise ModelError(f"<{tag}> is missing or empty", str(path),
+                             (node if node is not None else tool).sourceline)
+        return base / value
+
+    n_text = text(holder, "n_evaluation_points") or "10"
+    try:
+        n_eval = int(n_text)
+    except ValueError:
+        raise ModelError(f"<n_evaluation_points> must be an integer, got {n_text!r}", str(path),
+                         holder.find("n_evaluation_points").sourceline) from None
+    increment_text = text(holder, "min_degrees_increment")
+    try:
+        increment = float(increment_text) if increment_text is not None else None
+    except ValueError:
+        raise ModelError(f"<min_degrees_increment> must be a number, got {increment_text!r}",
+                         str(path), holder.find("min_degrees_increment").sourceline) from None
+    output = text(holder, "output_model_file")
+    return SetupSettings(tool.get("name", ""), required_path("model"),
+                         required_path("reference_model"), _names(text(holder, "coordinates")),
+                         _names(text(holder, "muscles")), n_eval,
+                         increment if increment else None,
+                         base / output if output else None)
+
+
+def setup_bytes(result, setup_path, output_path) -> bytes:
+    """A MuscleOptimizeTool setup file that reproduces ``result``'s run."""
+    folder = Path(setup_path).parent.resolve()
+
+    def relative(path) -> str:
+        return escape(os.path.relpath(Path(path).resolve(), folder))
+
+    settings = result.settings
+    increment = ("" if settings.min_increment is None
+                 else f"\t\t\t<min_degrees_increment>{settings.min_increment * 180 / 3.141592653589793:.12g}"
+                      "</min_degrees_increment>\n")
+    return (
+        '<?xml version="1.0" encoding="UTF-8" ?>\n'
+        '<OpenSimDocument Version="30000">\n'
+        f'\t<MuscleOptimizeTool name="{escape(Path(result.target.file).stem)}_optimized">\n'
+        f"\t\t<model>{relative(result.target.file)}</model>\n"
+        f"\t\t<reference_model>{relative(result.reference.file)}</reference_model>\n"
+        "\t\t<MuscleOptimizer>\n"
+        "\t\t\t<apply>true</apply>\n"
+        f"\t\t\t<coordinates>{escape(' '.join(settings.coordinates or ['ALL']))}</coordinates>\n"
+        f"\t\t\t<muscles>{escape(' '.join(settings.muscles or ['ALL']))}</muscles>\n"
+        f"\t\t\t<n_evaluation_points>{settings.n_eval}</n_evaluation_points>\n"
+        f"{increment}"
+        f"\t\t\t<output_model_file>{relative(output_path)}</output_model_file>\n"
+        "\t\t</MuscleOptimizer>\n"
+        "\t</MuscleOptimizeTool>\n"
+        "</OpenSimDocument>\n").encode()

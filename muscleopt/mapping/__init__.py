@@ -1,0 +1,3 @@
+"""Mapping the reference's normalized operating range onto a target
+(Modenese et al. 2016): spanned coordinates, pose grids, reference sampling,
+the least-squares fit."""

@@ -1,0 +1,123 @@
+"""Which independent, unlocked coordinates a muscle spans.
+
+Candidates are the coordinates of the joints on the tree paths joining every
+body the muscle touches (path points and wrap objects) through their lowest
+common ancestor — so a path from torso to femur, or across two branches,
+works — plus the coordinates that drive moving or conditional path points.
+A dependent (coupled) coordinate resolves to its independent coordinate;
+locked ones are skipped. A candidate is kept only if the muscle's length
+actually changes over the coordinate's range (others at their defaults).
+
+Units: metres, radians.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from muscleopt.kinematics.skeleton import Skeleton, coordinate_values
+from muscleopt.model.description import Model, Muscle
+from muscleopt.paths.length import musculotendon_lengths
+
+# A coordinate that changes the length by less than this over its range is
+# not spanned (1 nm: far below any physiological effect, far above round-off).
+LENGTH_CHANGE_TOLERANCE = 1e-9
+_PROBE_POINTS = 9
+
+
+@dataclass(frozen=True)
+class SpannedCoordinates:
+    muscle: str
+    coordinates: tuple[str, ...]  # independent, unlocked, confirmed
+    candidates: tuple[str, ...]  # before confirmation
+    skipped: tuple[tuple[str, str], ...]  # (coordinate, reason)
+
+
+def _ancestors(model: Model, body: str) -> list[str]:
+    chain = [body]
+    while chain[-1] != model.ground:
+        joint = model.joint_of_body(chain[-1])
+        if joint is None:
+            break
+        chain.append(joint.parent.body)
+    return chain
+
+
+def joints_between(model: Model, bodies: set[str]) -> list[str]:
+    """Joints on the tree paths joining ``bodies`` through their lowest common
+    ancestor, distal first."""
+    chains = {body: _ancestors(model, body) for body in bodies}
+    common = set.intersection(*(set(chain) for chain in chains.values()))
+    joints: list[str] = []
+    for chain in chains.values():
+        for body in chain:
+            if body in common:
+                break
+            joint = model.joint_of_body(body)
+            if joint is not None and joint.name not in joints:
+                joints.append(joint.name)
+    return joints
+
+
+def candidate_coordinates(model: Model, muscle: Muscle) -> tuple[list[str], list[tuple[str, str]]]:
+    bodies = {point.frame.body for point in muscle.path}
+    bodies.update(model.wrap_objects[w.wrap_object].body for w in muscle.wraps)
+    joints = {joint.name: joint for joint in model.joints}
+    raw: list[str] = []
+    for joint_name in joints_between(model, bodies):
+        raw.extend(joints[joint_name].coordinates)
+    for point in muscle.path:
+        if point.coordinate:
+            raw.append(point.coordinate)
+        for entry in point.location_functions or ():
+            if entry[0]:
+                raw.append(entry[0])
+    candidates: list[str] = []
+    skipped: list[tuple[str, str]] = []
+    for name in raw:
+        resolved = name
+        seen = set()
+        while (coupler := model.coupler_of(resolved)) is not None and resolved not in seen:
+            seen.add(resolved)
+            resolved = coupler.independents[0]
+        if resolved in candidates or any(s[0] == resolved for s in skipped):
+            continue
+        if model.coordinates[resolved].locked:
+            reason = "locked" if resolved == name else f"locked (independent of {name})"
+            skipped.append((resolved, reason))
+            continue
+        candidates.append(resolved)
+    return candidates, skipped
+
+
+def spanned_coordinates(skeleton: Skeleton, muscle_name: str,
+                        restrict: set[str] | None = None) -> SpannedCoordinates:
+    model = skeleton.model
+    muscle = model.muscles[muscle_name]
+    candidates, skipped = candidate_coordinates(model, muscle)
+    if restrict is not None:
+        for name in candidates:
+            if name not in restrict:
+                skipped.append((name, "not among the requested coordinates"))
+        candidates = [name for name in candidates if name in restrict]
+    confirmed = []
+    if candidates:
+        # All probes of all candidates in one batch of poses.
+        blocks = []
+        for name in candidates:
+            low, high = model.coordinates[name].range
+            blocks.append((name, np.linspace(low, high, _PROBE_POINTS)))
+        count = _PROBE_POINTS * len(blocks)
+        given = {name: np.full(count, model.coordinates[name].default_value) for name in candidates}
+        for b, (name, values) in enumerate(blocks):
+            given[name][b * _PROBE_POINTS:(b + 1) * _PROBE_POINTS] = values
+        coordinates = coordinate_values(skeleton, given, count)
+        lengths = musculotendon_lengths(skeleton, coordinates, [muscle_name])[muscle_name]
+        for b, (name, _) in enumerate(blocks):
+            change = np.ptp(lengths[b * _PROBE_POINTS:(b + 1) * _PROBE_POINTS])
+            if change > LENGTH_CHANGE_TOLERANCE:
+                confirmed.append(name)
+            else:
+                skipped.append((name, "does not change the muscle's length"))
+    return SpannedCoordinates(muscle_name, tuple(confirmed), tuple(candidates), tuple(skipped))

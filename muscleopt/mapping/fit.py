@@ -1,0 +1,69 @@
+"""The least-squares estimate of optimal fiber length and tendon slack length.
+
+In every used pose i, the target's musculotendon length must be made of the
+reference's normalized fiber and tendon lengths (Modenese et al. 2016, eq. 6):
+
+    l_mt_target[i] = (l~m cos(alpha))_ref[i] * l_o + l~t_ref[i] * l_s
+
+solved for (l_o, l_s) with an SVD least squares. If a value is not positive,
+non-negative least squares; if still not positive, the reference's tendon
+fraction of l_mt is kept to fit l_o, then l_s is refitted (the published
+tool's fallback). Units: metres.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import nnls
+
+LSTSQ, NNLS, TENDON_FRACTION = "lstsq", "nnls", "tendon_fraction"
+
+
+@dataclass(frozen=True)
+class LinearFit:
+    optimal_fiber_length: float
+    tendon_slack_length: float
+    method: str  # lstsq | nnls | tendon_fraction
+    reason: str  # why a fallback was needed ("" for lstsq)
+    sum_of_squares: float
+    rmse: float
+    condition_number: float
+    attempts: tuple[tuple[str, float, float], ...]  # (method, l_o, l_s) tried in order
+
+
+def fit_parameters(fiber_on_tendon: np.ndarray, normalized_tendon_length: np.ndarray,
+                   target_length: np.ndarray, reference_tendon_length: np.ndarray,
+                   reference_length: np.ndarray) -> LinearFit:
+    """Solve the n x 2 system. ``fiber_on_tendon`` is l~m cos(alpha) of the
+    reference, ``normalized_tendon_length`` l~t of the reference,
+    ``target_length`` the target's l_mt in the same poses; the reference's
+    tendon and musculotendon lengths feed the tendon-fraction fallback."""
+    matrix = np.column_stack([fiber_on_tendon, normalized_tendon_length])
+    singular = np.linalg.svd(matrix, compute_uv=False)
+    condition = float(singular[0] / singular[-1]) if singular[-1] > 0 else float("inf")
+    solution, *_ = np.linalg.lstsq(matrix, target_length, rcond=None)
+    attempts = [(LSTSQ, float(solution[0]), float(solution[1]))]
+    method, reason = LSTSQ, ""
+    if np.min(solution) <= 0:
+        reason = f"least squares gave l_o={solution[0]:.6g} m, l_s={solution[1]:.6g} m"
+        solution, _ = nnls(matrix, target_length)
+        attempts.append((NNLS, float(solution[0]), float(solution[1])))
+        method = NNLS
+        if np.min(solution) <= 0:
+            reason += f"; non-negative least squares gave l_o={solution[0]:.6g} m, l_s={solution[1]:.6g} m"
+            tendon_fraction = reference_tendon_length / reference_length
+            fiber_part = target_length - tendon_fraction * target_length
+            optimal = float(np.dot(fiber_on_tendon, fiber_part) / np.dot(fiber_on_tendon, fiber_on_tendon))
+            remainder = target_length - fiber_on_tendon * optimal
+            slack = float(np.dot(normalized_tendon_length, remainder)
+                          / np.dot(normalized_tendon_length, normalized_tendon_length))
+            solution = np.array([optimal, slack])
+            attempts.append((TENDON_FRACTION, optimal, slack))
+            method = TENDON_FRACTION
+            if np.ptp(reference_tendon_length) < 1e-4:
+                reason += "; the reference tendon length hardly changes over the range of motion"
+    residual = matrix @ solution - target_length
+    sum_of_squares = float(residual @ residual)
+    return LinearFit(float(solution[0]), float(solution[1]), method, reason, sum_of_squares,
+                     float(np.sqrt(sum_of_squares / residual.size)), condition, tuple(attempts))

@@ -1,0 +1,228 @@
+"""Estimate the optimal fiber length and tendon slack length of a target
+model's muscles from a reference model (Modenese et al. 2016).
+
+``scale(reference, target, ...)`` returns a ``ScaleResult``: one
+``MuscleResult`` per reference muscle (values, method, diagnostics,
+warnings), the report as a pandas DataFrame, and the bytes of the target file
+with the new values. Nothing is written or printed here.
+
+Units: metres, radians.
+"""
+from __future__ import annotations
+
+import fnmatch
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Iterable, Sequence
+
+import numpy as np
+
+from muscleopt.errors import UserError
+from muscleopt.kinematics.skeleton import Skeleton, build_skeleton
+from muscleopt.mapping.coordinates import spanned_coordinates
+from muscleopt.mapping.fit import LinearFit, fit_parameters
+from muscleopt.mapping.grid import PoseGrid, pose_grid
+from muscleopt.mapping.sampling import ReferenceSample, grid_lengths, sample_reference
+from muscleopt.model.description import Model
+
+OPTIMIZED, SKIPPED = "optimized", "skipped"
+
+
+@dataclass(frozen=True)
+class MuscleResult:
+    muscle: str
+    type: str
+    status: str  # optimized | skipped
+    reason: str  # why skipped, or why a fallback method was used
+    coordinates: tuple[str, ...] = ()
+    poses_sampled: int = 0
+    poses_used: int = 0
+    reference_optimal_fiber_length: float = math.nan
+    reference_tendon_slack_length: float = math.nan
+    target_optimal_fiber_length_before: float = math.nan
+    target_tendon_slack_length_before: float = math.nan
+    fit: LinearFit | None = None
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def method(self) -> str:
+        return self.fit.method if self.fit else ""
+
+    @property
+    def optimal_fiber_length(self) -> float:
+        return self.fit.optimal_fiber_length if self.fit else self.target_optimal_fiber_length_before
+
+    @property
+    def tendon_slack_length(self) -> float:
+        return self.fit.tendon_slack_length if self.fit else self.target_tendon_slack_length_before
+
+
+@dataclass(frozen=True)
+class ScaleSettings:
+    n_eval: int = 10
+    min_increment: float | None = None  # radians
+    activation: float = 1.0
+    muscles: tuple[str, ...] | None = None  # names or glob patterns
+    coordinates: tuple[str, ...] | None = None
+    fiber_range: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True)
+class ScaleResult:
+    reference: Model
+    target: Model
+    settings: ScaleSettings
+    muscles: tuple[MuscleResult, ...]
+    seconds: float
+    poses_evaluated: int
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def optimized(self) -> tuple[MuscleResult, ...]:
+        return tuple(m for m in self.muscles if m.status == OPTIMIZED)
+
+    def parameters(self) -> dict[str, dict[str, float]]:
+        return {m.muscle: {"optimal_fiber_length": m.optimal_fiber_length,
+                           "tendon_slack_length": m.tendon_slack_length} for m in self.optimized}
+
+    def report(self):
+        from muscleopt.report import report_frame
+        return report_frame(self)
+
+    def model_bytes(self) -> bytes:
+        """The target file with only the two values of each optimized muscle changed."""
+        from muscleopt.io.writers import write_parameters
+        return write_parameters(self.target, self.parameters())
+
+
+def _select(names: Sequence[str], patterns: Iterable[str] | None, what: str) -> list[str]:
+    if patterns is None:
+        return list(names)
+    chosen: list[str] = []
+    for pattern in patterns:
+        matches = [n for n in names if fnmatch.fnmatchcase(n, pattern)]
+        if not matches:
+            raise UserError(f"{what} {pattern!r} matches nothing in the reference model")
+        chosen.extend(m for m in matches if m not in chosen)
+    return [n for n in names if n in chosen]
+
+
+def _load(model) -> Model:
+    if isinstance(model, Model):
+        return model
+    from muscleopt.io.models import read_model
+    return read_model(model)
+
+
+def scale(reference, target, *, n_eval: int = 10, min_increment: float | None = None,
+          activation: float = 1.0, muscles: Iterable[str] | None = None,
+          coordinates: Iterable[str] | None = None,
+          fiber_range: tuple[float, float] | None = None,
+          progress: Callable[[int, int], None] | None = None) -> ScaleResult:
+    """Map the reference's muscle operating ranges onto the target.
+    ``reference``/``target`` are paths or ``Model``s; ``muscles`` and
+    ``coordinates`` restrict the work (names or glob patterns);
+    ``min_increment`` is in radians; ``progress(done, total)`` is called as
+    muscles complete."""
+    started = time.perf_counter()
+    if n_eval < 2:
+        raise UserError(f"--n-eval must be at least 2, got {n_eval}")
+    if not 0 < activation <= 1:
+        raise UserError(f"activation must be in (0, 1], got {activation}")
+    if fiber_range is not None and not 0 < fiber_range[0] < fiber_range[1]:
+        raise UserError(f"fiber range must be 0 < LO < HI, got {fiber_range}")
+    settings = ScaleSettings(n_eval, min_increment, activation,
+                             tuple(muscles) if muscles is not None else None,
+                             tuple(coordinates) if coordinates is not None else None, fiber_range)
+    reference_model, target_model = _load(reference), _load(target)
+    chosen = _select(list(reference_model.muscles), settings.muscles, "muscle")
+    restrict = None
+    if settings.coordinates is not None:
+        restrict = set(_select(list(reference_model.coordinates), settings.coordinates, "coordinate"))
+    reference_skeleton = build_skeleton(reference_model)
+    target_skeleton = build_skeleton(target_model)
+
+    results: dict[str, MuscleResult] = {}
+    groups: dict[tuple[str, ...], list[str]] = {}
+    spans = {}
+    for name in chosen:
+        muscle = reference_model.muscles[name]
+        if name not in target_model.muscles:
+            results[name] = MuscleResult(name, muscle.type, SKIPPED, "not in the target model")
+            continue
+        span = spanned_coordinates(reference_skeleton, name, restrict)
+        spans[name] = span
+        if not span.coordinates:
+            detail = "; ".join(f"{c}: {r}" for c, r in span.skipped) or "no joint between its bodies"
+            results[name] = MuscleResult(name, muscle.type, SKIPPED,
+                                         f"spans no unlocked coordinate ({detail})")
+            continue
+        missing = [c for c in span.coordinates if c not in target_model.coordinates]
+        if missing:
+            results[name] = MuscleResult(name, muscle.type, SKIPPED,
+                                         f"spans {', '.join(missing)}, which the target lacks")
+            continue
+        groups.setdefault(span.coordinates, []).append(name)
+
+    done, total, evaluated = 0, sum(len(g) for g in groups.values()), 0
+    for coordinate_names, names in groups.items():
+        grid = pose_grid(reference_model, coordinate_names, n_eval, min_increment)
+        evaluated += grid.size * 2
+        samples = sample_reference(reference_skeleton, grid, names, activation, fiber_range)
+        target_lengths = grid_lengths(target_skeleton, grid, names)
+        range_warnings = _range_warnings(reference_model, target_model, coordinate_names)
+        for name in names:
+            results[name] = _fit_muscle(reference_model, target_model, samples[name],
+                                        target_lengths[name], spans[name], range_warnings)
+            done += 1
+            if progress is not None:
+                progress(done, total)
+    ordered = tuple(results[name] for name in chosen)
+    return ScaleResult(reference_model, target_model, settings, ordered,
+                       time.perf_counter() - started, evaluated)
+
+
+def _range_warnings(reference: Model, target: Model, coordinates) -> tuple[str, ...]:
+    warnings = []
+    for name in coordinates:
+        ours, theirs = reference.coordinates[name].range, target.coordinates[name].range
+        if not np.allclose(ours, theirs, rtol=0, atol=1e-12):
+            warnings.append(f"{name}: target range [{theirs[0]:.6g}, {theirs[1]:.6g}] differs from "
+                            f"the reference's [{ours[0]:.6g}, {ours[1]:.6g}]; the reference's is sampled")
+    return tuple(warnings)
+
+
+def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
+                target_length: np.ndarray, span, range_warnings) -> MuscleResult:
+    muscle = reference.muscles[sample.muscle]
+    target_muscle = target.muscles[sample.muscle]
+    warnings = list(range_warnings)
+    base = dict(muscle=sample.muscle, type=target_muscle.type, coordinates=span.coordinates,
+                poses_sampled=sample.grid.size, poses_used=int(np.count_nonzero(sample.used)),
+                reference_optimal_fiber_length=muscle.optimal_fiber_length,
+                reference_tendon_slack_length=muscle.tendon_slack_length,
+                target_optimal_fiber_length_before=target_muscle.optimal_fiber_length,
+                target_tendon_slack_length_before=target_muscle.tendon_slack_length)
+    if sample.not_converged:
+        warnings.append(f"{sample.not_converged} poses without an equilibrium were dropped")
+    if target_muscle.type != muscle.type:
+        warnings.append(f"the target's muscle type {target_muscle.type} differs from the "
+                        f"reference's {muscle.type}")
+    used = sample.used
+    if np.count_nonzero(used) < 2:
+        return MuscleResult(status=SKIPPED, reason=f"only {np.count_nonzero(used)} poses with "
+                            f"normalized fiber length above {sample.minimum_normalized_fiber_length:.3g}",
+                            warnings=tuple(warnings), **base)
+    equilibrium = sample.equilibrium
+    fit = fit_parameters(sample.fiber_on_tendon,
+                         np.asarray(equilibrium.normalized_tendon_length)[used],
+                         target_length[used],
+                         np.asarray(equilibrium.tendon_length)[used],
+                         sample.musculotendon_length[used])
+    if fit.condition_number > 1e8:
+        warnings.append(f"the system is ill-conditioned (condition number {fit.condition_number:.3g})")
+    if fit.optimal_fiber_length <= 0 or fit.tendon_slack_length <= 0:
+        return MuscleResult(status=SKIPPED, reason=f"no positive solution ({fit.reason})", fit=None,
+                            warnings=tuple(warnings), **base)
+    return MuscleResult(status=OPTIMIZED, reason=fit.reason, fit=fit, warnings=tuple(warnings), **base)
