@@ -30,8 +30,8 @@ def describe(model: Model) -> dict:
             "pennation_angle_at_optimal": m.pennation_angle_at_optimal,
             "max_contraction_velocity": m.max_contraction_velocity,
             "bodies": bodies,
-            "joints_crossed": joints_between(model, set(bodies) | {
-                model.wrap_objects[w.wrap_object].body for w in m.wraps}),
+            "joints_crossed": joints_between(model, [*reversed(bodies), *(
+                model.wrap_objects[w.wrap_object].body for w in m.wraps)]),
             "coordinates": candidates,
             "path_points": [{"name": p.name, "kind": p.kind, "body": p.frame.body} for p in m.path],
             "wrap_objects": [{"name": w.wrap_object, "type": model.wrap_objects[w.wrap_object].type,

@@ -44,10 +44,10 @@ def _ancestors(model: Model, body: str) -> list[str]:
     return chain
 
 
-def joints_between(model: Model, bodies: set[str]) -> list[str]:
-    """Joints on the tree paths joining ``bodies`` through their lowest common
-    ancestor, distal first."""
-    chains = {body: _ancestors(model, body) for body in bodies}
+def joints_between(model: Model, bodies) -> list[str]:
+    """Joints on the tree paths joining ``bodies`` (in the given order) through
+    their lowest common ancestor."""
+    chains = {body: _ancestors(model, body) for body in dict.fromkeys(bodies)}
     common = set.intersection(*(set(chain) for chain in chains.values()))
     joints: list[str] = []
     for chain in chains.values():
@@ -61,8 +61,9 @@ def joints_between(model: Model, bodies: set[str]) -> list[str]:
 
 
 def candidate_coordinates(model: Model, muscle: Muscle) -> tuple[list[str], list[tuple[str, str]]]:
-    bodies = {point.frame.body for point in muscle.path}
-    bodies.update(model.wrap_objects[w.wrap_object].body for w in muscle.wraps)
+    # Insertion first, so that joints come distal first (as the published tool lists them).
+    bodies = [point.frame.body for point in reversed(muscle.path)]
+    bodies += [model.wrap_objects[w.wrap_object].body for w in muscle.wraps]
     joints = {joint.name: joint for joint in model.joints}
     raw: list[str] = []
     for joint_name in joints_between(model, bodies):
