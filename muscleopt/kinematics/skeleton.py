@@ -160,9 +160,21 @@ def _rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     ], -2)
 
 
-def joint_placements(skeleton: Skeleton, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """World placement of every Pinocchio joint frame: rotations (njoints, P, 3, 3)
-    and translations (njoints, P, 3)."""
+def _needed_joints(skeleton: Skeleton, joints) -> list[int]:
+    """``joints`` and all their ancestors, parents first."""
+    needed = set()
+    for j in joints:
+        while j > 0 and j not in needed:
+            needed.add(j)
+            j = int(skeleton.parents[j])
+    return sorted(needed)  # Pinocchio numbers parents before children
+
+
+def joint_placements(skeleton: Skeleton, q: np.ndarray, joints=None
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """World placement of the Pinocchio joint frames: rotations (njoints, P, 3, 3)
+    and translations (njoints, P, 3). With ``joints``, only those and their
+    ancestors are computed (the others are left undefined)."""
     count = q.shape[0]
     njoints = skeleton.parents.size
     rotation = np.empty((njoints, count, 3, 3))
@@ -170,7 +182,8 @@ def joint_placements(skeleton: Skeleton, q: np.ndarray) -> tuple[np.ndarray, np.
     rotation[0] = np.eye(3)
     translation[0] = 0.0
     idx_q = skeleton.pin_model.idx_qs
-    for j in range(1, njoints):
+    order = range(1, njoints) if joints is None else _needed_joints(skeleton, joints)
+    for j in order:
         parent = skeleton.parents[j]
         parent_rotation = rotation[parent]
         base_rotation = parent_rotation @ skeleton.joint_rotation[j]
@@ -188,9 +201,10 @@ def joint_placements(skeleton: Skeleton, q: np.ndarray) -> tuple[np.ndarray, np.
 def body_placements(skeleton: Skeleton, q: np.ndarray, bodies=None
                     ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """World placement (rotation (P,3,3), translation (P,3)) of each body."""
-    rotation, translation = joint_placements(skeleton, q)
+    bodies = list(bodies if bodies is not None else skeleton.body_joint)
+    rotation, translation = joint_placements(skeleton, q, [skeleton.body_joint[b] for b in bodies])
     result = {}
-    for body in (bodies if bodies is not None else skeleton.body_joint):
+    for body in bodies:
         j = skeleton.body_joint[body]
         offset = skeleton.body_offset[body]
         result[body] = (rotation[j] @ offset.rotation,
