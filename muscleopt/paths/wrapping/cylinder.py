@@ -1,0 +1,245 @@
+"""OpenSim's WrapCylinder (OpenSim/Simulation/Wrap/WrapCylinder.cpp, 4.6),
+vectorized over segments.
+
+The cylinder frame: axis along z through the origin, the surface spanning
+z in [-length/2, length/2] (only the tangent points are checked against it).
+The path on the surface is OpenSim's helix between the tangent points
+(_make_spiral_path): length sqrt((radius*theta)^2 + axial^2).
+
+Units: metres, radians.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ._common import (INSIDE_RADIUS, MANDATORY_WRAP, NO_WRAP, WRAPPED, WrapResult,
+                      closest_point_on_line, dot, dsign, empty_result,
+                      intersect_lines, intersect_segment_plane, norm, normalize_or_zero,
+                      parse_quadrant, rotation_about_z, unit_vec3)
+
+_P0 = np.array([0.0, 0.0, -1.0])  # a point of the axis (WrapCylinder.cpp static p0)
+_DN = np.array([0.0, 0.0, 1.0])   # the axis direction (static dn)
+_MAX_ITERATIONS = 100              # tangent-point sliding iterations
+_TANGENCY_THRESHOLD = 0.1 * np.pi / 180.0
+_SEGMENT = 0.002                   # wrap_pts spacing, decides when sliding is tried
+
+
+def wrap_cylinder(p1, p2, radius: float, length: float, quadrant: str = "all",
+                  single_wrap: bool = True) -> WrapResult:
+    """Wrap segments p1->p2 ((N, 3), cylinder frame) over a cylinder.
+
+    ``single_wrap``: the path has a single PathWrap (OpenSim's
+    WrapResult::singleWrap). With more than one, OpenSim slides the tangent
+    points along the axis until the straight parts are tangent to the helix
+    within 0.1 degree (_adjust_tangent_point); with one it does not."""
+    axis, sign = parse_quadrant(quadrant)
+    return _wrap(np.asarray(p1, float), np.asarray(p2, float), float(radius), float(length),
+                 axis, sign, single_wrap)
+
+
+def _wrap(p1, p2, radius, length, axis, sign, single_wrap) -> WrapResult:
+    n = p1.shape[0]
+    out = empty_result(n)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        _compute(p1, p2, radius, length, axis, sign, single_wrap, out)
+    return WrapResult(**out)
+
+
+def _compute(p1, p2, radius, length, axis, sign, single_wrap, out):
+    r_sq = radius * radius
+    dn = _DN
+    # wrapLine: abort if an end point is inside the (infinite) cylinder.
+    inside = (p1[:, 0] ** 2 + p1[:, 1] ** 2 < r_sq) | (p2[:, 0] ** 2 + p2[:, 1] ** 2 < r_sq)
+    status = np.full(p1.shape[0], WRAPPED, dtype=np.int8)
+    status[inside] = INSIDE_RADIUS
+
+    # Closest approach of the muscle line to the axis segment.
+    half = 0.5 * length
+    cyl_start = np.array([0.0, 0.0, -half])
+    cyl_end = np.array([0.0, 0.0, half])
+    near12, t12, near00, _, _ = intersect_lines(p1, p2, cyl_start, cyl_end)
+    crosses = (np.sum((near12 - near00) ** 2, axis=1) < r_sq) & (t12 > 0.0) & (t12 < 1.0)
+    live = ~inside
+    if sign == 0:
+        status[live & crosses] = MANDATORY_WRAP
+        status[live & ~crosses] = NO_WRAP
+        live &= crosses
+    else:
+        s1, s2 = dsign(p1[:, axis]), dsign(p2[:, axis])
+        either = (s1 == sign) | (s2 == sign)
+        status[live & either & crosses] = MANDATORY_WRAP
+        # A potential wrap if the points are on opposite sides and the line's
+        # nearest point is off the constrained side; otherwise no wrap.
+        potential = (s1 != s2) & (dsign(near12[:, axis]) != sign)
+        miss = live & either & ~crosses & ~potential
+        status[miss] = NO_WRAP
+        live &= ~miss
+
+    # Points p11, p22 on the axis nearest p1, p2, and the two tangent
+    # candidates of each end point (tangent lines in the plane normal to the axis).
+    p11, _ = closest_point_on_line(p1, _P0, dn)
+    p22, _ = closest_point_on_line(p2, _P0, dn)
+
+    def candidates(p, pa):
+        vv, dist_p = normalize_or_zero(p - pa)
+        sin_theta = radius / dist_p
+        d = radius * sin_theta
+        pp = pa + d[:, None] * vv
+        d = np.sqrt(r_sq - d * d)
+        uu = np.cross(dn, vv)
+        return pp + d[:, None] * uu, pp - d[:, None] * uu, dist_p
+
+    r1a, r1b, p11_dist = candidates(p1, p11)
+    r2a, r2b, p22_dist = candidates(p2, p22)
+
+    far_side = np.zeros(p1.shape[0], dtype=bool)
+    long_wrap = np.zeros(p1.shape[0], dtype=bool)
+    if sign != 0:
+        r1am, r1bm, r2am, r2bm = r1a - p11, r1b - p11, r2a - p22, r2b - p22
+        alpha = np.arccos(dot(r1am, r2bm) / (norm(r1am) * norm(r2bm)))
+        beta = np.arccos(dot(r1bm, r2am) / (norm(r1bm) * norm(r2am)))
+        g = alpha > beta
+        A = dsign(r1a[:, axis]) == sign
+        B = dsign(r1b[:, axis]) == sign
+        C = dsign(r2a[:, axis]) == sign
+        D = dsign(r2b[:, axis]) == sign
+        none_on = ~A & ~B & ~C & ~D
+        # Which pair: (r1a, r2b) or (r1b, r2a), as the cases of wrapLine.
+        use_ab = (A & B & ~C) | (A & ~B) | (~A & ~B & ~C & D) | (none_on & g)
+        far_side = np.where(use_ab, g, ~g)
+        far_side[none_on] = True
+        r1 = np.where(use_ab[:, None], r1a, r1b)
+        r2 = np.where(use_ab[:, None], r2b, r2a)
+        # A long wrap (more than half way round) if the tangent points sit
+        # behind the axis as seen from the muscle line.
+        sum_musc = (r1 - p1) + (r2 - p2)
+        sum_r = (r1 - p11) + (r2 - p22)
+        long_wrap = dot(sum_r, sum_musc) < 0.0
+    else:
+        r1am, _ = normalize_or_zero(r1a - p11)
+        r1bm, _ = normalize_or_zero(r1b - p11)
+        r2am, _ = normalize_or_zero(r2a - p22)
+        r2bm, _ = normalize_or_zero(r2b - p22)
+        d1, d2, d3, d4 = dot(r1am, r2am), dot(r1am, r2bm), dot(r1bm, r2am), dot(r1bm, r2bm)
+        c1 = (d1 > d2) & (d1 > d3) & (d1 > d4)
+        c2 = ~c1 & (d2 > d3) & (d2 > d4)
+        c3 = ~c1 & ~c2 & (d3 > d4)
+        first_a = c1 | c2
+        second_a = c1 | c3
+        r1 = np.where(first_a[:, None], r1a, r1b)
+        r2 = np.where(second_a[:, None], r2a, r2b)
+
+    # Apex: where the plane through p1, p2 and the axis point under the
+    # muscle line meets the cylinder, on the wrapping side.
+    t = p11_dist / (p11_dist + p22_dist)
+    mpt = p1 + t[:, None] * (p2 - p1)
+    axispt, _ = closest_point_on_line(mpt, _P0, dn)
+    l1, _ = normalize_or_zero(p1 - axispt)
+    l2, _ = normalize_or_zero(p2 - axispt)
+    plane_normal, _ = normalize_or_zero(unit_vec3(np.cross(l1, l2)))
+    vert1, _ = normalize_or_zero(np.cross(dn, plane_normal))
+    vert2, _ = normalize_or_zero(np.cross(plane_normal, dn))
+    apex1 = axispt + radius * vert1
+    apex2 = axispt + radius * vert2
+    dist1 = np.sum((mpt - apex1) ** 2, axis=1)
+    dist2 = np.sum((mpt - apex2) ** 2, axis=1)
+    pick1 = np.where(far_side, ~(dist1 < dist2), dist1 < dist2)
+    apex = np.where(pick1[:, None], apex1, apex2)
+
+    # Slide r1, r2 along their lines of tangency to the plane (p1, p2, apex).
+    uu, _ = normalize_or_zero(p1 - apex)
+    vv, _ = normalize_or_zero(p2 - apex)
+    plane_normal = unit_vec3(np.cross(uu, vv))
+    d = -dot(p1, plane_normal)
+    hit1, r1p = intersect_segment_plane(r1 - 10.0 * dn, r1 + 10.0 * dn, plane_normal, d)
+    hit2, r2p = intersect_segment_plane(r2 - 10.0 * dn, r2 + 10.0 * dn, plane_normal, d)
+    # (OpenSim measures these along the line through p11 with direction p22.)
+    base = np.sum((p11 - p22) ** 2, axis=1)
+    q1, _ = closest_point_on_line(r1p, p11, p22)
+    q2, _ = closest_point_on_line(r2p, p11, p22)
+    take1 = hit1 & (np.sum((q1 - p22) ** 2, axis=1) < base)
+    take2 = hit2 & (np.sum((q2 - p11) ** 2, axis=1) < base)
+    r1 = np.where(take1[:, None], r1p, r1)
+    r2 = np.where(take2[:, None], r2p, r2)
+
+    # No wrap if both tangent points are beyond the cylinder's length.
+    beyond = (((r1[:, 2] < -half) | (r1[:, 2] > half))
+              & ((r2[:, 2] < -half) | (r2[:, 2] > half)))
+    status[live & beyond] = NO_WRAP
+    live &= ~beyond
+
+    idx = np.flatnonzero(live)
+    out["status"][:] = status
+    if idx.size == 0:
+        return
+    r1, r2, wrap_length = _spiral(p1[idx], p2[idx], r1[idx], r2[idx], long_wrap[idx],
+                                  radius, single_wrap)
+    out["r1"][idx] = r1
+    out["r2"][idx] = r2
+    out["length"][idx] = wrap_length
+    out["has_path"][idx] = True
+
+
+def _spiral(p1, p2, r1, r2, long_wrap, radius, single_wrap):
+    """WrapCylinder::_make_spiral_path: helix length from r1 to r2; with more
+    than one wrap in the path, r1/r2 are slid until tangency (restart loop)."""
+    dn = _DN
+    r1, r2 = r1.copy(), r2.copy()
+    sense = np.where(long_wrap, -1.0, 1.0)
+    n = r1.shape[0]
+    theta = np.empty(n)
+    axial = np.empty(n)
+    wrap_length = np.empty(n)
+    todo = np.arange(n)
+    iterations = 0
+    while todo.size:
+        a, b = r1[todo], r2[todo]
+        axial_t = b[:, 2] - a[:, 2]
+        uu = a * [1.0, 1.0, 0.0]
+        vv = b * [1.0, 1.0, 0.0]
+        th = np.arctan2(dot(np.cross(uu, vv), dn), dot(uu, vv))
+        th = np.where(long_wrap[todo], 2.0 * np.pi - th, th)
+        length = np.sqrt((radius * th) ** 2 + axial_t ** 2)
+        theta[todo], axial[todo], wrap_length[todo] = th, axial_t, length
+        if single_wrap or iterations >= _MAX_ITERATIONS:
+            break
+        segments = np.maximum((length / _SEGMENT).astype(np.int64), 1)
+        try_ = segments >= 2  # the check sits at the second wrap point
+        if not try_.any():
+            break
+        todo = todo[try_]
+        t = 1.0 / segments[try_]
+        th, axial_t, s = theta[todo], axial[todo], sense[todo]
+        w1 = np.einsum("nij,nj->ni", rotation_about_z(s * t * th), r1[todo]) \
+            + dn * (t * axial_t)[:, None]
+        new1, adj1 = _adjust_tangent_point(p1[todo], r1[todo], w1)
+        r1[todo] = new1
+        # (OpenSim rotates the already adjusted r1 for the second check.)
+        w2 = np.einsum("nij,nj->ni", rotation_about_z(s * (1.0 - t) * th), new1) \
+            + dn * ((1.0 - t) * axial_t)[:, None]
+        new2, adj2 = _adjust_tangent_point(p2[todo], r2[todo], w2)
+        r2[todo] = new2
+        todo = todo[adj1 | adj2]
+        iterations += 1
+    return r1, r2, wrap_length
+
+
+def _adjust_tangent_point(pt, r, w):
+    """WrapCylinder::_adjust_tangent_point: if pt->r and r->w differ in angle
+    to the axis by more than 0.1 degree, move r 1.5 times towards the point
+    where the line pt-w crosses r's axial line."""
+    dn = _DN
+    pr, _ = normalize_or_zero(r - pt)
+    rw, _ = normalize_or_zero(w - r)
+    alpha = np.arccos(pr[:, 2])
+    omega = np.arccos(rw[:, 2])
+    adjust = np.abs(alpha - omega) > _TANGENCY_THRESHOLD
+    out = r.copy()
+    if adjust.any():
+        i = np.flatnonzero(adjust)
+        ri = r[i]
+        p1a, _ = closest_point_on_line(pt[i], ri, dn)
+        w1a, _ = closest_point_on_line(w[i], ri, dn)
+        _, _, cross_pt, _, _ = intersect_lines(pt[i], w[i], p1a, w1a)
+        out[i] = ri + 1.5 * (cross_pt - ri)
+    return out, adjust

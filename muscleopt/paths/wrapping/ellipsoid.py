@@ -1,0 +1,491 @@
+"""OpenSim's WrapEllipsoid (OpenSim/Simulation/Wrap/WrapEllipsoid.cpp, 4.6),
+vectorized over segments.
+
+Not a geodesic: OpenSim picks a wrapping plane through p1, p2 and a point c1
+on the surface (by the "midpoint", "axial" (Frans) or "hybrid" (Frans blended
+with a fan of closest points) method), finds in that plane the tangent points
+from p1 and p2 by a Levenberg-Marquardt iteration (calcTangentPoint), and
+measures the plane's cut of the ellipsoid between them as a polyline of about
+1 mm pieces (CalcDistanceOnEllipsoid). All of it runs in coordinates scaled by
+3 / sum(radii), as OpenSim does; the iterations stop at the same tolerances,
+so results agree with OpenSim's, not with an exact geodesic.
+
+The ellipsoid frame: centred at the origin, radii along x, y, z. Units: metres.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ._common import (INSIDE_RADIUS, MANDATORY_WRAP, NO_WRAP, ROUNDOFF_ERROR, WrapResult,
+                      dot, dsign, empty_result, norm, normalize_or_zero, parse_quadrant)
+
+_MU_BLEND_MIN = 0.7073      # below: 100% fan
+_MU_BLEND_MAX = 0.9         # above: 100% Frans
+_NUM_FAN_SAMPLES = 300
+_SV_BOUNDARY_BLEND = 0.3
+_TINY = 1e-8                # ELLIPSOID_TINY, calcTangentPoint's ssq target
+_SEGMENT = 0.001            # CalcDistanceOnEllipsoid desiredSegLength (m)
+_MAX_SEGMENTS = 499
+_CHUNK = 1024               # rows per block of the surface polyline (memory)
+
+
+def wrap_ellipsoid(p1, p2, dimensions, quadrant: str = "all", method: str = "hybrid") -> WrapResult:
+    """Wrap segments p1->p2 ((N, 3), ellipsoid frame) over the ellipsoid with
+    radii ``dimensions``. ``method``: "hybrid", "midpoint" or "axial"."""
+    method = method.lower() if method not in ("Unassigned", None) else "hybrid"
+    if method not in ("hybrid", "midpoint", "axial"):
+        raise ValueError(f"wrap method {method!r} is not hybrid, midpoint or axial")
+    axis, sign = parse_quadrant(quadrant)
+    dims = np.asarray(dimensions, float).reshape(3)
+    p1 = np.asarray(p1, float)
+    p2 = np.asarray(p2, float)
+    out = empty_result(p1.shape[0])
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        _compute(p1, p2, dims, axis, sign, method, out)
+    return WrapResult(**out)
+
+
+def _compute(p1, p2, dims, axis, sign, method, out):
+    factor = 3.0 / dims.sum()  # keep the numbers near 1
+    p1 = p1 * factor
+    p2 = p2 * factor
+    a = dims * factor
+    p1e = np.sum((p1 / a) ** 2, axis=1) - 1.0
+    p2e = np.sum((p2 / a) ** 2, axis=1) - 1.0
+    status = out["status"]
+    inside = (p1e < -0.0001) | (p2e < -0.0001)
+    status[inside] = INSIDE_RADIUS
+    live = ~inside
+    p1p2 = p1 - p2
+    p1m, _ = normalize_or_zero(p1)
+    p2m, _ = normalize_or_zero(p2)
+    collinear = np.abs(dot(p1m, p2m) - 1.0) < 0.0001  # p1, p2 in line with the centre
+    live &= ~collinear
+    # Intersections of the line p1p2 with the ellipsoid, both within the segment.
+    f1 = p1p2 / a
+    f2 = p2 / a
+    aa = dot(f1, f1)
+    bb = 2.0 * dot(f1, f2)
+    cc = dot(f2, f2) - 1.0
+    disc = bb * bb - 4.0 * aa * cc
+    live &= ~(disc < 0.0)
+    l1 = (-bb + np.sqrt(disc)) / (2.0 * aa)
+    l2 = (-bb - np.sqrt(disc)) / (2.0 * aa)
+    live &= (0.0 < l1) & (l1 < 1.0) & (0.0 < l2) & (l2 < 1.0)
+    idx = np.flatnonzero(live)
+    if idx.size == 0:
+        return
+    p1, p2, p1p2, p1e, p2e = p1[idx], p2[idx], p1p2[idx], p1e[idx], p2e[idx]
+    r1 = p2 + l1[idx, None] * p1p2
+    r2 = p2 + l2[idx, None] * p1p2
+    c1, sv, fan_weight, r1, r2, mu_b = _wrapping_plane_point(p1p2, r1, r2, a, dims, method)
+
+    if sign != 0:
+        # Constrained: flip c1 to the active side, pulled towards the
+        # dividing plane by the fan weight, back onto the surface.
+        flip = dsign(c1[:, axis]) != sign
+        if flip.any():
+            orig = c1[:, axis].copy()
+            c1[flip, axis] = -c1[flip, axis]
+            r1 = np.where(flip[:, None], c1, r1)
+            r2 = np.where(flip[:, None], c1, r2)
+            # (OpenSim's fallback for an unset fan weight compares -inf with
+            # EQUAL_WITHIN_ERROR, which is never true: the weight stays -inf.)
+            w = np.minimum(fan_weight, 1.0)
+            pull = flip & (w > 0.0)
+            if pull.any():
+                bisection = (orig + c1[:, axis]) / 2.0
+                tc1 = c1[pull].copy()
+                tc1[:, axis] = tc1[:, axis] + w[pull] * (bisection[pull] - tc1[:, axis])
+                new, ok = closest_point_on_ellipsoid(a, dims, tc1)
+                c1[pull] = np.where(ok[:, None], new, tc1)
+
+    # The wrapping plane vs . x + vs4 = 0 through p1, p2 and c1.
+    vs, _ = normalize_or_zero(np.cross(p1p2, p1 - c1))
+    vs4 = -dot(vs, c1)
+    r1 = _tangent_point(p1e, r1, p1, a, vs, vs4)
+    r2 = _tangent_point(p2e, r2, p2, a, vs, vs4)
+
+    length, w1, w2, npts = _distance_on_ellipsoid(r1, r2, a, vs, vs4,
+                                                  np.zeros(len(r1), bool), factor)
+    if sign != 0:
+        # A wrong-way wrap (first or last surface piece doubling back along the
+        # straight line) is redone the long way round ("far side").
+        r1p1, _ = normalize_or_zero(p1 - r1)
+        r1w1, _ = normalize_or_zero(w1 - r1)
+        r2p2, _ = normalize_or_zero(p2 - r2)
+        r2w2, _ = normalize_or_zero(w2 - r2)
+        redo = (npts > 2) & ((dot(r1p1, r1w1) > 0.0) | (dot(r2p2, r2w2) > 0.0))
+        if redo.any():
+            j = np.flatnonzero(redo)
+            length[j] = _distance_on_ellipsoid(r1[j], r2[j], a, vs[j], vs4[j],
+                                               np.ones(j.size, bool), factor)[0]
+
+    status[idx] = MANDATORY_WRAP
+    out["r1"][idx] = r1 / factor
+    out["r2"][idx] = r2 / factor
+    out["length"][idx] = length / factor
+    out["has_path"][idx] = True
+
+
+def _wrapping_plane_point(p1p2, r1, r2, a, dims, method):
+    """'COMPUTE WRAPPING PLANE' of wrapLine: the surface point c1 (and sv on
+    the muscle line) that orients the wrapping plane; also the starting r1, r2
+    of the tangent search, and the fan weight used by constrained wraps."""
+    n = r1.shape[0]
+    rows = np.arange(n)
+    r1r2 = r2 - r1
+    mu = np.abs(normalize_or_zero(p1p2)[0])
+    fan_weight = np.full(n, -np.inf)
+    c1 = np.full((n, 3), np.nan)  # OpenSim starts from the previous wrap's c1;
+    sv = np.full((n, 3), np.nan)  # every branch below overwrites it
+    # Frans: where the muscle line crosses each coordinate plane.
+    t = -r1 / r1r2
+    t_sv = r1[:, None, :] + t[:, :, None] * r1r2[:, None, :]          # (n, 3 planes, 3)
+    t_c1 = np.empty_like(t_sv)
+    for i in range(3):
+        t_c1[:, i], _ = closest_point_on_ellipsoid(a, dims, t_sv[:, i], special_axis=i)
+    best = np.argmax(mu, axis=1)  # most parallel axis, first on ties
+    mu_b = mu[rows, best]
+    t_b = t[rows, best]
+
+    if method == "midpoint":
+        sv = r1 + 0.5 * (r2 - r1)
+        new, ok = closest_point_on_ellipsoid(a, dims, sv)
+        c1 = np.where(ok[:, None], new, c1)
+    else:
+        if method == "hybrid":
+            # Fade the Frans result out when its sv nears the ends of r1->r2.
+            s = np.ones(n)
+            s = np.where((t_b < 0.0) | (t_b > 1.0), 0.0,
+                         np.where(t_b < _SV_BOUNDARY_BLEND, t_b / _SV_BOUNDARY_BLEND,
+                                  np.where(t_b > 1.0 - _SV_BOUNDARY_BLEND,
+                                           (1.0 - t_b) / _SV_BOUNDARY_BLEND, 1.0)))
+            fade = (mu_b > _MU_BLEND_MIN) & (s < 1.0)
+            mu_b = np.where(fade, _MU_BLEND_MIN + s * (mu_b - _MU_BLEND_MIN), mu_b)
+        frans = (mu_b > _MU_BLEND_MIN) if method == "hybrid" else np.ones(n, bool)
+        c1 = np.where(frans[:, None], t_c1[rows, best], c1)
+        sv = np.where(frans[:, None], t_sv[rows, best], sv)
+        if method == "hybrid":
+            fan = mu_b < _MU_BLEND_MAX
+            if fan.any():
+                j = np.flatnonzero(fan)
+                c1[j], sv[j], fan_weight[j] = _fan(r1[j], r1r2[j], a, dims, mu_b[j],
+                                                   c1[j], sv[j], t_c1[j])
+    use_c1 = np.ones(n, bool) if method != "axial" else (t_b > 0.0) & (t_b < 1.0)
+    r1 = np.where(use_c1[:, None], c1, r1)
+    r2 = np.where(use_c1[:, None], c1, r2)
+    return c1, sv, fan_weight, r1, r2, mu_b
+
+
+def _fan(r1, r1r2, a, dims, mu_b, c1, sv, t_c1):
+    """Fan technique: average of the unit vectors from points along r1->r2 to
+    their closest surface points; blended with Frans between the mu limits."""
+    n = r1.shape[0]
+    mid = r1 + 0.5 * r1r2
+    tt = np.arange(1, _NUM_FAN_SAMPLES - 1) / _NUM_FAN_SAMPLES
+    samples = r1[:, None, :] + tt[None, :, None] * r1r2[:, None, :]   # (n, 298, 3)
+    flat = samples.reshape(-1, 3)
+    closest, ok = closest_point_on_ellipsoid(a, dims, flat)
+    closest = closest.reshape(samples.shape)
+    ok = ok.reshape(samples.shape[:2])
+    if not ok.all():
+        # A failed closest-point search leaves OpenSim's output variable as it
+        # was: the previous sample's point (or the Frans point for the first).
+        prev = t_c1[:, 0]
+        for k in range(closest.shape[1]):
+            closest[:, k] = np.where(ok[:, k, None], closest[:, k], prev)
+            prev = closest[:, k]
+    blades, _ = normalize_or_zero(closest - samples)
+    v_sum, _ = normalize_or_zero(blades.sum(axis=1))
+    tip = mid + v_sum
+    pure = mu_b <= _MU_BLEND_MIN
+    new_c1 = c1.copy()
+    new_sv = sv.copy()
+    weight = np.empty(n)
+    projected, ok = closest_point_on_ellipsoid(a, dims, tip)
+    if pure.any():
+        new_c1[pure] = np.where(ok[pure, None], projected[pure], c1[pure])
+        new_sv[pure] = mid[pure]
+        weight[pure] = 1.0
+    blend = ~pure
+    if blend.any():
+        ttb = (mu_b[blend] - _MU_BLEND_MIN) / (_MU_BLEND_MAX - _MU_BLEND_MIN)
+        t1 = np.where(ok[blend, None], projected[blend], t_c1[blend, 1])
+        t2 = ttb[:, None] * c1[blend] + (1.0 - ttb)[:, None] * t1
+        new_sv[blend] = ttb[:, None] * sv[blend] + (1.0 - ttb)[:, None] * mid[blend]
+        c2, ok2 = closest_point_on_ellipsoid(a, dims, t2)
+        new_c1[blend] = np.where(ok2[:, None], c2, c1[blend])
+        weight[blend] = 1.0 - ttb
+    return new_c1, new_sv, weight
+
+
+def _tangent_point(pe, r, p, a, vs, vs4):
+    """WrapEllipsoid::calcTangentPoint: move r (on the surface, in the plane)
+    until p->r is tangent to the ellipsoid; OpenSim's damped Gauss-Newton
+    with its step-size searches, to ssq < 1e-8 or 50 iterations. (Centre m = 0.)"""
+    r = r.copy()
+    on = np.abs(pe) < 0.0001  # p itself is on the surface
+    r[on] = p[on]
+    idx = np.flatnonzero(~on)
+    if idx.size == 0:
+        return r
+    x = r[idx]
+    p = p[idx]
+    vs = vs[idx]
+    vs4 = vs4[idx]
+    n = idx.size
+    a2 = a * a
+
+    def residuals(x, d1, p, vs, vs4):
+        nr = 2.0 * x / a2
+        ee = np.empty((x.shape[0], 4))
+        ee[:, 0] = dot(vs, x) + vs4
+        ee[:, 1] = np.sum((x / a) ** 2, axis=1) - 1.0
+        ee[:, 2] = dot(nr, x) + d1
+        ee[:, 3] = dot(nr, p) + d1
+        return ee, np.sum(ee * ee, axis=1)
+
+    d1 = -dot(2.0 * x / a2, x)
+    ee, ssq = residuals(x, d1, p, vs, vs4)
+    ssqo = ssq.copy()
+    alpha = np.full(n, 0.01)
+    nit = np.zeros(n, int)
+    pm, _ = normalize_or_zero(p)
+    active = np.flatnonzero(ssq > _TINY)
+    while active.size:
+        i = active
+        nit[i] += 1
+        xi, pi = x[i], p[i]
+        J = np.zeros((i.size, 4, 4))
+        J[:, :3, 0] = vs[i]
+        J[:, :3, 1] = 2.0 * xi / a2
+        J[:, :3, 2] = 2.0 * (2.0 * xi) / a2
+        J[:, :3, 3] = 2.0 * pi / a2
+        J[:, 3, 2] = 1.0
+        J[:, 3, 3] = 1.0
+        pr, _ = normalize_or_zero(pi - xi)
+        pcos = dot(pr, pm[i])
+        dd = np.where(pcos > 0.1, 1.0 - pcos ** 100, 1.0)
+        v = -np.einsum("nij,nj->ni", J, ee[i])
+        JJ = np.einsum("nik,njk->nij", J, J)
+        diag = np.diagonal(JJ, axis1=1, axis2=2).copy()
+        vt = np.zeros((i.size, 4))
+        # Raise the damping until a step lowers ssq (steps accumulate).
+        k = np.arange(i.size)
+        nit2 = 0
+        while k.size:
+            g = i[k]
+            M = JJ[k].copy()
+            M[:, [0, 1, 2, 3], [0, 1, 2, 3]] = diag[k] * (1.0 + alpha[g])[:, None]
+            step = dd[k, None] * np.einsum("nij,nj->ni", np.linalg.inv(M), v[k]) / 16.0
+            vt[k] = step
+            x[g] += step[:, :3]
+            d1[g] += step[:, 3]
+            ee[g], new = residuals(x[g], d1[g], p[g], vs[g], vs4[g])
+            ssqo[g] = ssq[g]
+            ssq[g] = new
+            alpha[g] *= 4.0
+            nit2 += 1
+            k = k[(ssq[g] >= ssqo[g])] if nit2 < 1000 else k[:0]
+        alpha[i] /= 8.0
+        # Then lengthen the step (x2 each time) while ssq keeps falling; undo the last.
+        fakt = np.full(i.size, 0.5)
+        k = np.flatnonzero(ssq[i] <= ssqo[i])
+        nit2 = 0
+        while k.size:
+            g = i[k]
+            fakt[k] *= 2.0
+            x[g] += vt[k, :3] * fakt[k, None]
+            d1[g] += vt[k, 3] * fakt[k]
+            ee[g], new = residuals(x[g], d1[g], p[g], vs[g], vs4[g])
+            ssqo[g] = ssq[g]
+            ssq[g] = new
+            nit2 += 1
+            k = k[(ssq[g] <= ssqo[g])] if nit2 < 1000 else k[:0]
+        x[i] -= vt[:, :3] * fakt[:, None]
+        d1[i] -= vt[:, 3] * fakt
+        ee[i], ssq[i] = residuals(x[i], d1[i], p[i], vs[i], vs4[i])
+        ssqo[i] = ssq[i]
+        active = i[(ssq[i] > _TINY) & (nit[i] < 50)]
+    r[idx] = x
+    return r
+
+
+def _distance_on_ellipsoid(r1, r2, a, vs, vs4, far_side, factor):
+    """WrapEllipsoid::CalcDistanceOnEllipsoid: length of the polyline of the
+    plane's cut of the ellipsoid from r1 to r2 (rays from a point a0 of the
+    plane at equal angle steps, N = int(|r1 r2| / 1 mm) pieces, at most 499).
+
+    Returns (length, second point, second-to-last point, number of points),
+    all scaled as the inputs."""
+    n = r1.shape[0]
+    chord = norm(r1 - r2) / factor
+    length = chord * factor
+    w1 = r2.copy()
+    w2 = r1.copy()
+    npts = np.full(n, 2)
+    long_ = np.flatnonzero(~(chord < _SEGMENT))
+    for start in range(0, long_.size, _CHUNK):
+        j = long_[start:start + _CHUNK]
+        segs = np.minimum((chord[j] / _SEGMENT).astype(np.int64), _MAX_SEGMENTS)
+        # a0: where the plane meets the coordinate axis most normal to it.
+        imax = np.argmax(np.abs(vs[j]), axis=1)
+        mu = -vs4[j] / np.take_along_axis(vs[j], imax[:, None], axis=1)[:, 0]
+        a0 = np.zeros((j.size, 3))
+        a0[np.arange(j.size), imax] = mu
+        ar1, _ = normalize_or_zero(r1[j] - a0)
+        ar2, _ = normalize_or_zero(r2[j] - a0)
+        phi0 = np.arccos(dot(ar1, ar2))
+        dphi = np.where(far_side[j], -(2.0 * np.pi - phi0), phi0) / segs
+        vsz, _ = normalize_or_zero(np.cross(ar1, ar2))
+        vsy = np.cross(vsz, ar1)
+        top = int(segs.max())
+        steps = np.arange(1, top)                                 # interior points 1..N-1
+        phi = steps[None, :] * dphi[:, None]
+        ray = (np.cos(phi)[..., None] * ar1[:, None, :]
+               + np.sin(phi)[..., None] * vsy[:, None, :])         # (m, 498, 3)
+        f1 = ray / a
+        f2 = a0 / a
+        aa = np.sum(f1 * f1, axis=2)
+        bb = 2.0 * np.einsum("mki,mi->mk", f1, f2)
+        cc = np.sum(f2 * f2, axis=1)[:, None] - 1.0
+        mu3 = (-bb + np.sqrt(bb * bb - 4.0 * aa * cc)) / (2.0 * aa)
+        pts = np.empty((j.size, top + 1, 3))
+        pts[:, 0] = r1[j]
+        pts[:, 1:top] = a0[:, None, :] + mu3[..., None] * ray
+        rows = np.arange(j.size)
+        pts[rows, segs] = r2[j]                                   # last point at index N
+        pieces = norm(np.diff(pts, axis=1))                      # (m, top)
+        used = np.arange(top)[None, :] < segs[:, None]
+        length[j] = np.where(used, pieces, 0.0).sum(axis=1)
+        npts[j] = segs + 1
+        w1[j] = pts[:, 1]
+        w2[j] = pts[rows, segs - 1]
+    return length, w1, w2, npts
+
+
+def closest_point_on_ellipsoid(a, dims, points, special_axis: int = -1):
+    """WrapEllipsoid::findClosestPoint (Eberly, Graphics Gems IV): the point of
+    the ellipsoid with radii ``a`` nearest each of ``points`` (M, 3).
+
+    Points on a coordinate plane (within 2e-13; or all points, for
+    ``special_axis`` 0/1/2) reduce to the 2-D ellipse of that plane; among
+    several planes, the one whose ellipse has the smallest sum of radii
+    (``dims``, the unscaled radii, as OpenSim). Returns (closest, ok); ok is
+    False where the 3-D Newton iteration did not converge in 64 steps, in
+    which case OpenSim leaves its output unchanged (callers keep the old value)."""
+    m = points.shape[0]
+    u, v, w = points[:, 0], points[:, 1], points[:, 2]
+    if special_axis < 0:
+        axis_of = np.full(m, -1)
+        best_sum = np.full(m, np.inf)
+        for i in range(3):
+            s = dims.sum() - dims[i]
+            near = np.abs(points[:, i]) <= ROUNDOFF_ERROR
+            take = near & (best_sum > s)
+            axis_of[take] = i
+            best_sum[take] = s
+    else:
+        axis_of = np.full(m, special_axis)
+    out = np.full((m, 3), np.nan)
+    ok = np.ones(m, bool)
+    A, B, C = a
+    for i, (k1, k2, ra, rb) in enumerate(((1, 2, B, C), (2, 0, C, A), (0, 1, A, B))):
+        sel = np.flatnonzero(axis_of == i)
+        if sel.size:
+            x, y = _closest_point_on_ellipse(ra, rb, points[sel, k1], points[sel, k2])
+            out[sel, i] = points[sel, i]
+            out[sel, k1] = x
+            out[sel, k2] = y
+    gen = np.flatnonzero(axis_of < 0)
+    if gen.size:
+        out[gen], ok[gen] = _closest_general(a, u[gen], v[gen], w[gen])
+    return out, ok
+
+
+def _closest_general(a, u, v, w):
+    """Eberly's Newton iteration on t for points off the coordinate planes:
+    stop at |f| < 1e-9 (absolute, as OpenSim) or give up after 64 steps."""
+    A2, B2, C2 = a * a
+    inside = (u / a[0]) ** 2 + (v / a[1]) ** 2 + (w / a[2]) ** 2 < 1.0
+    t = np.where(inside, 0.0, a.max() * np.sqrt(u * u + v * v + w * w))
+    done = np.zeros(u.size, bool)
+    # Work on compact arrays of the unconverged points, shrunk as they converge.
+    idx = np.arange(u.size)
+    tt = t.copy()
+    au, bv, cw = A2 * u * u, B2 * v * v, C2 * w * w
+    for _ in range(64):
+        P, Q, R = tt + A2, tt + B2, tt + C2
+        P2, Q2, R2 = P * P, Q * Q, R * R
+        f = P2 * Q2 * R2 - au * Q2 * R2 - bv * P2 * R2 - cw * P2 * Q2
+        conv = np.abs(f) < 1e-09
+        PQ, PR, QR = P * Q, P * R, Q * R
+        fp = 2.0 * (PQ * R * (QR + PR + PQ) - au * QR * (Q + R) - bv * PR * (P + R)
+                    - cw * PQ * (P + Q))
+        step = f / fp
+        if conv.any():
+            t[idx[conv]] = tt[conv]
+            done[idx[conv]] = True
+            go = ~conv
+            idx, tt, step, au, bv, cw = idx[go], tt[go], step[go], au[go], bv[go], cw[go]
+            if idx.size == 0:
+                break
+        tt = tt - step
+    t[idx] = tt
+    out = np.stack([A2 * u / (t + A2), B2 * v / (t + B2), C2 * w / (t + C2)], axis=1)
+    return out, done
+
+
+def _closest_point_on_ellipse(a, b, u, v):
+    """WrapEllipsoid::closestPointToEllipse, with its special cases near the axes."""
+    a2, b2 = a * a, b * b
+    a2u2, b2v2 = a2 * u * u, b2 * v * v
+    near_x = np.abs(u) <= ROUNDOFF_ERROR
+    near_y = np.abs(v) <= ROUNDOFF_ERROR
+    x = np.empty_like(u)
+    y = np.empty_like(v)
+    # General case: Newton on t, stopping at |f| < 1e-9 or after 64 steps
+    # (then using the t of the last evaluation).
+    inside = (u / a) ** 2 + (v / b) ** 2 < 1.0
+    t = np.where(inside, 0.0, max(a, b) * np.sqrt(u * u + v * v))
+    todo = np.flatnonzero(~near_x & ~near_y)
+    t_used = t.copy()
+    for _ in range(64):
+        if todo.size == 0:
+            break
+        tt = t[todo]
+        t_used[todo] = tt
+        P, Q = tt + a2, tt + b2
+        f = P * P * Q * Q - a2u2[todo] * Q * Q - b2v2[todo] * P * P
+        go = ~(np.abs(f) < 1e-09)
+        fp = 2.0 * (P * Q * (P + Q) - a2u2[todo] * Q - b2v2[todo] * P)
+        t[todo[go]] = tt[go] - f[go] / fp[go]
+        todo = todo[go]
+    x[:] = a2 * u / (t_used + a2)
+    y[:] = b2 * v / (t_used + b2)
+    # Near the y axis (u = 0).
+    s = near_x & ~near_y
+    edge = s & ((a >= b) | (np.abs(v) >= b - a2 / b))
+    x[edge] = u[edge]
+    y[edge] = np.where(v[edge] >= 0, b, -b)
+    inner = s & ~edge
+    y[inner] = b2 * v[inner] / (b2 - a2)
+    x[inner] = a * np.sqrt(np.abs(1.0 - (y[inner] / b) ** 2))
+    # Near the x axis (v = 0).
+    s = near_y & ~near_x
+    edge = s & ((b >= a) | (np.abs(u) >= a - b2 / a))
+    x[edge] = np.where(u[edge] >= 0, a, -a)
+    y[edge] = v[edge]
+    inner = s & ~edge
+    x[inner] = a2 * u[inner] / (a2 - b2)
+    y[inner] = b * np.sqrt(np.abs(1.0 - (x[inner] / a) ** 2))
+    # At the centre.
+    s = near_x & near_y
+    if a < b:
+        x[s] = np.where(u[s] < 0.0, -a, a)
+        y[s] = v[s]
+    else:
+        x[s] = u[s]
+        y[s] = np.where(v[s] < 0.0, -b, b)
+    return x, y

@@ -1,0 +1,317 @@
+"""OpenSim's GeometryPath wrapping (OpenSim/Simulation/Model/GeometryPath.cpp,
+4.6: computePath, applyWrapObjects, calcPathLengthChange,
+calcLengthAfterPathComputation), vectorized over poses.
+
+Per pose, the path starts as the active path points in order. Each PathWrap,
+in order, removes its two wrap points from the path, tries every segment of
+the path within its range (segments may end at other wraps' tangent points;
+not a segment between two points of its own surface), and keeps the first
+segment that must wrap (MANDATORY_WRAP) or else the one whose wrap lengthens
+the path least; its tangent points are inserted into that segment. With two
+or more wraps this repeats, up to 8 times, until the length changes by less
+than 0.5 mm, swapping the first two wraps once if the first did not wrap and
+the second had an end point inside. The length is the sum of the straight
+segments plus, between the two tangent points of a surface, the surface
+length.
+
+Stale ground locations: OpenSim measures path lengths with
+Point::getLocationInGround, which caches each point's ground location in a
+Position-stage cache variable on first use; PathWrapPoint::setLocation does
+not invalidate it. So within one pose, once a wrap point's ground location
+has been used (by calcPathLengthChange, or by the length computed after each
+pass), later passes move the point (the surfaces see the new location) but
+lengths keep using the first one. This only matters with two or more wraps
+on a path (one wrap: one pass, points used once). ``opensim_cache=True``
+(default) reproduces it; False measures the final points.
+
+State: OpenSim keeps each PathWrap's previous result (_previousWrap) and
+passes it to the surfaces; the surfaces overwrite every value they use
+(its stored scale factor is never copied and stays NaN, so reused points are
+NaN). Each pose here is computed on its own; no result depends on history.
+
+Units: metres.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from muscleopt.model.description import PathWrap, WrapObject
+
+from ._common import INSIDE_RADIUS, MANDATORY_WRAP, NO_WRAP, WRAPPED, WrapResult, norm
+from .cylinder import wrap_cylinder
+from .ellipsoid import wrap_ellipsoid
+from .sphere import wrap_sphere
+from .torus import wrap_torus
+
+_MAX_ITERATIONS = 8          # applyWrapObjects, with two or more wraps
+_CONVERGED = 0.0005          # m, change of the path length that ends the iterations
+
+
+def wrap_segment(wrap_object: WrapObject, method: str, p1: np.ndarray, p2: np.ndarray,
+                 single_wrap: bool = True) -> WrapResult:
+    """Wrap segments p1->p2 ((N, 3), in the surface frame) over ``wrap_object``."""
+    dims = wrap_object.dimensions
+    kind = wrap_object.type
+    if kind == "WrapCylinder":
+        return wrap_cylinder(p1, p2, dims["radius"], dims["length"], wrap_object.quadrant,
+                             single_wrap)
+    if kind == "WrapEllipsoid":
+        return wrap_ellipsoid(p1, p2, dims["dimensions"], wrap_object.quadrant, method)
+    if kind == "WrapSphere":
+        return wrap_sphere(p1, p2, dims["radius"], wrap_object.quadrant)
+    if kind == "WrapTorus":
+        return wrap_torus(p1, p2, dims["inner_radius"], dims["outer_radius"],
+                          wrap_object.quadrant, single_wrap)
+    raise ValueError(f"{wrap_object.source}: unsupported wrap object type {kind!r}")
+
+
+@dataclass(frozen=True)
+class WrappedPath:
+    """The wrapped path of P poses over W wraps.
+
+    ``length`` (P,); per wrap (in the path's order): ``wrapped`` (P, W) whether
+    its tangent points are in the final path, ``r1``, ``r2`` (P, W, 3) the
+    tangent points in the world (NaN where not wrapped), ``wrap_length``
+    (P, W) the length on the surface; ``iterations`` (P,) passes made."""
+
+    length: np.ndarray
+    wrapped: np.ndarray
+    r1: np.ndarray
+    r2: np.ndarray
+    wrap_length: np.ndarray
+    iterations: np.ndarray
+
+
+def wrapped_path_length(points, active, wraps, wrap_frames, opensim_cache: bool = True
+                        ) -> np.ndarray:
+    """Total path length (P,) in metres, as OpenSim's GeometryPath computes it.
+
+    points: (P, K, 3) world positions of the muscle's K path points (all
+    declared points, in order); active: (P, K) bool; wraps: sequence of
+    (WrapObject, PathWrap) in the path's order; wrap_frames: for each wrap,
+    (rotation (P, 3, 3), translation (P, 3)) of the surface frame in the world;
+    opensim_cache: reproduce OpenSim's stale wrap-point ground locations
+    (see the module notes)."""
+    return compute_wrapped_path(points, active, wraps, wrap_frames, opensim_cache).length
+
+
+def compute_wrapped_path(points, active, wraps: Sequence[tuple[WrapObject, PathWrap]],
+                         wrap_frames, opensim_cache: bool = True) -> WrappedPath:
+    """As :func:`wrapped_path_length`, with the wraps' details."""
+    points = np.asarray(points, float)
+    active = np.asarray(active, bool)
+    P, K = active.shape
+    W = len(wraps)
+    E = K + 2 * W                               # elements: K points, 2 per wrap
+    frames = []
+    for rot, trans in wrap_frames:
+        frames.append((np.broadcast_to(np.asarray(rot, float), (P, 3, 3)),
+                       np.broadcast_to(np.asarray(trans, float), (P, 3))))
+    if len(frames) != W:
+        raise ValueError(f"{W} wraps but {len(frames)} wrap frames")
+    names = {}
+    elem_obj = np.full(E, -1)
+    for w, (wo, _) in enumerate(wraps):
+        elem_obj[K + 2 * w: K + 2 * w + 2] = names.setdefault(wo.name, len(names))
+    pos = np.full((P, E, 3), np.nan)
+    pos[:, :K] = points
+    elem_len = np.zeros((P, E))
+    seq = _compact(np.broadcast_to(np.arange(E), (P, E)).copy(),
+                   np.concatenate([active, np.zeros((P, 2 * W), bool)], axis=1))
+    wrapped = np.zeros((P, W), bool)
+    iterations = np.zeros(P, int)
+    ground = _GroundCache(pos, K, opensim_cache)
+    if W:
+        _apply_wraps(seq, pos, elem_len, elem_obj, active, wraps, frames, wrapped, iterations,
+                     ground)
+    length = _path_length(seq, ground, elem_len, elem_obj)
+    r1 = np.where(wrapped[..., None], pos[:, K::2], np.nan) if W else np.zeros((P, 0, 3))
+    r2 = np.where(wrapped[..., None], pos[:, K + 1::2], np.nan) if W else np.zeros((P, 0, 3))
+    wrap_length = np.where(wrapped, elem_len[:, K + 1::2], 0.0) if W else np.zeros((P, 0))
+    return WrappedPath(length, wrapped, r1, r2, wrap_length, iterations)
+
+
+class _GroundCache:
+    """Ground locations as OpenSim's getLocationInGround returns them: path
+    points always current; a wrap point's value frozen at its first use."""
+
+    def __init__(self, pos, K, stale):
+        self.pos = pos
+        self.stale = stale
+        self.value = pos.copy()
+        self.cached = np.zeros(pos.shape[:2], bool)
+        self.cached[:, :K] = True
+
+    def get(self, rows, elems):
+        """Ground locations of elements ``elems`` of poses ``rows`` (caching them)."""
+        if not self.stale:
+            return self.pos[rows, elems]
+        new = ~self.cached[rows, elems]
+        if new.any():
+            r, e = np.broadcast_arrays(rows, elems)
+            r, e = r[new], e[new]
+            self.value[r, e] = self.pos[r, e]
+            self.cached[r, e] = True
+        return self.value[rows, elems]
+
+
+def _apply_wraps(seq, pos, elem_len, elem_obj, active, wraps, frames, wrapped, iterations,
+                 ground):
+    """GeometryPath::applyWrapObjects on all poses; updates the arrays in place."""
+    P, K = active.shape
+    W = len(wraps)
+    single = W == 1
+    order = np.tile(np.arange(W), (P, 1))
+    running = np.ones(P, bool)
+    last = np.full(P, np.inf)
+    for kk in range(1 if W < 2 else _MAX_ITERATIONS):
+        if not running.any():
+            break
+        iterations[running] += 1
+        result = np.zeros((P, W), np.int8)
+        for i in range(W):
+            for w in np.unique(order[running, i]):
+                rows = np.flatnonzero(running & (order[:, i] == w))
+                if rows.size:
+                    _apply_one(i, w, rows, seq, pos, elem_len, elem_obj, active, wraps,
+                               frames, wrapped, result, running, single, ground)
+        length = _path_length(seq, ground, elem_len, elem_obj)
+        running &= ~(np.abs(length - last) < _CONVERGED)
+        last = length
+        if kk == 0 and W > 1:
+            swap = running & (result[:, 0] == NO_WRAP) & (result[:, 1] == INSIDE_RADIUS)
+            if swap.any():
+                order[swap, 0], order[swap, 1] = 1, 0
+                rows = np.flatnonzero(swap)
+                _remove_wrap(seq, rows, K, 0)
+                wrapped[rows, 0] = False
+
+
+def _apply_one(i, w, rows, seq, pos, elem_len, elem_obj, active, wraps, frames, wrapped,
+               result, running, single, ground):
+    P, K = active.shape
+    wo, pw = wraps[w]
+    _remove_wrap(seq, rows, K, w)
+    wrapped[rows, w] = False
+    if not wo.active:
+        return
+    # The range (1-based; < 1 means the first / last point), then the first
+    # and last active points within it.
+    lo = pw.range[0] - 1 if pw.range[0] >= 1 else 0
+    hi = pw.range[1] - 1 if pw.range[1] >= 1 else K - 1
+    hi = min(hi, K - 1)
+    sub = active[rows, lo:hi + 1] if hi >= lo else np.zeros((rows.size, 0), bool)
+    has = sub.any(axis=1) if sub.shape[1] else np.zeros(rows.size, bool)
+    # No active point in the range: OpenSim returns from applyWrapObjects,
+    # leaving the path as it is for this pose.
+    running[rows[~has]] = False
+    rows, sub = rows[has], sub[has]
+    if rows.size == 0:
+        return
+    first = lo + np.argmax(sub, axis=1)
+    last = hi - np.argmax(sub[:, ::-1], axis=1)
+    s = seq[rows]
+    start = np.argmax(s == first[:, None], axis=1)
+    end = np.argmax(s == last[:, None], axis=1)
+    rot, trans = frames[w]
+    n = rows.size
+    mandatory = np.zeros(n, bool)
+    best_status = np.zeros(n, np.int8)
+    best_path = np.zeros(n, bool)
+    best_at = np.zeros(n, int)
+    best_r1 = np.full((n, 3), np.nan)
+    best_r2 = np.full((n, 3), np.nan)
+    best_len = np.zeros(n)
+    min_change = np.full(n, np.inf)
+    for j in range(int(end.max()) if n else 0):
+        e1, e2 = s[:, j], s[:, j + 1]
+        o1, o2 = elem_obj[np.maximum(e1, 0)], elem_obj[np.maximum(e2, 0)]
+        sel = (start <= j) & (j < end) & ~mandatory & ((o1 < 0) | (o2 < 0) | (o1 != o2))
+        k = np.flatnonzero(sel)
+        if k.size == 0:
+            continue
+        g = rows[k]
+        a, b = pos[g, e1[k]], pos[g, e2[k]]
+        R, t = rot[g], trans[g]
+        to_local = lambda x: np.einsum("nji,nj->ni", R, x - t)
+        to_world = lambda x: np.einsum("nij,nj->ni", R, x) + t
+        res = wrap_segment(wo, pw.method, to_local(a), to_local(b), single)
+        result[g, i] = res.status
+        r1, r2 = to_world(res.r1), to_world(res.r2)
+        must = res.status == MANDATORY_WRAP
+        # calcPathLengthChange (only for WRAPPED results): wrapped minus
+        # straight length of the segment, with getLocationInGround's values.
+        maybe = res.status == WRAPPED
+        change = np.full(k.size, np.nan)
+        if maybe.any():
+            km = k[maybe]
+            ga = ground.get(rows[km], e1[km])
+            gb = ground.get(rows[km], e2[km])
+            change[maybe] = (norm(ga - r1[maybe]) + res.length[maybe] + norm(gb - r2[maybe])
+                             - norm(ga - gb))
+        better = maybe & (change < min_change[k])
+        take = must | better
+        kt = k[take]
+        best_status[kt] = res.status[take]
+        best_path[kt] = res.has_path[take]
+        best_at[kt] = j + 1
+        best_r1[kt], best_r2[kt] = r1[take], r2[take]
+        best_len[kt] = res.length[take]
+        min_change[k[better]] = change[better]
+        mandatory[k[must]] = True
+    # Insert the best wrap's tangent points before the segment's second point.
+    keep = np.flatnonzero(best_path)
+    if keep.size == 0:
+        return
+    g = rows[keep]
+    w1, w2 = K + 2 * w, K + 2 * w + 1
+    seq[g] = _insert(seq[g], best_at[keep], w1, w2)
+    pos[g, w1] = best_r1[keep]
+    pos[g, w2] = best_r2[keep]
+    elem_len[g, w1] = 0.0
+    elem_len[g, w2] = best_len[keep]
+    wrapped[g, w] = True
+
+
+def _compact(seq, keep):
+    """Move the kept entries of each row to the front, in order; pad with -1."""
+    keep = keep & (seq >= 0)
+    order = np.argsort(~keep, axis=1, kind="stable")
+    out = np.take_along_axis(seq, order, axis=1)
+    return np.where(np.take_along_axis(keep, order, axis=1), out, -1)
+
+
+def _remove_wrap(seq, rows, K, w):
+    s = seq[rows]
+    seq[rows] = _compact(s, (s != K + 2 * w) & (s != K + 2 * w + 1))
+
+
+def _insert(s, at, w1, w2):
+    """Insert w1, w2 at column ``at`` of each row (the last two entries, -1, drop off)."""
+    cols = np.arange(s.shape[1])[None, :]
+    at = at[:, None]
+    src = np.where(cols < at, cols, cols - 2)
+    out = np.take_along_axis(s, np.clip(src, 0, None), axis=1)
+    out = np.where(cols == at, w1, out)
+    return np.where(cols == at + 1, w2, out)
+
+
+def _path_length(seq, ground, elem_len, elem_obj):
+    """calcLengthAfterPathComputation: straight pieces, and the surface length
+    between two consecutive points of the same wrap object."""
+    P = seq.shape[0]
+    rows = np.arange(P)[:, None]
+    present = seq >= 0
+    r_all = np.broadcast_to(rows, seq.shape)
+    ground.get(r_all[present], seq[present])  # every point of the path is located
+    e1, e2 = seq[:, :-1], seq[:, 1:]
+    ok = (e1 >= 0) & (e2 >= 0)
+    i1, i2 = np.maximum(e1, 0), np.maximum(e2, 0)
+    o1, o2 = elem_obj[i1], elem_obj[i2]
+    same = (o1 >= 0) & (o1 == o2)
+    straight = norm(ground.get(rows, i1) - ground.get(rows, i2))
+    piece = np.where(same, elem_len[rows, i2], straight)
+    return np.where(ok, piece, 0.0).sum(axis=1)
