@@ -31,3 +31,23 @@ def test_unwrapped_lengths_equal_opensim(path, rng):
     print(f"{path.name}: {len(unwrapped)} unwrapped muscles x {POSES} poses, "
           f"max |ours - OpenSim| = {worst:.2e} m")
     assert worst < 1e-9
+
+
+@pytest.mark.parametrize("path", SHARED_PARAMS)
+def test_all_lengths_with_wrapping_equal_opensim(path, rng):
+    """Issue 4: through our kinematics and wrapping, for every muscle, 99.5% of
+    (pose, muscle) pairs within 1e-6 m of OpenSim and all within 1e-4 m."""
+    opensim = opensim_or_skip()
+    model = read_osim(path)
+    skeleton = build_skeleton(model)
+    given = random_independent_values(model, rng, POSES)
+    read_back, expected = opensim_at_poses(opensim, path, given, POSES)
+    coordinates = coordinate_values(skeleton, {n: read_back[n] for n in given}, POSES)
+    lengths = musculotendon_lengths(skeleton, coordinates)
+    errors = np.array([np.abs(lengths[n] - expected[n]) for n in model.muscles])
+    wrapped = [n for n, m in model.muscles.items() if m.wraps]
+    over = int(np.count_nonzero(errors > 1e-6))
+    print(f"{path.name}: {len(model.muscles)} muscles ({len(wrapped)} wrapped) x {POSES} poses: "
+          f"max error {errors.max():.2e} m, {over} pairs over 1e-6 m")
+    assert over <= 0.005 * errors.size
+    assert errors.max() < 1e-4
