@@ -1,0 +1,14 @@
+"""Muscle mechanics: static fiber-tendon equilibrium for OpenSim's muscle
+types, vectorized over poses.
+
+    from muscleopt.mechanics import equilibrate
+    result = equilibrate(muscle, musculotendon_length, activation=1.0)
+
+``muscle`` is a ``muscleopt.model.description.Muscle``; lengths in metres.
+"""
+from muscleopt.mechanics.equilibrium import (EquilibriumResult, MuscleMechanics, Status,
+                                             equilibrate_mechanics, force_balance)
+from muscleopt.mechanics.muscles import SUPPORTED_TYPES, equilibrate, mechanics_of
+
+__all__ = ["equilibrate", "EquilibriumResult", "Status", "MuscleMechanics", "mechanics_of",
+           "equilibrate_mechanics", "force_balance", "SUPPORTED_TYPES"]

@@ -1,0 +1,225 @@
+"""From a muscle description (muscleopt.model.description.Muscle) to the
+resolved mechanics of its OpenSim type: curves, clamps and conventions, with
+OpenSim's default for every property the file leaves out (the defaults are
+those of each class's constructProperties).
+
+Units: metres, radians, newtons.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from muscleopt.mechanics import curves
+from muscleopt.mechanics.equilibrium import (EquilibriumResult, MuscleMechanics,
+                                             equilibrate_mechanics)
+from muscleopt.mechanics.millard_curves import millard_curves
+
+# SimmMacros.h ROUNDOFF_ERROR: a tendon shorter than this is no tendon.
+_ROUNDOFF_ERROR = 0.0000000000002
+
+# Default curves of the deprecated muscles and RigidTendonMuscle
+# (Schutte1993Muscle_Deprecated::constructProperties,
+# Delp1990Muscle_Deprecated::setupProperties, RigidTendonMuscle::constructProperties),
+# all SimmSplines of these knots.
+DEFAULT_TENDON_FORCE_LENGTH = (
+    (-10.0, -0.002, -0.001, 0.0, 0.00131, 0.00281, 0.00431, 0.00581, 0.00731, 0.00881, 0.0103,
+     0.0118, 0.0123, 9.2, 9.201, 9.202, 20.0),
+    (0.0, 0.0, 0.0, 0.0, 0.0108, 0.0257, 0.0435, 0.0652, 0.0915, 0.123, 0.161, 0.208, 0.227, 345.0,
+     345.0, 345.0, 345.0))
+DEFAULT_ACTIVE_FORCE_LENGTH = (
+    (-5.307692, -4.307692, -1.923077, -0.884615, -0.269231, 0.230769, 0.461538, 0.52725, 0.62875,
+     0.71875, 0.86125, 1.045, 1.2175, 1.43875, 1.5, 1.615385, 2.0, 2.961538, 3.692308, 5.461538,
+     9.901902),
+    (0.012188, 0.021899, 0.036466, 0.052493, 0.075312, 0.114158, 0.157859, 0.226667, 0.636667,
+     0.856667, 0.95, 0.993333, 0.77, 0.246667, 0.193821, 0.133252, 0.072683, 0.044417, 0.036341,
+     0.021899, 0.007332))
+DEFAULT_PASSIVE_FORCE_LENGTH = (
+    (-5.0, 0.998, 0.999, 1.0, 1.1, 1.2, 1.3, 1.4, 1.5, 1.6, 1.601, 1.602, 5.0),
+    (0.0, 0.0, 0.0, 0.0, 0.035, 0.12, 0.26, 0.55, 1.17, 2.0, 2.0, 2.0, 2.0))
+
+
+def _number(properties: Mapping[str, Any], tag: str, default: float) -> float:
+    value = properties.get(tag, default)
+    if isinstance(value, np.ndarray) and value.size == 1:
+        value = value.ravel()[0]
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
+        return float(default)
+    return float(value)
+
+
+def _flag(properties: Mapping[str, Any], tag: str, default: bool) -> bool:
+    value = properties.get(tag, default)
+    return value if isinstance(value, bool) else default
+
+
+def _function(properties: Mapping[str, Any], tag: str, default_knots):
+    """A function-valued property, or OpenSim's default SimmSpline; None when
+    absent and there is no default."""
+    value = properties.get(tag)
+    if callable(value):
+        return value
+    if default_knots is None:
+        return None
+    from muscleopt.model.functions import SimmSpline
+    return SimmSpline.fit(*default_knots)
+
+
+def _common(muscle) -> dict:
+    return dict(type=muscle.type, name=muscle.name,
+                max_isometric_force=float(muscle.max_isometric_force),
+                optimal_fiber_length=float(muscle.optimal_fiber_length),
+                tendon_slack_length=float(muscle.tendon_slack_length),
+                pennation_angle_at_optimal=float(muscle.pennation_angle_at_optimal))
+
+
+def _thelen(muscle) -> MuscleMechanics:
+    # Thelen2003Muscle.cpp: constructProperties, calcfal/calcfpe/calcfse and
+    # initMuscleState (equilibrium at the activation as given, fv = 1).
+    p = muscle.properties
+    return MuscleMechanics(
+        **_common(muscle),
+        active_force_length=curves.ThelenActiveForceLength(_number(p, "KshapeActive", 0.45)),
+        passive_force_length=curves.ThelenPassiveForceLength(_number(p, "FmaxMuscleStrain", 0.6),
+                                                             _number(p, "KshapePassive", 5.0)),
+        tendon_force_length=curves.ThelenTendonForceLength(_number(p, "FmaxTendonStrain", 0.04)),
+        pennation="fixed_width",
+        maximum_pennation_angle=_number(p, "maximum_pennation_angle", float(np.arccos(0.1))),
+    )
+
+
+def _millard(muscle) -> MuscleMechanics:
+    # Millard2012EquilibriumMuscle.cpp: constructProperties,
+    # extendFinalizeFromProperties (damping switch, curve adjustments, minimum
+    # fiber length), estimateMuscleFiberState with a static solution (fv = 1,
+    # no damping force), setActivation (clamped to [minimum_activation, 1]).
+    p = muscle.properties
+    damped = _number(p, "fiber_damping", 0.1) >= 0.001  # MIN_NONZERO_DAMPING_COEFFICIENT
+    rigid = _flag(p, "ignore_tendon_compliance", False)
+    millard = millard_curves(p, damped=damped, rigid_tendon=rigid)
+    minimum_activation = _number(p, "minimum_activation", 0.01)
+    if rigid or damped:
+        minimum_activation = min(max(minimum_activation, 0.0), 1.0)
+    return MuscleMechanics(
+        **_common(muscle),
+        active_force_length=millard.active_force_length,
+        passive_force_length=millard.fiber_force_length,
+        tendon_force_length=None if rigid else millard.tendon_force_length,
+        pennation="fixed_width",
+        maximum_pennation_angle=_number(p, "maximum_pennation_angle", float(np.arccos(0.1))),
+        minimum_norm_active_fiber_length=millard.min_norm_active_fiber_length,
+        significant_minimum=True,
+        activation_bounds=(minimum_activation, 1.0),
+    )
+
+
+def _degroote(muscle) -> MuscleMechanics:
+    # DeGrooteFregly2016Muscle.h/.cpp: curves, computeInitialFiberEquilibrium
+    # (bisection on normalized tendon force in [0, 5], zero velocity).
+    p = muscle.properties
+    rigid = _flag(p, "ignore_tendon_compliance", False)
+    velocity = curves.DeGrooteForceVelocity()
+    return MuscleMechanics(
+        **_common(muscle),
+        active_force_length=curves.DeGrooteActiveForceLength(_number(p, "active_force_width_scale", 1.0)),
+        passive_force_length=curves.DeGrootePassiveForceLength(
+            _number(p, "passive_fiber_strain_at_one_norm_force", 0.6),
+            _flag(p, "ignore_passive_fiber_force", False)),
+        tendon_force_length=None if rigid else curves.DeGrooteTendonForceLength(
+            _number(p, "tendon_strain_at_one_norm_force", 0.049)),
+        force_velocity_at_rest=float(velocity(0.0)),
+        pennation="width",
+        maximum_norm_tendon_force=curves.DEGROOTE_MAX_NORM_TENDON_FORCE,
+        fiber_force_can_be_negative=not _flag(p, "ignore_passive_fiber_force", False),
+    )
+
+
+def _deprecated(muscle, exponential_passive_default: bool) -> MuscleMechanics:
+    # Schutte1993Muscle_Deprecated / Delp1990Muscle_Deprecated::computeIsometricForce:
+    # tendon force = curve(l_t/l_s - 1) for non-negative strain, active force
+    # a * max(0, curve), passive max(0, curve), no force-velocity factor.
+    # Schutte uses exp(8 (l - 1)) / exp(4) when the file gives no passive curve.
+    p = muscle.properties
+    active = _function(p, "active_force_length_curve", DEFAULT_ACTIVE_FORCE_LENGTH)
+    passive = _function(p, "passive_force_length_curve",
+                        None if exponential_passive_default else DEFAULT_PASSIVE_FORCE_LENGTH)
+    tendon = _function(p, "tendon_force_length_curve", DEFAULT_TENDON_FORCE_LENGTH)
+    no_tendon = muscle.tendon_slack_length < _ROUNDOFF_ERROR
+    return MuscleMechanics(
+        **_common(muscle),
+        active_force_length=curves.FunctionCurve(active, lower=0.0),
+        passive_force_length=(curves.SchutteExponentialPassive() if passive is None
+                              else curves.FunctionCurve(passive, lower=0.0)),
+        tendon_force_length=None if no_tendon else curves.FunctionCurve(tendon, shift=1.0, zero_below=1.0),
+        pennation="width",
+    )
+
+
+def _rigid_tendon_muscle(muscle) -> MuscleMechanics:
+    # RigidTendonMuscle.cpp: calcMuscleLengthInfo, computeIsometricForce
+    # (velocity factor 1); passive multiplier clamped to [0, 10].
+    p = muscle.properties
+    return MuscleMechanics(
+        **_common(muscle),
+        active_force_length=curves.FunctionCurve(
+            _function(p, "active_force_length_curve", DEFAULT_ACTIVE_FORCE_LENGTH)),
+        passive_force_length=curves.FunctionCurve(
+            _function(p, "passive_force_length_curve", DEFAULT_PASSIVE_FORCE_LENGTH), lower=0.0, upper=10.0),
+        tendon_force_length=None,
+        pennation="rigid_tendon_muscle",
+    )
+
+
+def _hill(muscle) -> MuscleMechanics:
+    # The generic dimensionless model (curves in muscleopt.mechanics.curves).
+    velocity = curves.ZajacForceVelocity()
+    return MuscleMechanics(
+        **_common(muscle),
+        active_force_length=curves.ZajacActiveForceLength(),
+        passive_force_length=curves.ZajacPassiveForceLength(),
+        tendon_force_length=curves.LinearTendon(37.5),
+        force_velocity_at_rest=float(velocity(0.0)),
+        pennation="width",
+    )
+
+
+BUILDERS: Mapping[str, Callable[[Any], MuscleMechanics]] = {
+    "Thelen2003Muscle": _thelen,
+    "Millard2012EquilibriumMuscle": _millard,
+    "DeGrooteFregly2016Muscle": _degroote,
+    "Schutte1993Muscle_Deprecated": lambda m: _deprecated(m, exponential_passive_default=True),
+    "Delp1990Muscle_Deprecated": lambda m: _deprecated(m, exponential_passive_default=False),
+    "RigidTendonMuscle": _rigid_tendon_muscle,
+    "Hill": _hill,
+}
+
+SUPPORTED_TYPES = tuple(BUILDERS)
+
+
+def mechanics_of(muscle, **overrides) -> MuscleMechanics:
+    """The resolved mechanics of ``muscle``. ``overrides`` replace fields of
+    the description first: any of max_isometric_force, optimal_fiber_length,
+    tendon_slack_length, pennation_angle_at_optimal, type, or ``properties``
+    (a mapping merged over the muscle's own)."""
+    if overrides:
+        properties = overrides.pop("properties", None)
+        if properties:
+            overrides["properties"] = {**muscle.properties, **properties}
+        muscle = dataclasses.replace(muscle, **overrides)
+    try:
+        builder = BUILDERS[muscle.type]
+    except KeyError:
+        raise ValueError(f"muscle {muscle.name!r}: type {muscle.type!r} is not supported "
+                         f"(supported: {', '.join(SUPPORTED_TYPES)})") from None
+    return builder(muscle)
+
+
+def equilibrate(muscle, musculotendon_length, activation=1.0, **overrides) -> EquilibriumResult:
+    """Static fiber-tendon equilibrium of ``muscle`` at each musculotendon
+    length (array (P,), metres) and activation (scalar or (P,)).
+
+    Pure function of its arguments; ``overrides`` as in ``mechanics_of``
+    (e.g. ``optimal_fiber_length=0.1, tendon_slack_length=0.2``)."""
+    return equilibrate_mechanics(mechanics_of(muscle, **overrides), musculotendon_length, activation)

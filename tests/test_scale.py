@@ -1,0 +1,130 @@
+"""The parameter mapping (issue 5): the peer toolbox's tests and OpenSim's own
+numbers."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import opensim_or_skip, shared_model
+from opensim_algorithm import opensim_fit, opensim_sample
+from muscleopt.mapping.grid import coordinate_samples, pose_grid
+from muscleopt.mapping.scale import scale
+
+
+def test_gait2392_onto_itself_returns_its_own_parameters():
+    """The toolbox's TEST1: gait2392 onto itself with N=5."""
+    path = shared_model("MuscleParamOptimizer-tests/gait2392_simbody.osim")
+    result = scale(path, path, n_eval=5)
+    assert len(result.optimized) == 92
+    for muscle in result.optimized:
+        assert muscle.optimal_fiber_length == pytest.approx(
+            muscle.reference_optimal_fiber_length, abs=1e-10), muscle.muscle
+        assert muscle.tendon_slack_length == pytest.approx(
+            muscle.reference_tendon_slack_length, abs=1e-10), muscle.muscle
+        assert muscle.method == "lstsq"
+        assert muscle.fit.rmse < 1e-10
+
+
+def test_gait10dof18musc_onto_its_scaled_subject_equals_opensim():
+    """Every muscle of OpenSim's own scaled subject equals the same algorithm run
+    through OpenSim 4.6's API, within 1e-6 relative."""
+    opensim = opensim_or_skip()
+    reference = shared_model("opensim-models/gait10dof18musc.osim")
+    target = shared_model("opensim-models/gait10dof18musc_subject01.osim")
+    result = scale(reference, target, n_eval=10)
+    assert len(result.optimized) == 18
+    groups: dict[tuple[str, ...], list] = {}
+    for muscle in result.optimized:
+        groups.setdefault(muscle.coordinates, []).append(muscle)
+    worst = 0.0
+    for coordinates, muscles in groups.items():
+        grid = pose_grid(result.reference, coordinates, 10).given()
+        names = [m.muscle for m in muscles]
+        ours_sample = opensim_sample(opensim, reference, grid, names, equilibrate=True)
+        their_target = opensim_sample(opensim, target, grid, names, equilibrate=False)
+        for muscle in muscles:
+            described = result.reference.muscles[muscle.muscle]
+            solution, used = opensim_fit(ours_sample[muscle.muscle],
+                                         their_target[muscle.muscle]["length"],
+                                         described.optimal_fiber_length,
+                                         described.tendon_slack_length,
+                                         described.pennation_angle_at_optimal)
+            assert used == muscle.poses_used, muscle.muscle
+            ours = np.array([muscle.optimal_fiber_length, muscle.tendon_slack_length])
+            relative = np.max(np.abs(ours - solution) / np.abs(solution))
+            worst = max(worst, relative)
+            assert relative < 1e-6, (muscle.muscle, ours, solution)
+    print(f"gait10dof18musc -> subject01: 18 muscles, max relative difference to OpenSim {worst:.2e}")
+
+
+def test_spanned_coordinates_are_those_that_change_the_length_in_opensim():
+    opensim = opensim_or_skip()
+    path = shared_model("opensim-models/gait10dof18musc.osim")
+    result = scale(path, path, n_eval=3)
+    model = result.reference
+    for muscle in result.optimized:
+        changes = []
+        for name, coordinate in model.coordinates.items():
+            if coordinate.locked:
+                continue
+            values = {name: np.linspace(*coordinate.range, 5)}
+            length = opensim_sample(opensim, path, values, [muscle.muscle], False)[muscle.muscle]
+            if np.ptp(length["length"]) > 1e-9:
+                changes.append(name)
+        assert set(muscle.coordinates) == set(changes), muscle.muscle
+
+
+def test_grid_spacing_respects_min_increment():
+    values = coordinate_samples(0.0, np.radians(10), 10, np.radians(2.5))
+    assert values.size == 5
+    assert np.min(np.diff(values)) >= np.radians(2.5) - 1e-12
+    assert values[0] == 0.0 and values[-1] == pytest.approx(np.radians(10))
+    assert coordinate_samples(0.0, 1.0, 7).size == 7
+
+
+def test_muscle_spanning_two_branches_through_their_common_ancestor():
+    """A muscle from one femur to the other crosses both hips (the peer
+    toolbox crashes here): all six hip coordinates, through the pelvis."""
+    import dataclasses
+    from muscleopt.io import read_osim
+    from muscleopt.kinematics.skeleton import build_skeleton
+    from muscleopt.mapping.coordinates import spanned_coordinates
+
+    model = read_osim(shared_model("opensim-models/gait2392_thelen2003muscle.osim"))
+    right, left = model.muscles["add_long_r"], model.muscles["add_long_l"]
+    across = dataclasses.replace(right, name="across", path=(right.path[-1], left.path[-1]))
+    model = dataclasses.replace(model, muscles={**model.muscles, "across": across})
+    span = spanned_coordinates(build_skeleton(model), "across")
+    assert set(span.coordinates) == {"hip_flexion_r", "hip_adduction_r", "hip_rotation_r",
+                                     "hip_flexion_l", "hip_adduction_l", "hip_rotation_l"}
+
+
+def test_arnold_onto_lhdl_matches_the_published_toolbox_output():
+    """The toolbox's TEST2: Arnold 2010 (reference) -> LHDL (target), N=10,
+    against its published output; pect_r goes through the tendon-fraction
+    fallback (published: 0.14995 / 0.0010021)."""
+    from muscleopt.io import read_osim
+
+    reference = shared_model("MuscleParamOptimizer-tests/test2_reference.osim")
+    target = shared_model("MuscleParamOptimizer-tests/test2_target.osim")
+    expected = read_osim(shared_model("MuscleParamOptimizer-tests/test2_expected.osim"))
+    result = scale(reference, target, n_eval=10)
+    assert len(result.optimized) == len(expected.muscles) == 27
+    worst_lo = worst_ls = 0.0
+    for muscle in result.optimized:
+        published = expected.muscles[muscle.muscle]
+        lo_error = abs(muscle.optimal_fiber_length / published.optimal_fiber_length - 1)
+        ls_error = abs(muscle.tendon_slack_length - published.tendon_slack_length)
+        worst_lo, worst_ls = max(worst_lo, lo_error), max(worst_ls, ls_error)
+        assert lo_error < 0.002, muscle.muscle
+        assert ls_error < max(0.005 * published.tendon_slack_length, 0.3e-3), muscle.muscle
+    pect = next(m for m in result.muscles if m.muscle == "pect_r")
+    assert pect.method == "tendon_fraction"
+    assert [a[0] for a in pect.fit.attempts] == ["lstsq", "nnls", "tendon_fraction"]
+    assert pect.fit.attempts[0][2] < 0 and pect.fit.attempts[1][2] == 0
+    assert pect.optimal_fiber_length == pytest.approx(0.14995, rel=2e-3)
+    assert pect.tendon_slack_length == pytest.approx(0.0010021, abs=0.3e-3)
+    others = {m.method for m in result.optimized if m.muscle != "pect_r"}
+    assert others == {"lstsq"}
+    print(f"test2: 27 muscles, max l_o deviation {100 * worst_lo:.3f}%, "
+          f"max l_s deviation {1000 * worst_ls:.3f} mm from the published output")
