@@ -135,3 +135,18 @@ def test_version_and_help(capsys):
     for command in ("scale", "sample", "inspect", "run"):
         code, out, _ = run(capsys, command, "--help")
         assert code == 0 and "Example" in out
+
+
+def test_invalid_curve_properties_and_unsupported_muscle_type_exit_2(tmp_path, capsys):
+    source = shared_model("opensim-models/Tug_of_War_Millard.osim").read_text()
+    bad_curve = tmp_path / "bad_curve.osim"
+    # strain_at_one_norm_force must be positive: OpenSim refuses this curve too.
+    bad_curve.write_text(source.replace("<strain_at_one_norm_force>", "<strain_at_one_norm_force>-", 1))
+    code, _, err = run(capsys, "scale", bad_curve, bad_curve, "-o", tmp_path / "o.osim")
+    assert code == 2 and "bad_curve.osim:" in err and "strain_at_one_norm_force" in err, err
+    assert not (tmp_path / "o.osim").exists()
+    unsupported = tmp_path / "acceleration.osim"
+    unsupported.write_text(source.replace("Millard2012EquilibriumMuscle", "Millard2012AccelerationMuscle"))
+    code, _, err = run(capsys, "scale", unsupported, unsupported, "-o", tmp_path / "o.osim")
+    assert code == 2 and "Millard2012AccelerationMuscle" in err and "not supported" in err, err
+    assert len(err.strip().splitlines()) == 1

@@ -13,7 +13,7 @@ from __future__ import annotations
 import fnmatch
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 from typing import Callable, Iterable, Sequence
 
 import numpy as np
@@ -89,6 +89,15 @@ class ScaleResult:
     def report(self):
         from muscleopt.report import report_frame
         return report_frame(self)
+
+    def optimized_model(self) -> Model:
+        """The target description with the new values (for further computation)."""
+        muscles = dict(self.target.muscles)
+        for result in self.optimized:
+            muscles[result.muscle] = replace(muscles[result.muscle],
+                                             optimal_fiber_length=result.optimal_fiber_length,
+                                             tendon_slack_length=result.tendon_slack_length)
+        return replace(self.target, muscles=muscles)
 
     def model_bytes(self) -> bytes:
         """The target file with only the two values of each optimized muscle changed."""

@@ -12,6 +12,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from muscleopt.errors import ModelError, UnsupportedError
 from muscleopt.mechanics import curves
 from muscleopt.mechanics.equilibrium import (EquilibriumResult, MuscleMechanics,
                                              equilibrate_mechanics)
@@ -208,12 +209,16 @@ def mechanics_of(muscle, **overrides) -> MuscleMechanics:
         if properties:
             overrides["properties"] = {**muscle.properties, **properties}
         muscle = dataclasses.replace(muscle, **overrides)
+    source = muscle.source
+    builder = BUILDERS.get(muscle.type)
+    if builder is None:
+        raise UnsupportedError(f"muscle type {muscle.type} is not supported (supported: "
+                               f"{', '.join(SUPPORTED_TYPES)})", source.file, source.line,
+                               source.element)
     try:
-        builder = BUILDERS[muscle.type]
-    except KeyError:
-        raise ValueError(f"muscle {muscle.name!r}: type {muscle.type!r} is not supported "
-                         f"(supported: {', '.join(SUPPORTED_TYPES)})") from None
-    return builder(muscle)
+        return builder(muscle)
+    except ValueError as error:  # curve properties that define no valid curve
+        raise ModelError(str(error), source.file, source.line, source.element) from None
 
 
 def equilibrate(muscle, musculotendon_length, activation=1.0, **overrides) -> EquilibriumResult:
