@@ -175,7 +175,9 @@ def run_scale(obj, reference, target, output, report, n_eval, min_increment, fib
     from muscleopt.report import report_bytes, report_frame, summary_text
 
     if output is None:
-        output = target.with_name(f"{target.stem}_opt_N{n_eval}{target.suffix}")
+        # With a sidecar muscles file the optimized values go into a copy of that file.
+        edited = muscles_file if muscles_file is not None else target
+        output = edited.with_name(f"{edited.stem}_opt_N{n_eval}{edited.suffix}")
     _check_output(output, force)
     _check_output(report, force)
     reference_model = read_model(reference, reference_muscles_file)
@@ -224,7 +226,8 @@ def run_scale(obj, reference, target, output, report, n_eval, min_increment, fib
               help="Coordinates that may be sampled (names or glob patterns); default all.")
 @click.option("--activation", type=float, default=1.0, show_default=True)
 @click.option("--muscles-file", type=click.Path(path_type=Path), default=None,
-              help="Muscles of a URDF target in a separate file.")
+              help="Muscles of a URDF target in a separate file; -o is then the optimized "
+                   "muscles file.")
 @click.option("--reference-muscles-file", type=click.Path(path_type=Path), default=None,
               help="Muscles of a URDF reference in a separate file.")
 @click.option("--write-setup", type=click.Path(path_type=Path), default=None,

@@ -13,7 +13,7 @@ def read_model(path, muscles=None) -> Model:
     if suffix == ".osim" or suffix == ".xml":
         from muscleopt.io.osim import read_osim
         if muscles is not None:
-            raise UserError(f"{path}: --muscles FILE applies to URDF models only")
+            raise UserError(f"{path}: --muscles-file applies to URDF models only")
         return read_osim(path)
     if suffix == ".urdf":
         from muscleopt.io import urdf
