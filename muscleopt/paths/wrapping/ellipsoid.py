@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import (INSIDE_RADIUS, MANDATORY_WRAP, NO_WRAP, ROUNDOFF_ERROR, WrapResult,
+from ._common import (EPS, INSIDE_RADIUS, MANDATORY_WRAP, NO_WRAP, ROUNDOFF_ERROR, WrapResult,
                       dot, dsign, empty_result, norm, normalize_or_zero, parse_quadrant)
 
 _MU_BLEND_MIN = 0.7073      # below: 100% fan
@@ -27,6 +27,9 @@ _TINY = 1e-8                # ELLIPSOID_TINY, calcTangentPoint's ssq target
 _SEGMENT = 0.001            # CalcDistanceOnEllipsoid desiredSegLength (m)
 _MAX_SEGMENTS = 499
 _CHUNK = 1024               # rows per block of the surface polyline (memory)
+_NEWTON_BLOCK = 8192        # points per block of the closest-point Newton (cache)
+_FAN_BLOCK = 16384          # fan sample points per block (cache)
+_D4 = np.arange(4)
 
 
 def wrap_ellipsoid(p1, p2, dimensions, quadrant: str = "all", method: str = "hybrid") -> WrapResult:
@@ -183,21 +186,7 @@ def _fan(r1, r1r2, a, dims, mu_b, c1, sv, t_c1):
     their closest surface points; blended with Frans between the mu limits."""
     n = r1.shape[0]
     mid = r1 + 0.5 * r1r2
-    tt = np.arange(1, _NUM_FAN_SAMPLES - 1) / _NUM_FAN_SAMPLES
-    samples = r1[:, None, :] + tt[None, :, None] * r1r2[:, None, :]   # (n, 298, 3)
-    flat = samples.reshape(-1, 3)
-    closest, ok = closest_point_on_ellipsoid(a, dims, flat)
-    closest = closest.reshape(samples.shape)
-    ok = ok.reshape(samples.shape[:2])
-    if not ok.all():
-        # A failed closest-point search leaves OpenSim's output variable as it
-        # was: the previous sample's point (or the Frans point for the first).
-        prev = t_c1[:, 0]
-        for k in range(closest.shape[1]):
-            closest[:, k] = np.where(ok[:, k, None], closest[:, k], prev)
-            prev = closest[:, k]
-    blades, _ = normalize_or_zero(closest - samples)
-    v_sum, _ = normalize_or_zero(blades.sum(axis=1))
+    v_sum, _ = normalize_or_zero(_fan_blade_sum(r1, r1r2, a, dims, t_c1))
     tip = mid + v_sum
     pure = mu_b <= _MU_BLEND_MIN
     new_c1 = c1.copy()
@@ -220,95 +209,176 @@ def _fan(r1, r1r2, a, dims, mu_b, c1, sv, t_c1):
     return new_c1, new_sv, weight
 
 
+def _fan_blade_sum(r1, r1r2, a, dims, t_c1):
+    """Sum over the fan samples r1 + k/300 r1r2 (k = 1..298) of the unit vectors
+    to their closest surface points, (n, 3).
+
+    Coordinates are kept as (samples, segments) arrays, a block of segments at
+    a time; the arithmetic is the same as on (n, 298, 3) arrays, operation for
+    operation and in numpy's order (einsum's 3-term dot sums (x² + z²) + y²; a
+    sum over axis 1 of (n, 298, 3) adds the samples one after another)."""
+    n = r1.shape[0]
+    tt = (np.arange(1, _NUM_FAN_SAMPLES - 1) / _NUM_FAN_SAMPLES)[:, None]   # (S, 1)
+    ns = tt.shape[0]
+    total = np.empty((n, 3))
+    step = max(1, _FAN_BLOCK // ns)
+    for s in range(0, n, step):
+        e = min(n, s + step)
+        q = [r1[s:e, k][None, :] + tt * r1r2[s:e, k][None, :] for k in range(3)]   # (S, m)
+        u, v, w = q
+        near = ((np.abs(u) <= ROUNDOFF_ERROR) | (np.abs(v) <= ROUNDOFF_ERROR)
+                | (np.abs(w) <= ROUNDOFF_ERROR))
+        x, y, z, ok = _closest_general_xyz(a, u, v, w)
+        if near.any():
+            # On a coordinate plane: OpenSim's 2-D special cases.
+            sp, spok = closest_point_on_ellipsoid(a, dims, np.stack([u[near], v[near], w[near]],
+                                                                    axis=1))
+            x[near], y[near], z[near] = sp[:, 0], sp[:, 1], sp[:, 2]
+            ok[near] = spok
+        if not ok.all():
+            # A failed closest-point search leaves OpenSim's output variable as it
+            # was: the previous sample's point (or the Frans point for the first).
+            prev = t_c1[s:e, 0].T.copy()
+            c = np.stack([x, y, z])                                              # (3, S, m)
+            for k in range(ns):
+                c[:, k] = np.where(ok[k], c[:, k], prev)
+                prev = c[:, k]
+            x, y, z = c
+        dx, dy, dz = x - u, y - v, z - w
+        mag = np.sqrt((dx * dx + dz * dz) + dy * dy)
+        good = mag >= EPS
+        mag[~good] = 1.0
+        acc = []
+        for d in (dx, dy, dz):
+            d /= mag
+            d[~good] = 0.0
+            acc.append(np.add.accumulate(d, axis=0)[-1])     # samples in order
+        total[s:e, 0], total[s:e, 1], total[s:e, 2] = acc
+    return total
+
+
 def _tangent_point(pe, r, p, a, vs, vs4):
     """WrapEllipsoid::calcTangentPoint: move r (on the surface, in the plane)
     until p->r is tangent to the ellipsoid; OpenSim's damped Gauss-Newton
-    with its step-size searches, to ssq < 1e-8 or 50 iterations. (Centre m = 0.)"""
+    with its step-size searches, to ssq < 1e-8 or 50 iterations. (Centre m = 0.)
+
+    ssq < 1e-8 is loose, so the result is the iterate where OpenSim stops.
+    The arithmetic is the same operation for operation (and in numpy's order
+    for the (n, 3) and (n, 4) row sums it was first written with: einsum dots
+    add (x + z) + y, np.sum adds in order), on (coordinate, row) arrays of the
+    rows still iterating; the step-doubling search updates rows through masks."""
     r = r.copy()
     on = np.abs(pe) < 0.0001  # p itself is on the surface
     r[on] = p[on]
     idx = np.flatnonzero(~on)
     if idx.size == 0:
         return r
-    x = r[idx]
-    p = p[idx]
-    vs = vs[idx]
+    x = r[idx].T.copy()            # (3, n)
+    p = p[idx].T.copy()
+    vs = vs[idx].T.copy()
     vs4 = vs4[idx]
-    n = idx.size
-    a2 = a * a
+    a2 = (a * a)[:, None]
+    ac = a[:, None]
+
+    def dot3(u, v):
+        q = u * v
+        return (q[0] + q[2]) + q[1]
 
     def residuals(x, d1, p, vs, vs4):
         nr = 2.0 * x / a2
-        ee = np.empty((x.shape[0], 4))
-        ee[:, 0] = dot(vs, x) + vs4
-        ee[:, 1] = np.sum((x / a) ** 2, axis=1) - 1.0
-        ee[:, 2] = dot(nr, x) + d1
-        ee[:, 3] = dot(nr, p) + d1
-        return ee, np.sum(ee * ee, axis=1)
+        ee = np.empty((4, x.shape[1]))
+        ee[0] = dot3(vs, x) + vs4
+        q = (x / ac) ** 2
+        ee[1] = ((q[0] + q[1]) + q[2]) - 1.0
+        ee[2] = dot3(nr, x) + d1
+        ee[3] = dot3(nr, p) + d1
+        e2 = ee * ee
+        return ee, ((e2[0] + e2[1]) + e2[2]) + e2[3]
 
-    d1 = -dot(2.0 * x / a2, x)
+    def unit(v):
+        mag = np.sqrt(dot3(v, v))
+        ok = mag >= EPS
+        return np.where(ok, v / np.where(ok, mag, 1.0), 0.0)
+
+    d1 = -dot3(2.0 * x / a2, x)
     ee, ssq = residuals(x, d1, p, vs, vs4)
+    pm = unit(p)
+    # Compact state of the rows still iterating (all of them step together, so
+    # the iteration count is shared).
+    rows = np.flatnonzero(ssq > _TINY)
+    x_out = x.copy()
+    if rows.size < idx.size:
+        x, p, vs, ee, pm = (q[:, rows] for q in (x, p, vs, ee, pm))
+        d1, vs4, ssq = d1[rows], vs4[rows], ssq[rows]
+    alpha = np.full(rows.size, 0.01)
     ssqo = ssq.copy()
-    alpha = np.full(n, 0.01)
-    nit = np.zeros(n, int)
-    pm, _ = normalize_or_zero(p)
-    active = np.flatnonzero(ssq > _TINY)
-    while active.size:
-        i = active
-        nit[i] += 1
-        xi, pi = x[i], p[i]
-        J = np.zeros((i.size, 4, 4))
-        J[:, :3, 0] = vs[i]
-        J[:, :3, 1] = 2.0 * xi / a2
-        J[:, :3, 2] = 2.0 * (2.0 * xi) / a2
-        J[:, :3, 3] = 2.0 * pi / a2
+    nit = 0
+    while rows.size:
+        m = rows.size
+        nit += 1
+        J = np.zeros((m, 4, 4))
+        J[:, :3, 0] = vs.T
+        J[:, :3, 1] = (2.0 * x / a2).T
+        J[:, :3, 2] = (2.0 * (2.0 * x) / a2).T
+        J[:, :3, 3] = (2.0 * p / a2).T
         J[:, 3, 2] = 1.0
         J[:, 3, 3] = 1.0
-        pr, _ = normalize_or_zero(pi - xi)
-        pcos = dot(pr, pm[i])
+        pcos = dot3(unit(p - x), pm)
         dd = np.where(pcos > 0.1, 1.0 - pcos ** 100, 1.0)
-        v = -np.einsum("nij,nj->ni", J, ee[i])
+        v = -np.einsum("nij,nj->ni", J, np.ascontiguousarray(ee.T))
         JJ = np.einsum("nik,njk->nij", J, J)
         diag = np.diagonal(JJ, axis1=1, axis2=2).copy()
-        vt = np.zeros((i.size, 4))
+        vt = np.zeros((4, m))
         # Raise the damping until a step lowers ssq (steps accumulate).
-        k = np.arange(i.size)
+        k = slice(None)
         nit2 = 0
-        while k.size:
-            g = i[k]
+        while True:
             M = JJ[k].copy()
-            M[:, [0, 1, 2, 3], [0, 1, 2, 3]] = diag[k] * (1.0 + alpha[g])[:, None]
-            step = dd[k, None] * np.einsum("nij,nj->ni", np.linalg.inv(M), v[k]) / 16.0
-            vt[k] = step
-            x[g] += step[:, :3]
-            d1[g] += step[:, 3]
-            ee[g], new = residuals(x[g], d1[g], p[g], vs[g], vs4[g])
-            ssqo[g] = ssq[g]
-            ssq[g] = new
-            alpha[g] *= 4.0
+            M[:, _D4, _D4] = diag[k] * (1.0 + alpha[k])[:, None]
+            step = (dd[k, None] * np.einsum("nij,nj->ni", np.linalg.inv(M), v[k]) / 16.0).T
+            vt[:, k] = step
+            x[:, k] += step[:3]
+            d1[k] += step[3]
+            een, new = residuals(x[:, k], d1[k], p[:, k], vs[:, k], vs4[k])
+            ee[:, k] = een
+            ssqo[k] = ssq[k]
+            ssq[k] = new
+            alpha[k] *= 4.0
+            worse = ssq[k] >= ssqo[k]
             nit2 += 1
-            k = k[(ssq[g] >= ssqo[g])] if nit2 < 1000 else k[:0]
-        alpha[i] /= 8.0
+            if nit2 >= 1000 or not worse.any():
+                break
+            k = np.arange(m)[k][worse]
+        alpha /= 8.0
         # Then lengthen the step (x2 each time) while ssq keeps falling; undo the last.
-        fakt = np.full(i.size, 0.5)
-        k = np.flatnonzero(ssq[i] <= ssqo[i])
+        fakt = np.full(m, 0.5)
+        go = ssq <= ssqo
         nit2 = 0
-        while k.size:
-            g = i[k]
-            fakt[k] *= 2.0
-            x[g] += vt[k, :3] * fakt[k, None]
-            d1[g] += vt[k, 3] * fakt[k]
-            ee[g], new = residuals(x[g], d1[g], p[g], vs[g], vs4[g])
-            ssqo[g] = ssq[g]
-            ssq[g] = new
+        while go.any():
+            fakt = np.where(go, fakt * 2.0, fakt)
+            xn = x + vt[:3] * fakt
+            d1n = d1 + vt[3] * fakt
+            een, new = residuals(xn, d1n, p, vs, vs4)
+            x = np.where(go, xn, x)
+            d1 = np.where(go, d1n, d1)
+            ee = np.where(go, een, ee)
+            ssqo = np.where(go, ssq, ssqo)
+            ssq = np.where(go, new, ssq)
             nit2 += 1
-            k = k[(ssq[g] <= ssqo[g])] if nit2 < 1000 else k[:0]
-        x[i] -= vt[:, :3] * fakt[:, None]
-        d1[i] -= vt[:, 3] * fakt
-        ee[i], ssq[i] = residuals(x[i], d1[i], p[i], vs[i], vs4[i])
-        ssqo[i] = ssq[i]
-        active = i[(ssq[i] > _TINY) & (nit[i] < 50)]
-    r[idx] = x
+            go = go & (ssq <= ssqo) if nit2 < 1000 else go & False
+        x = x - vt[:3] * fakt
+        d1 = d1 - vt[3] * fakt
+        ee, ssq = residuals(x, d1, p, vs, vs4)
+        ssqo = ssq.copy()
+        keep = ssq > _TINY
+        if nit >= 50:
+            keep[:] = False
+        if not keep.all():
+            x_out[:, rows] = x
+            rows = rows[keep]
+            x, p, vs, ee, pm = (q[:, keep] for q in (x, p, vs, ee, pm))
+            d1, vs4, ssq, ssqo, alpha = (q[keep] for q in (d1, vs4, ssq, ssqo, alpha))
+    r[idx] = x_out.T
     return r
 
 
@@ -406,35 +476,151 @@ def closest_point_on_ellipsoid(a, dims, points, special_axis: int = -1):
 
 def _closest_general(a, u, v, w):
     """Eberly's Newton iteration on t for points off the coordinate planes:
-    stop at |f| < 1e-9 (absolute, as OpenSim) or give up after 64 steps."""
+    stop at |f| < 1e-9 (absolute, as OpenSim) or give up after 64 steps.
+    Returns ((M, 3) closest points, converged)."""
+    x, y, z, done = _closest_general_xyz(a, u, v, w)
+    return np.stack([x, y, z], axis=1), done
+
+
+def _closest_general_xyz(a, u, v, w):
+    """:func:`_closest_general` on coordinate arrays (any shape, same shape):
+    (x, y, z, converged).
+
+    The result depends on where OpenSim's iteration stops (|f| < 1e-9 is loose:
+    the stopped t can be ~1e-6 from the root), so this runs the very same
+    iterates with the same floating-point operations in the same order; only
+    the bookkeeping differs (blocks that stay in cache, in-place ufuncs,
+    converged points frozen rather than removed each step)."""
     A2, B2, C2 = a * a
     inside = (u / a[0]) ** 2 + (v / a[1]) ** 2 + (w / a[2]) ** 2 < 1.0
     t = np.where(inside, 0.0, a.max() * np.sqrt(u * u + v * v + w * w))
-    done = np.zeros(u.size, bool)
-    # Work on compact arrays of the unconverged points, shrunk as they converge.
-    idx = np.arange(u.size)
-    tt = t.copy()
     au, bv, cw = A2 * u * u, B2 * v * v, C2 * w * w
-    for _ in range(64):
-        P, Q, R = tt + A2, tt + B2, tt + C2
-        P2, Q2, R2 = P * P, Q * Q, R * R
-        f = P2 * Q2 * R2 - au * Q2 * R2 - bv * P2 * R2 - cw * P2 * Q2
-        conv = np.abs(f) < 1e-09
-        PQ, PR, QR = P * Q, P * R, Q * R
-        fp = 2.0 * (PQ * R * (QR + PR + PQ) - au * QR * (Q + R) - bv * PR * (P + R)
-                    - cw * PQ * (P + Q))
-        step = f / fp
-        if conv.any():
-            t[idx[conv]] = tt[conv]
-            done[idx[conv]] = True
-            go = ~conv
-            idx, tt, step, au, bv, cw = idx[go], tt[go], step[go], au[go], bv[go], cw[go]
-            if idx.size == 0:
+    flat_t = t.reshape(-1)
+    done = np.zeros(flat_t.size, bool)
+    fa, fb, fc = au.reshape(-1), bv.reshape(-1), cw.reshape(-1)
+    for s in range(0, flat_t.size, _NEWTON_BLOCK):
+        e = s + _NEWTON_BLOCK
+        _newton_block(flat_t[s:e], done[s:e], fa[s:e], fb[s:e], fc[s:e], A2, B2, C2)
+    done = done.reshape(t.shape)
+    return A2 * u / (t + A2), B2 * v / (t + B2), C2 * w / (t + C2), done
+
+
+def _newton_block(t, done, au, bv, cw, A2, B2, C2):
+    """Newton on f(t) = P²Q²R² - au Q²R² - bv P²R² - cw P²Q² (P = t + A2, ...)
+    for one block, in place: t ends at the stopping iterate, done where
+    |f| < 1e-9 was reached within 64 evaluations."""
+    n = t.size
+    buf = np.empty((12, n))
+    cbuf = np.empty(n, bool)
+    nbuf = np.empty(n, bool)
+    tt = t.copy()
+    idx = None                     # rows of the block still in the arrays (None: all)
+    conv = cbuf
+    for it in range(64):
+        k = tt.size
+        P, Q, R, P2, Q2, R2, f, tmp, PQ, PR, QR, fp = buf[:, :k]
+        conv = cbuf[:k]
+        if it == 0 and not tt.any():
+            # All start at t = 0 (inside): P, Q, R are the scalars A2, B2, C2
+            # (0 + A2 == A2), so the same operations run on scalars.
+            if _newton_first_step_at_zero(tt, conv, au, bv, cw, A2, B2, C2, f, tmp, fp):
                 break
-        tt = tt - step
-    t[idx] = tt
-    out = np.stack([A2 * u / (t + A2), B2 * v / (t + B2), C2 * w / (t + C2)], axis=1)
-    return out, done
+            continue
+        np.add(tt, A2, out=P)
+        np.add(tt, B2, out=Q)
+        np.add(tt, C2, out=R)
+        np.multiply(P, P, out=P2)
+        np.multiply(Q, Q, out=Q2)
+        np.multiply(R, R, out=R2)
+        # f = P2 * Q2 * R2 - au * Q2 * R2 - bv * P2 * R2 - cw * P2 * Q2
+        np.multiply(P2, Q2, out=f)
+        np.multiply(f, R2, out=f)
+        np.multiply(au, Q2, out=tmp)
+        np.multiply(tmp, R2, out=tmp)
+        np.subtract(f, tmp, out=f)
+        np.multiply(bv, P2, out=tmp)
+        np.multiply(tmp, R2, out=tmp)
+        np.subtract(f, tmp, out=f)
+        np.multiply(cw, P2, out=tmp)
+        np.multiply(tmp, Q2, out=tmp)
+        np.subtract(f, tmp, out=f)
+        np.abs(f, out=tmp)
+        np.less(tmp, 1e-09, out=conv)
+        nconv = np.count_nonzero(conv)
+        if nconv == k:
+            break
+        # fp = 2 (PQ R (QR + PR + PQ) - au QR (Q + R) - bv PR (P + R) - cw PQ (P + Q))
+        np.multiply(P, Q, out=PQ)
+        np.multiply(P, R, out=PR)
+        np.multiply(Q, R, out=QR)
+        np.add(QR, PR, out=fp)
+        np.add(fp, PQ, out=fp)
+        np.multiply(PQ, R, out=tmp)
+        np.multiply(tmp, fp, out=fp)
+        np.multiply(au, QR, out=tmp)
+        np.add(Q, R, out=P2)
+        np.multiply(tmp, P2, out=tmp)
+        np.subtract(fp, tmp, out=fp)
+        np.multiply(bv, PR, out=tmp)
+        np.add(P, R, out=P2)
+        np.multiply(tmp, P2, out=tmp)
+        np.subtract(fp, tmp, out=fp)
+        np.multiply(cw, PQ, out=tmp)
+        np.add(P, Q, out=P2)
+        np.multiply(tmp, P2, out=tmp)
+        np.subtract(fp, tmp, out=fp)
+        np.multiply(fp, 2.0, out=fp)
+        np.divide(f, fp, out=f)
+        go = np.logical_not(conv, out=nbuf[:k])
+        np.subtract(tt, f, out=tt, where=go)   # converged points keep their t
+        if nconv and 2 * nconv >= k:
+            # Drop the converged rows (their t is final).
+            if idx is None:
+                idx = np.arange(n)
+            fin = idx[conv]
+            t[fin] = tt[conv]
+            done[fin] = True
+            idx, tt, au, bv, cw = idx[go], tt[go], au[go], bv[go], cw[go]
+    if idx is None:
+        t[:] = tt
+        done[:] = conv
+    else:
+        t[idx] = tt
+        done[idx] = conv
+
+
+def _newton_first_step_at_zero(tt, conv, au, bv, cw, A2, B2, C2, f, tmp, fp):
+    """First iteration of :func:`_newton_block` where every t is 0; True if
+    all converged (then tt is unchanged)."""
+    P, Q, R = 0.0 + A2, 0.0 + B2, 0.0 + C2
+    P2, Q2, R2 = P * P, Q * Q, R * R
+    np.multiply(au, Q2, out=f)
+    np.multiply(f, R2, out=f)
+    np.subtract(P2 * Q2 * R2, f, out=f)
+    np.multiply(bv, P2, out=tmp)
+    np.multiply(tmp, R2, out=tmp)
+    np.subtract(f, tmp, out=f)
+    np.multiply(cw, P2, out=tmp)
+    np.multiply(tmp, Q2, out=tmp)
+    np.subtract(f, tmp, out=f)
+    np.abs(f, out=tmp)
+    np.less(tmp, 1e-09, out=conv)
+    if conv.all():
+        return True
+    PQ, PR, QR = P * Q, P * R, Q * R
+    np.multiply(au, QR, out=tmp)
+    np.multiply(tmp, Q + R, out=tmp)
+    np.subtract(PQ * R * (QR + PR + PQ), tmp, out=fp)
+    np.multiply(bv, PR, out=tmp)
+    np.multiply(tmp, P + R, out=tmp)
+    np.subtract(fp, tmp, out=fp)
+    np.multiply(cw, PQ, out=tmp)
+    np.multiply(tmp, P + Q, out=tmp)
+    np.subtract(fp, tmp, out=fp)
+    np.multiply(fp, 2.0, out=fp)
+    np.divide(f, fp, out=f)
+    np.subtract(tt, f, out=tt, where=~conv)
+    return False
 
 
 def _closest_point_on_ellipse(a, b, u, v):
