@@ -15,7 +15,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import nnls
 
 LSTSQ, NNLS, TENDON_FRACTION = "lstsq", "nnls", "tendon_fraction"
 
@@ -47,6 +46,8 @@ def fit_parameters(fiber_on_tendon: np.ndarray, normalized_tendon_length: np.nda
     method, reason = LSTSQ, ""
     if np.min(solution) <= 0:
         reason = f"least squares gave l_o={solution[0]:.6g} m, l_s={solution[1]:.6g} m"
+        from scipy.optimize import nnls  # rarely needed; scipy.optimize is slow to import
+
         solution, _ = nnls(matrix, target_length)
         attempts.append((NNLS, float(solution[0]), float(solution[1])))
         method = NNLS
