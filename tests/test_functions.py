@@ -76,3 +76,27 @@ def test_natural_cubic_spline_has_zero_end_curvature():
         inside = end + (h if end == X[0] else -h)
         curvature = (spline(inside + h) - 2 * spline(inside) + spline(inside - h)) / h**2
         assert abs(curvature) < 1e-2
+
+
+@pytest.mark.parametrize("half_order", [1, 2, 3])
+def test_gcv_spline_without_smoothing_equals_opensim(half_order):
+    opensim = opensim_or_skip()
+    theirs = opensim.GCVSpline()
+    theirs.setDegree(2 * half_order - 1)
+    _points(theirs, X, Y)
+    ours = fn.GCVSpline.fit(X, Y, half_order)
+    xs = np.concatenate([np.linspace(X[0] - 1, X[-1] + 1, 201), X])
+    np.testing.assert_allclose(ours(xs), _calc(theirs, xs, opensim), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(ours(X), Y, atol=1e-12)
+
+
+def test_gcv_spline_is_read_from_osim_xml(tmp_path):
+    from muscleopt.io.osim import _Reader
+    from lxml import etree
+    node = etree.fromstring("<GCVSpline name='f'><half_order>3</half_order>"
+                            f"<x>{' '.join(map(str, X))}</x><y>{' '.join(map(str, Y))}</y>"
+                            "</GCVSpline>")
+    reader = _Reader.__new__(_Reader)
+    reader.path = "inline.osim"
+    function = reader.function(node)
+    np.testing.assert_allclose(function(X), Y, atol=1e-12)

@@ -31,6 +31,13 @@ MUSCLE_TYPES = (
 WRAP_TYPES = ("WrapCylinder", "WrapSphere", "WrapEllipsoid", "WrapTorus")
 JOINT_TYPES = ("CustomJoint", "PinJoint", "SliderJoint", "WeldJoint", "UniversalJoint",
                "BallJoint", "GimbalJoint", "FreeJoint", "PlanarJoint")
+PATH_WRAP_METHODS = ("hybrid", "midpoint", "axial")
+# WrapObject::extendFinalizeFromProperties: the side of the surface a path may wrap on.
+QUADRANTS = ("all", "ALL", "All", "Unassigned",
+             *(f"{sign}{axis}" for sign in ("", "+", "-") for axis in "xyzXYZ"))
+# No value in a model (metres, radians, newtons) is this large; larger ones are
+# mistakes, and would overflow the geometry into inf and NaN.
+MAX_MAGNITUDE = 1e10
 _X, _Y, _Z = np.eye(3)
 
 
@@ -61,6 +68,8 @@ class _Reader:
             raise ModelError("expected exactly one <Model> element", path, root.sourceline)
         self.model = models[0]
         self.unsupported: list[str] = []
+        self.unsupported_wraps: dict[str, str] = {}  # name -> type
+        self.placed: set[str] = set()  # bodies connected to ground
 
     # -- small element helpers -------------------------------------------------
     def source(self, element) -> Source:
@@ -99,8 +108,14 @@ class _Reader:
             raise self.error(node, f"<{node.tag}> must hold numbers, got {node.text.strip()!r}") from None
         if count is not None and values.size != count:
             raise self.error(node, f"<{node.tag}> must hold {count} numbers, got {values.size}")
+        return self.check_numbers(node, values)
+
+    def check_numbers(self, node, values: np.ndarray) -> np.ndarray:
         if not np.all(np.isfinite(values)):
             raise self.error(node, f"<{node.tag}> holds a value that is not finite")
+        if np.any(np.abs(values) > MAX_MAGNITUDE):
+            raise self.error(node, f"<{node.tag}> holds a value larger than {MAX_MAGNITUDE:g} "
+                             "in magnitude")
         return values
 
     def number(self, element, tag: str, default: float | None = None) -> float | None:
@@ -147,7 +162,9 @@ class _Reader:
         if holder is not None:
             return self.function_in(holder)
         for node in element:
-            if node.tag in _FUNCTION_TAGS and node.get("name") == name:
+            # Any element named so is the function: an unknown type is an error
+            # (function() says so), never silently the default.
+            if isinstance(node.tag, str) and node.get("name") == name:
                 return self.function(node)
         return None
 
@@ -183,7 +200,24 @@ class _Reader:
             if x.size < 2:
                 raise self.error(node, f"{tag} needs at least 2 points")
             return (fn.SimmSpline if tag == "SimmSpline" else fn.NaturalCubicSpline).fit(x, y)
+        if tag == "GCVSpline":
+            return self.gcv_spline(node)
         raise self.error(node, f"function type {tag} is not supported", UnsupportedError)
+
+    def gcv_spline(self, node) -> fn.Function:
+        x, y = self.floats(node, "x"), self.floats(node, "y")
+        if x is None or y is None or x.size != y.size or x.size < 1:
+            raise self.error(node, "GCVSpline needs <x> and <y> of the same, nonzero length")
+        if np.any(np.diff(x) <= 0):
+            raise self.error(node, "GCVSpline <x> values must increase")
+        half_order = int(self.number(node, "half_order", 0.0))
+        if self.number(node, "error_variance", 0.0) != 0.0:
+            raise self.error(node, "smoothing GCVSplines (error_variance other than 0) are not "
+                             "supported", UnsupportedError)
+        if half_order < 1 or x.size < half_order:
+            raise self.error(node, f"GCVSpline needs half_order >= 1 and at least half_order "
+                             f"points (half_order {half_order}, {x.size} points)")
+        return fn.GCVSpline.fit(x, y, half_order)
 
     # -- frames ------------------------------------------------------------------
     def offset_frame(self, node) -> tuple[str, Transform]:
@@ -499,7 +533,11 @@ class _Reader:
         for body in bodies:
             if body not in placed:
                 self.unsupported.append(f"body {body!r} has no joint and is not part of the skeleton")
+        self.placed = placed
         return ordered
+
+    def connected(self, body: str) -> bool:
+        return body in self.placed
 
     def read_couplers(self, coordinates):
         couplers = []
@@ -558,8 +596,10 @@ class _Reader:
             for wrap_node in self.objects(node, "WrapObjectSet"):
                 name = self.required_name(wrap_node)
                 if wrap_node.tag not in WRAP_TYPES:
+                    # Only an error when a path uses it (read_muscles says so).
                     self.unsupported.append(f"{self.source(wrap_node)}: wrap type {wrap_node.tag} "
                                             "is not supported")
+                    self.unsupported_wraps[name] = wrap_node.tag
                     continue
                 if name in wraps:
                     raise self.error(wrap_node, f"duplicate wrap object name {name!r}")
@@ -571,15 +611,27 @@ class _Reader:
                 radii = self.floats(wrap_node, "dimensions", 3)
                 if radii is not None:
                     dimensions["dimensions"] = radii
-                for value in dimensions.values():
-                    if np.any(np.asarray(value) < 0):
-                        raise self.error(wrap_node, "wrap object dimensions must not be negative")
+                for tag, value in dimensions.items():
+                    if not np.all(np.asarray(value) > 0):
+                        raise self.error(self.child(wrap_node, tag), f"wrap object <{tag}> must be "
+                                         f"positive, got {value}")
+                required = {"WrapCylinder": ("radius", "length"), "WrapSphere": ("radius",),
+                            "WrapEllipsoid": ("dimensions",),
+                            "WrapTorus": ("inner_radius", "outer_radius")}[wrap_node.tag]
+                missing = [tag for tag in required if tag not in dimensions]
+                if missing:
+                    raise self.error(wrap_node, f"{wrap_node.tag} without <{missing[0]}>")
+                quadrant = self.text(wrap_node, "quadrant", "all")
+                if quadrant not in QUADRANTS:
+                    raise self.error(self.child(wrap_node, "quadrant"), f"quadrant {quadrant!r} of "
+                                     f"wrap object {name!r} is not one of all, x, +x, -x, y, +y, "
+                                     "-y, z, +z, -z")
                 placement = Transform(
                     body_fixed_xyz(self.floats(wrap_node, "xyz_body_rotation", 3, [0, 0, 0])),
                     self.floats(wrap_node, "translation", 3, [0, 0, 0]))
                 wraps[name] = WrapObject(name, wrap_node.tag, body, placement,
                                          self.flag(wrap_node, "active", True),
-                                         self.text(wrap_node, "quadrant", "all"), dimensions,
+                                         quadrant, dimensions,
                                          self.source(wrap_node))
         return wraps
 
@@ -589,8 +641,8 @@ class _Reader:
         for node in self.objects(self.model, "ForceSet"):
             if node.tag not in MUSCLE_TYPES:
                 if node.tag.endswith("Muscle") or "Muscle_" in node.tag:
-                    self.unsupported.append(f"{self.source(node)}: muscle type {node.tag} is not "
-                                            "supported; the muscle is left out")
+                    raise self.error(node, f"muscle type {node.tag} is not supported (supported: "
+                                     f"{', '.join(MUSCLE_TYPES)})", UnsupportedError)
                 continue
             name = self.required_name(node)
             if name in muscles:
@@ -610,10 +662,24 @@ class _Reader:
         path_wraps = []
         for wrap_node in self.objects(path_node, "PathWrapSet"):
             wrap_name = self.text(wrap_node, "wrap_object")
+            if wrap_name in self.unsupported_wraps:
+                raise self.error(wrap_node, f"wrap object {wrap_name!r} is a "
+                                 f"{self.unsupported_wraps[wrap_name]}, which is not supported "
+                                 f"(supported: {', '.join(WRAP_TYPES)})", UnsupportedError)
             if wrap_name not in wraps:
                 raise self.error(wrap_node, f"wrap object {wrap_name!r} does not exist")
+            if not self.connected(wraps[wrap_name].body):
+                raise self.error(wrap_node, f"wrap object {wrap_name!r} is on body "
+                                 f"{wraps[wrap_name].body!r}, which is not connected to ground")
             value_range = self.floats(wrap_node, "range", 2, [-1, -1])
-            path_wraps.append(PathWrap(wrap_name, self.text(wrap_node, "method", "hybrid"),
+            if np.any(value_range != np.round(value_range)):
+                raise self.error(self.child(wrap_node, "range"), "<range> of a PathWrap must hold "
+                                 "two whole numbers (path point indices, -1 for the ends)")
+            method = self.text(wrap_node, "method", "hybrid")
+            if method not in PATH_WRAP_METHODS:
+                raise self.error(self.child(wrap_node, "method"), f"wrap method {method!r} is not "
+                                 f"one of {', '.join(PATH_WRAP_METHODS)}")
+            path_wraps.append(PathWrap(wrap_name, method,
                                        (int(value_range[0]), int(value_range[1])),
                                        self.source(wrap_node)))
         del names
@@ -627,9 +693,19 @@ class _Reader:
             if value is None:
                 raise self.error(node, f"missing <{tag}>")
             values[tag] = value
-        for tag in ("max_isometric_force", "optimal_fiber_length", "tendon_slack_length"):
+        for tag in ("max_isometric_force", "optimal_fiber_length", "tendon_slack_length",
+                    "max_contraction_velocity"):
             if not values[tag] > 0:
                 raise self.error(self.child(node, tag), f"<{tag}> must be positive, got {values[tag]}")
+        for tag, low in _LOWER_BOUNDS.get(node.tag, {}).items():
+            child = self.child(node, tag)
+            if tag not in properties or child is None:
+                continue
+            value = properties[tag]
+            if isinstance(value, bool) or not isinstance(value, float):
+                raise self.error(child, f"<{tag}> must be a number, got {(child.text or '').strip()!r}")
+            if not value > low:
+                raise self.error(child, f"<{tag}> must be greater than {low:g}, got {value:g}")
         if not 0 <= values["pennation_angle_at_optimal"] < math.pi / 2:
             raise self.error(self.child(node, "pennation_angle_at_optimal"),
                              "pennation angle must be in [0, pi/2)")
@@ -657,6 +733,8 @@ class _Reader:
             numbers = [float(p) for p in parts]
         except ValueError:
             return text
+        if numbers:
+            self.check_numbers(node, np.array(numbers))
         if len(numbers) == 1:
             return numbers[0]
         return np.array(numbers) if numbers else text
@@ -673,6 +751,9 @@ class _Reader:
             if body not in bodies:
                 raise self.error(node, f"body {body!r} does not exist")
             frame = Frame(body)
+        if not self.connected(frame.body):
+            raise self.error(node, f"body {frame.body!r} of this path point has no joint: it is "
+                             "not connected to ground")
         location = self.floats(node, "location", 3, [0, 0, 0])
         if node.tag == "PathPoint":
             return PathPoint(name, "fixed", frame, location, self.source(node))
@@ -706,6 +787,13 @@ class _Reader:
             raise self.error(node, f"coordinate {reference!r} does not exist")
         return coordinate
 
+
+# Properties OpenSim itself refuses to load outside these (exclusive) lower bounds
+# (Thelen2003Muscle::extendFinalizeFromProperties).
+_LOWER_BOUNDS = {
+    "Thelen2003Muscle": {"FmaxTendonStrain": 0.0, "FmaxMuscleStrain": 0.0, "KshapeActive": 0.0,
+                         "KshapePassive": 0.0, "Af": 0.0, "Flen": 1.0},
+}
 
 _FUNCTION_TAGS = ("Constant", "LinearFunction", "PolynomialFunction", "MultiplierFunction",
                   "SimmSpline", "NaturalCubicSpline", "PiecewiseLinearFunction",

@@ -6,6 +6,7 @@ model file is data, never a program.
 from __future__ import annotations
 
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -37,16 +38,37 @@ def parse_xml_bytes(data: bytes, name: str) -> etree._ElementTree:
     try:
         tree = etree.ElementTree(etree.fromstring(data, parser))
     except etree.XMLSyntaxError as error:
+        # A DTD makes the parser fail on the entities it does not expand: say why.
+        declaration = _dtd_declaration(data)
+        if declaration is not None:
+            raise _dtd_error(name, data, declaration.start()) from None
         line = error.lineno if error.lineno else None
         message = error.msg if hasattr(error, "msg") and error.msg else str(error)
+        message = " ".join(message.split())
         raise ModelError(f"not well-formed XML ({message})", name, line) from None
     except ValueError as error:
-        raise ModelError(f"not XML ({error})", name) from None
+        raise ModelError(f"not XML ({' '.join(str(error).split())})", name) from None
     docinfo = tree.docinfo
     if docinfo.internalDTD is not None or docinfo.externalDTD is not None or _has_entities(tree):
-        raise ModelError("refusing an XML file with a DTD or entity declarations "
-                         "(entities are never expanded)", name, 1)
+        declaration = _dtd_declaration(data)
+        raise _dtd_error(name, data, declaration.start() if declaration else 0)
     return tree
+
+
+_DTD = re.compile(rb"<!\s*(DOCTYPE|ENTITY)\b")
+_FIRST_ELEMENT = re.compile(rb"<[A-Za-z_:]")
+
+
+def _dtd_declaration(data: bytes):
+    """Where a DTD starts in the prolog (before the first element), or None."""
+    first = _FIRST_ELEMENT.search(data)
+    return _DTD.search(data, 0, first.start() if first else len(data))
+
+
+def _dtd_error(name: str, data: bytes, offset: int) -> ModelError:
+    return ModelError("refusing an XML file with a DTD or entity declarations (<!DOCTYPE>, "
+                      "<!ENTITY>): a model file needs neither, and entities are never expanded",
+                      name, data.count(b"\n", 0, offset) + 1)
 
 
 def _has_entities(tree) -> bool:
@@ -63,16 +85,23 @@ def write_atomically(path: str | os.PathLike, data: bytes, *, force: bool = True
         raise UserError(f"{path}: the folder {folder} does not exist")
     if path.exists() and not force:
         raise UserError(f"{path}: exists (use --force to overwrite)")
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    if path.is_dir():
+        raise UserError(f"{path}: is a folder, not a file to write")
+    try:
+        handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    except OSError as error:
+        raise UserError(f"{path}: cannot write in {folder} ({error.strerror})") from None
     try:
         with os.fdopen(handle, "wb") as stream:
             stream.write(data)
             stream.flush()
             os.fsync(stream.fileno())
         os.replace(temporary, path)
-    except BaseException:
+    except BaseException as error:
         try:
             os.unlink(temporary)
         except FileNotFoundError:
             pass
+        if isinstance(error, OSError):
+            raise UserError(f"{path}: cannot write ({error.strerror or error})") from None
         raise

@@ -183,6 +183,46 @@ class PiecewiseLinearFunction(_Knotted):
 
 
 @dataclass(frozen=True, eq=False)
+class GCVSpline(Function):
+    """OpenSim's GCVSpline without smoothing (error_variance 0): the natural
+    interpolating spline of odd degree 2m-1 (m = half_order) that SimTK's
+    SplineFitter computes. Written in its equivalent polyharmonic form,
+    f(t) = sum_i c_i |t - x_i|^(2m-1) + polynomial of degree m-1, with
+    sum_i c_i x_i^k = 0 for k < m; outside the knots it continues as that
+    polynomial, as SimTK's spline does (a test compares with OpenSim)."""
+
+    x: np.ndarray
+    coefficients: np.ndarray
+    polynomial: np.ndarray  # increasing powers of the scaled argument
+    half_order: int
+    center: float
+    scale: float
+
+    @classmethod
+    def fit(cls, x: Sequence[float], y: Sequence[float], half_order: int) -> "GCVSpline":
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
+        if half_order < 1 or x.size < half_order:
+            raise ValueError(f"a GCVSpline of half order {half_order} needs at least {half_order} points")
+        center, scale = float(x.mean()), float(np.ptp(x)) or 1.0
+        u = (x - center) / scale  # scaled for conditioning
+        degree = 2 * half_order - 1
+        kernel = np.abs(u[:, None] - u[None, :]) ** degree
+        powers = np.vander(u, half_order, increasing=True)
+        system = np.block([[kernel, powers], [powers.T, np.zeros((half_order, half_order))]])
+        solution = np.linalg.solve(system, np.concatenate([y, np.zeros(half_order)]))
+        return cls(u, solution[:x.size], solution[x.size:], half_order, center, scale)
+
+    def __call__(self, t):
+        t = np.asarray(t, dtype=float)
+        u = (t.reshape(-1) - self.center) / self.scale
+        degree = 2 * self.half_order - 1
+        value = (np.abs(u[:, None] - self.x[None, :]) ** degree) @ self.coefficients
+        value += np.vander(u, self.half_order, increasing=True) @ self.polynomial
+        return value.reshape(t.shape)
+
+
+@dataclass(frozen=True, eq=False)
 class PiecewiseConstantFunction(Function):
     x: np.ndarray
     y: np.ndarray

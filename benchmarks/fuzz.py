@@ -1,0 +1,279 @@
+"""Fuzz the .osim reader and what reads it: mutate real models and check that
+each mutation either gives a valid model or a clean user error.
+
+    python benchmarks/fuzz.py --count 5000 --seed 1 [--models all|small] [--save DIR]
+
+A mutation deletes an element, empties or replaces a value (NaN, inf, huge,
+negative, zero, words, wrong counts), swaps two values, duplicates an
+element (duplicate names), renames an element's type, or renames or drops a
+name; one to three of these per case. Each case is then
+
+* valid: ``read_osim`` reads it, ``muscleopt inspect``'s description builds,
+  the skeleton builds and the lengths of the unwrapped muscles at the
+  default pose and random poses are finite (``--wrapped`` adds the wrapped
+  muscles, ``--equilibrium`` the fiber-tendon equilibrium);
+* a clean exit 2: a ``UserError`` (what the CLI prints as one line);
+* a bug: any other exception, or a NaN length.
+
+Cases are reproducible one by one: case i of seed s uses ``random.Random``
+seeded with (s, i). Exit code 1 when a bug was found.
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import random
+import sys
+import tempfile
+import time
+import traceback
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from lxml import etree
+
+REPO = Path(__file__).resolve().parents[1]
+SAMPLE_MODELS = REPO / "sample_models"
+SHARED_MODELS = REPO.parent / "shared" / "models"
+SMALL_SHARED = ("opensim-models/arm26.osim", "opensim-models/Tug_of_War_Millard.osim",
+                "opensim-models/leg6dof9musc.osim", "opensim-models/gait10dof18musc.osim",
+                "MuscleParamOptimizer-tests/test2_reference.osim")
+
+# Elements the reader never looks at: mutating them tells nothing.
+_IGNORED = {"Appearance", "FrameGeometry", "attached_geometry", "SurfaceProperties", "color",
+            "opacity", "visible", "representation", "scale_factors", "Mesh", "mesh_file",
+            "socket_frame", "texture", "credits", "publications", "gravity", "length_units",
+            "force_units", "groups", "defaults"}
+
+VALUES = ("NaN", "nan", "inf", "-inf", "1e308", "-1e308", "1e300", "1e12", "-1", "-0.5", "0",
+          "1e-300", "abc", "", " ", "1 2", "1 2 3", "1 2 3 4 5 6 7", "true", "false", "-1 -1",
+          "0 0", "2 1", "3.14159", "-3.14159", "1e6", "0x10", "1,5", "/bodyset/nowhere", "..",
+          "/jointset/knee_r/knee_angle_r", "ground", "femur_r")
+TYPE_NAMES = ("FooJoint", "BarMuscle", "WrapCone", "GCVSpline", "StepFunction", "Sine",
+              "PinJoint", "SliderJoint", "WeldJoint", "BallJoint", "FreeJoint", "CustomJoint",
+              "Thelen2003Muscle", "Millard2012EquilibriumMuscle", "Millard2012AccelerationMuscle",
+              "RigidTendonMuscle", "DeGrooteFregly2016Muscle", "Schutte1993Muscle_Deprecated",
+              "PathPoint", "ConditionalPathPoint", "MovingPathPoint", "WrapSphere", "WrapTorus",
+              "WrapCylinder", "WrapEllipsoid", "WrapCylinderObst", "Constant", "LinearFunction",
+              "SimmSpline", "NaturalCubicSpline", "PiecewiseLinearFunction", "PolynomialFunction",
+              "MultiplierFunction", "PiecewiseConstantFunction", "Body", "Coordinate")
+
+
+def model_paths(which: str = "small") -> list[Path]:
+    paths = [SAMPLE_MODELS / "leg_reference.osim", SAMPLE_MODELS / "leg_target.osim"]
+    if SHARED_MODELS.is_dir():
+        if which == "all":
+            paths += sorted(SHARED_MODELS.glob("*/*.osim"))
+        elif which == "small":
+            paths += [SHARED_MODELS / p for p in SMALL_SHARED if (SHARED_MODELS / p).exists()]
+    return [p for p in paths if p.exists()]
+
+
+class Source:
+    """A model to mutate, with the paths of the elements worth mutating
+    (found once: the mutated copies are located by path)."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.tree = etree.parse(str(path))
+        self.elements = []
+        stack = [(self.tree.getroot(), False)]
+        while stack:
+            node, ignored = stack.pop()
+            if not isinstance(node.tag, str):
+                continue
+            ignored = ignored or node.tag in _IGNORED
+            if not ignored and node.getparent() is not None:
+                self.elements.append(self.tree.getpath(node))
+            stack.extend((child, ignored) for child in node)
+        self.elements.sort()
+        nodes = {p: self.tree.xpath(p)[0] for p in self.elements}
+        self.leaves = [p for p in self.elements
+                       if not any(isinstance(c.tag, str) for c in nodes[p])] or self.elements
+        self.named = [p for p in self.elements if nodes[p].get("name") is not None] or self.elements
+        self.numeric = [p for p in self.leaves if _numbers(nodes[p].text) is not None] or self.leaves
+        self.names = sorted({nodes[p].get("name") for p in self.named} - {None}) or ["x"]
+
+
+def mutate(source: Source, rng: random.Random):
+    """A copy of ``source``'s tree with one to three random mutations, and
+    their descriptions."""
+    tree = copy.deepcopy(source.tree)
+    done = []
+
+    def pick(paths):
+        found = tree.xpath(rng.choice(paths))
+        return found[0] if found else None
+
+    for _ in range(rng.choice((1, 1, 1, 2, 3))):
+        kind = rng.choice(("delete", "value", "value", "value", "swap", "duplicate", "retype",
+                           "rename", "scale"))
+        if kind == "delete":
+            node = pick(source.elements)
+            if node is not None and node.getparent() is not None:
+                node.getparent().remove(node)
+                done.append(f"delete <{node.tag}> (line {node.sourceline})")
+        elif kind == "value":
+            node = pick(source.leaves)
+            if node is not None:
+                value = rng.choice(VALUES)
+                done.append(f"<{node.tag}> (line {node.sourceline}) {node.text!r} -> {value!r}")
+                node.text = value
+        elif kind == "swap":
+            a, b = pick(source.leaves), pick(source.leaves)
+            if a is not None and b is not None:
+                a.text, b.text = b.text, a.text
+                done.append(f"swap <{a.tag}> (line {a.sourceline}) and <{b.tag}> "
+                            f"(line {b.sourceline})")
+        elif kind == "duplicate":
+            node = pick(source.named)
+            if node is not None:
+                node.addnext(copy.deepcopy(node))
+                done.append(f"duplicate <{node.tag} name={node.get('name')!r}> "
+                            f"(line {node.sourceline})")
+        elif kind == "retype":
+            node = pick(source.named)
+            if node is not None:
+                new = rng.choice(TYPE_NAMES)
+                done.append(f"retype <{node.tag}> (line {node.sourceline}) -> <{new}>")
+                node.tag = new
+        elif kind == "rename":
+            node = pick(source.named)
+            if node is not None:
+                choice = rng.choice(("other", "drop", "empty"))
+                if choice == "drop":
+                    node.attrib.pop("name", None)
+                else:
+                    node.set("name", rng.choice(source.names) if choice == "other" else "")
+                done.append(f"rename <{node.tag}> (line {node.sourceline}): {choice}")
+        elif kind == "scale":
+            node = pick(source.numeric)
+            values = _numbers(node.text) if node is not None else None
+            if values is not None:
+                factor = rng.choice((-1.0, 0.0, 1e-9, 1e9, 1e200, 3.0))
+                node.text = " ".join(repr(v * factor) for v in values)
+                done.append(f"<{node.tag}> (line {node.sourceline}) times {factor}")
+    return tree, done
+
+
+def _numbers(text):
+    try:
+        values = [float(v) for v in (text or "").split()]
+    except ValueError:
+        return None
+    return values or None
+
+
+@dataclass
+class Outcome:
+    kind: str  # "valid" | "user_error" | "bug"
+    detail: str = ""
+
+
+def check(path: Path, rng: np.random.Generator, wrapped: bool = False,
+          equilibrium: bool = False, poses: int = 4) -> Outcome:
+    """Read the model at ``path`` and use it as ``inspect`` and ``sample`` do."""
+    from muscleopt.errors import UserError
+    from muscleopt.inspect import describe, describe_text
+    from muscleopt.io import read_osim
+    from muscleopt.kinematics.skeleton import build_skeleton, coordinate_values
+    from muscleopt.paths.length import musculotendon_lengths
+
+    try:
+        model = read_osim(path)
+        describe_text(describe(model))
+        skeleton = build_skeleton(model)
+        given = {}
+        for name, coordinate in model.coordinates.items():
+            low, high = coordinate.range
+            given[name] = np.concatenate([[coordinate.default_value],
+                                          rng.uniform(low, high, poses - 1)])
+        coordinates = coordinate_values(skeleton, given, poses)
+        names = [n for n, m in model.muscles.items() if wrapped or not m.wraps]
+        lengths = musculotendon_lengths(skeleton, coordinates, names)
+        for name, values in lengths.items():
+            if not np.all(np.isfinite(values)):
+                return Outcome("bug", f"muscle {name}: length {values} is not finite")
+        if equilibrium:
+            from muscleopt.mechanics import equilibrate
+            for name in names:
+                state = equilibrate(model.muscles[name], lengths[name], 1.0)
+                for column in ("normalized_fiber_length", "fiber_length", "tendon_length",
+                               "pennation_angle", "tendon_force"):
+                    values = np.asarray(getattr(state, column), dtype=float)
+                    if not np.all(np.isfinite(values)):
+                        return Outcome("bug", f"muscle {name}: equilibrium {column} {values} "
+                                       "is not finite")
+    except UserError as error:
+        message = str(error)
+        if "\n" in message or not message.strip():
+            return Outcome("bug", f"UserError message is not one line: {message!r}")
+        return Outcome("user_error", message)
+    except Exception as error:  # noqa: BLE001 - every other exception is a finding
+        frames = traceback.extract_tb(error.__traceback__)
+        where = next((f"{Path(f.filename).name}:{f.lineno}" for f in reversed(frames)
+                      if "muscleopt" in f.filename), "?")
+        return Outcome("bug", f"{type(error).__name__} at {where}: {error}")
+    return Outcome("valid")
+
+
+def run(count: int, seed: int, which: str = "small", wrapped: bool = False,
+        equilibrium: bool = False, save: Path | None = None, folder: Path | None = None,
+        verbose: bool = False):
+    """Run ``count`` cases; return (Counter of outcome kinds, list of bug descriptions)."""
+    sources = [Source(p) for p in model_paths(which)]
+    if not sources:
+        raise SystemExit("no models to fuzz")
+    outcomes: Counter = Counter()
+    bugs = []
+    with tempfile.TemporaryDirectory() as scratch:
+        scratch = Path(folder or scratch)
+        for i in range(count):
+            rng = random.Random(f"{seed}/{i}")
+            source = sources[i % len(sources)]
+            path = source.path
+            mutated, steps = mutate(source, rng)
+            data = etree.tostring(mutated, xml_declaration=True, encoding="UTF-8")
+            case = scratch / f"case{i}_{path.name}"
+            case.write_bytes(data)
+            outcome = check(case, np.random.default_rng([seed, i]), wrapped, equilibrium)
+            outcomes[outcome.kind] += 1
+            if outcome.kind == "bug":
+                bugs.append(f"case {i} ({path.name}; {'; '.join(steps)}): {outcome.detail}")
+                if save is not None:
+                    save.mkdir(parents=True, exist_ok=True)
+                    (save / case.name).write_bytes(data)
+            if verbose:
+                print(f"case {i} {path.name}: {outcome.kind} {outcome.detail}  [{'; '.join(steps)}]")
+            case.unlink()
+    return outcomes, bugs
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--count", type=int, default=2000, help="number of mutated models")
+    parser.add_argument("--seed", type=int, default=20161)
+    parser.add_argument("--models", choices=("sample", "small", "all"), default="all",
+                        help="sample models only, with the small shared ones, or all")
+    parser.add_argument("--wrapped", action="store_true", help="also compute wrapped muscles")
+    parser.add_argument("--equilibrium", action="store_true",
+                        help="also solve the fiber-tendon equilibrium of a few muscles")
+    parser.add_argument("--save", type=Path, default=None, help="write failing cases here")
+    parser.add_argument("--verbose", action="store_true", help="one line per case")
+    args = parser.parse_args(argv)
+    sys.path.insert(0, str(REPO))
+    started = time.perf_counter()
+    outcomes, bugs = run(args.count, args.seed, args.models, args.wrapped, args.equilibrium,
+                         args.save, verbose=args.verbose)
+    seconds = time.perf_counter() - started
+    for bug in bugs:
+        print(bug)
+    print(f"{args.count} mutations in {seconds:.1f} s: {outcomes['valid']} valid, "
+          f"{outcomes['user_error']} clean user errors (exit 2), {outcomes['bug']} bugs")
+    return 1 if bugs else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
