@@ -16,6 +16,7 @@ import click
 
 from muscleopt import __version__
 from muscleopt.errors import UserError
+from muscleopt.io.xml import write_all_atomically
 
 EXIT_USER_ERROR = 2
 EXIT_INTERNAL_ERROR = 1
@@ -39,8 +40,7 @@ def _names(values) -> list[str] | None:
 
 
 def _write_output(path: Path, data: bytes, force: bool) -> None:
-    from muscleopt.io.xml import write_atomically
-    write_atomically(path, data, force=force)
+    write_all_atomically([(path, data)], force=force)
 
 
 def _check_output(path: Path | None, force: bool) -> None:
@@ -190,11 +190,10 @@ def run_scale(obj, reference, target, output, report, n_eval, min_increment, fib
                        coordinates=coordinate_patterns, fiber_range=fiber_range, progress=progress)
     finally:
         progress.close()
-    data = result.model_bytes()
-    report_data = report_bytes(result, str(report)) if report is not None else None
-    _write_output(output, data, force)
-    if report_data is not None:
-        _write_output(report, report_data, force)
+    outputs = [(output, result.model_bytes())]
+    if report is not None:
+        outputs.append((report, report_bytes(result, str(report))))
+    write_all_atomically(outputs, force=force)
     if output_format == "json":
         click.echo(report_frame(result).to_json(orient="records", indent=2))
     elif not obj.quiet:
@@ -289,8 +288,12 @@ def entry(argv=None) -> int:
     except click.exceptions.Abort:
         click.echo("muscleopt: aborted", err=True)
         return EXIT_USER_ERROR
+    except click.exceptions.UsageError as error:
+        command = error.ctx.command_path if error.ctx is not None else "muscleopt"
+        click.echo(f"muscleopt: error: {error.format_message()} (see {command} --help)", err=True)
+        return EXIT_USER_ERROR
     except click.exceptions.ClickException as error:
-        error.show()
+        click.echo(f"muscleopt: error: {error.format_message()}", err=True)
         return EXIT_USER_ERROR
     except UserError as error:
         click.echo(f"muscleopt: error: {error}", err=True)

@@ -461,8 +461,6 @@ def test_internal_error_is_short_and_debug_shows_it(capsys, monkeypatch):
         entry(["--debug", "inspect", str(REFERENCE)])
 
 
-@pytest.mark.xfail(strict=True, reason="cli.entry shows click's usage errors on 4 lines "
-                   "(Usage/Try/blank/Error); reported to the lead")
 @pytest.mark.parametrize("args", [["inspect"], ["inspect", str(REFERENCE), "--format", "xml"],
                                   ["no-such-command"]])
 def test_usage_errors_are_one_line(capsys, args):
@@ -505,3 +503,43 @@ def test_end_to_end_scale_keeps_outputs_on_failure(tmp_path):
     assert len(result.stderr.splitlines()) == 1
     assert output.read_text() == "precious"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.osim", "target.osim"]
+
+
+def test_model_and_report_are_written_together_or_not_at_all(tmp_path, monkeypatch, capsys):
+    """If the report cannot be written, the optimized model is not written either."""
+    from muscleopt.cli import entry
+    real_replace = os.replace
+    calls = []
+
+    def second_rename_fails(source, destination):
+        calls.append(destination)
+        if len(calls) == 2:
+            raise OSError(28, "No space left on device")
+        return real_replace(source, destination)
+
+    monkeypatch.setattr(os, "replace", second_rename_fails)
+    output, report = tmp_path / "out.osim", tmp_path / "report.csv"
+    code = entry(["scale", str(REFERENCE), str(REFERENCE.with_name("leg_target.osim")), "-o", str(output), "--report", str(report),
+                  "--n-eval", "2"])
+    assert code == 2
+    assert "No space left" in capsys.readouterr().err
+    assert not report.exists() and not output.exists()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_failed_second_rename_restores_the_first_file(tmp_path, monkeypatch):
+    from muscleopt.io.xml import write_all_atomically
+    first, second = tmp_path / "a.txt", tmp_path / "b.txt"
+    first.write_text("old a")
+    real_replace = os.replace
+
+    def fail_on_b(source, destination):
+        if Path(destination) == second:
+            raise OSError(5, "Input/output error")
+        return real_replace(source, destination)
+
+    monkeypatch.setattr(os, "replace", fail_on_b)
+    with pytest.raises(UserError, match="b.txt: cannot write"):
+        write_all_atomically([(first, b"new a"), (second, b"new b")])
+    assert first.read_text() == "old a" and not second.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt"]

@@ -61,9 +61,9 @@ class ReferenceSample:
 
     @property
     def fiber_on_tendon(self) -> np.ndarray:
-        """l~m cos(alpha) in the used poses."""
+        """l~m cos(alpha) in every pose (n,)."""
         e = self.equilibrium
-        return (e.normalized_fiber_length * np.cos(e.pennation_angle))[self.used]
+        return np.asarray(e.normalized_fiber_length) * np.cos(e.pennation_angle)
 
 
 def sample_reference(skeleton: Skeleton, grid: PoseGrid, muscles: Iterable[str],
@@ -80,7 +80,9 @@ def sample_reference(skeleton: Skeleton, grid: PoseGrid, muscles: Iterable[str],
         equilibrium = equilibrate(muscle, lengths[name], activation)
         lowest = minimum_normalized_fiber_length(muscle.pennation_angle_at_optimal)
         fiber = equilibrium.normalized_fiber_length
-        converged = np.asarray(equilibrium.converged, dtype=bool)
+        # A path OpenSim cannot wrap in a pose has no length there (NaN, as in
+        # OpenSim's WrapEllipsoid); such poses cannot enter the fit.
+        converged = np.asarray(equilibrium.converged, dtype=bool) & np.isfinite(lengths[name])
         used = converged & (fiber > lowest)
         if fiber_range is not None:
             used &= (fiber >= fiber_range[0]) & (fiber <= fiber_range[1])

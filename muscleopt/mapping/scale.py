@@ -208,7 +208,7 @@ def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
     target_muscle = target.muscles[sample.muscle]
     warnings = list(range_warnings)
     base = dict(muscle=sample.muscle, type=target_muscle.type, coordinates=span.coordinates,
-                poses_sampled=sample.grid.size, poses_used=int(np.count_nonzero(sample.used)),
+                poses_sampled=sample.grid.size,
                 reference_optimal_fiber_length=muscle.optimal_fiber_length,
                 reference_tendon_slack_length=muscle.tendon_slack_length,
                 target_optimal_fiber_length_before=target_muscle.optimal_fiber_length,
@@ -219,12 +219,17 @@ def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
         warnings.append(f"the target's muscle type {target_muscle.type} differs from the "
                         f"reference's {muscle.type}")
     used = sample.used
+    unwrappable = np.count_nonzero(used & ~np.isfinite(target_length))
+    if unwrappable:
+        warnings.append(f"{unwrappable} poses where the target's path has no length were dropped")
+        used = used & np.isfinite(target_length)
+    base["poses_used"] = int(np.count_nonzero(used))
     if np.count_nonzero(used) < 2:
         return MuscleResult(status=SKIPPED, reason=f"only {np.count_nonzero(used)} poses with "
                             f"normalized fiber length above {sample.minimum_normalized_fiber_length:.3g}",
                             warnings=tuple(warnings), **base)
     equilibrium = sample.equilibrium
-    fit = fit_parameters(sample.fiber_on_tendon,
+    fit = fit_parameters(sample.fiber_on_tendon[used],
                          np.asarray(equilibrium.normalized_tendon_length)[used],
                          target_length[used],
                          np.asarray(equilibrium.tendon_length)[used],

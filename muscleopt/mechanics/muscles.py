@@ -46,14 +46,20 @@ def _number(properties: Mapping[str, Any], tag: str, default: float) -> float:
     value = properties.get(tag, default)
     if isinstance(value, np.ndarray) and value.size == 1:
         value = value.ravel()[0]
+    if isinstance(value, str) and not value.strip():
+        return float(default)  # an empty element: OpenSim's default
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
-        return float(default)
+        raise ValueError(f"<{tag}> must be a number, got {value!r}")
     return float(value)
 
 
 def _flag(properties: Mapping[str, Any], tag: str, default: bool) -> bool:
     value = properties.get(tag, default)
-    return value if isinstance(value, bool) else default
+    if isinstance(value, str) and not value.strip():
+        return default
+    if not isinstance(value, bool):
+        raise ValueError(f"<{tag}> must be true or false, got {value!r}")
+    return value
 
 
 def _function(properties: Mapping[str, Any], tag: str, default_knots):
@@ -217,8 +223,9 @@ def mechanics_of(muscle, **overrides) -> MuscleMechanics:
                                source.element)
     try:
         return builder(muscle)
-    except ValueError as error:  # curve properties that define no valid curve
-        raise ModelError(str(error), source.file, source.line, source.element) from None
+    except (ValueError, ArithmeticError) as error:  # properties that define no valid curve
+        raise ModelError(str(error) or type(error).__name__, source.file, source.line,
+                         source.element) from None
 
 
 def equilibrate(muscle, musculotendon_length, activation=1.0, **overrides) -> EquilibriumResult:
@@ -227,4 +234,8 @@ def equilibrate(muscle, musculotendon_length, activation=1.0, **overrides) -> Eq
 
     Pure function of its arguments; ``overrides`` as in ``mechanics_of``
     (e.g. ``optimal_fiber_length=0.1, tendon_slack_length=0.2``)."""
-    return equilibrate_mechanics(mechanics_of(muscle, **overrides), musculotendon_length, activation)
+    mechanics = mechanics_of(muscle, **overrides)
+    # Extreme but valid curve properties overflow exp() far from the solution;
+    # the solver's bracket handles that, so keep numpy quiet about it.
+    with np.errstate(over="ignore", invalid="ignore"):
+        return equilibrate_mechanics(mechanics, musculotendon_length, activation)
