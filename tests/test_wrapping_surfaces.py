@@ -9,7 +9,7 @@ import pytest
 from muscleopt.model.description import PathWrap, Source, Transform, WrapObject
 from muscleopt.paths.wrapping import (MANDATORY_WRAP, NO_WRAP, WRAPPED, closest_point_on_ellipsoid,
                                       compute_wrapped_path, parse_quadrant, wrap_cylinder,
-                                      wrap_ellipsoid, wrap_segment, wrap_sphere, wrap_torus,
+                                      wrap_ellipsoid, wrap_sphere, wrap_torus,
                                       wrapped_path_length)
 
 

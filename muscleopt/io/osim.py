@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from lxml import etree
 
 from muscleopt.errors import ModelError, UnsupportedError
 from muscleopt.io.xml import parse_xml
@@ -603,37 +602,40 @@ class _Reader:
                     continue
                 if name in wraps:
                     raise self.error(wrap_node, f"duplicate wrap object name {name!r}")
-                dimensions: dict[str, Any] = {}
-                for tag in ("radius", "length", "inner_radius", "outer_radius"):
-                    value = self.number(wrap_node, tag)
-                    if value is not None:
-                        dimensions[tag] = value
-                radii = self.floats(wrap_node, "dimensions", 3)
-                if radii is not None:
-                    dimensions["dimensions"] = radii
-                for tag, value in dimensions.items():
-                    if not np.all(np.asarray(value) > 0):
-                        raise self.error(self.child(wrap_node, tag), f"wrap object <{tag}> must be "
-                                         f"positive, got {value}")
-                required = {"WrapCylinder": ("radius", "length"), "WrapSphere": ("radius",),
-                            "WrapEllipsoid": ("dimensions",),
-                            "WrapTorus": ("inner_radius", "outer_radius")}[wrap_node.tag]
-                missing = [tag for tag in required if tag not in dimensions]
-                if missing:
-                    raise self.error(wrap_node, f"{wrap_node.tag} without <{missing[0]}>")
-                quadrant = self.text(wrap_node, "quadrant", "all")
-                if quadrant not in QUADRANTS:
-                    raise self.error(self.child(wrap_node, "quadrant"), f"quadrant {quadrant!r} of "
-                                     f"wrap object {name!r} is not one of all, x, +x, -x, y, +y, "
-                                     "-y, z, +z, -z")
-                placement = Transform(
-                    body_fixed_xyz(self.floats(wrap_node, "xyz_body_rotation", 3, [0, 0, 0])),
-                    self.floats(wrap_node, "translation", 3, [0, 0, 0]))
-                wraps[name] = WrapObject(name, wrap_node.tag, body, placement,
-                                         self.flag(wrap_node, "active", True),
-                                         quadrant, dimensions,
-                                         self.source(wrap_node))
+                wraps[name] = self.wrap_object(wrap_node, body)
         return wraps
+
+    def wrap_object(self, wrap_node, body: str) -> WrapObject:
+        """A wrap surface on ``body``, its sizes checked (used by the URDF reader too)."""
+        name = wrap_node.get("name")
+        dimensions: dict[str, Any] = {}
+        for tag in ("radius", "length", "inner_radius", "outer_radius"):
+            value = self.number(wrap_node, tag)
+            if value is not None:
+                dimensions[tag] = value
+        radii = self.floats(wrap_node, "dimensions", 3)
+        if radii is not None:
+            dimensions["dimensions"] = radii
+        for tag, value in dimensions.items():
+            if not np.all(np.asarray(value) > 0):
+                raise self.error(self.child(wrap_node, tag), f"wrap object <{tag}> must be "
+                                 f"positive, got {value}")
+        required = {"WrapCylinder": ("radius", "length"), "WrapSphere": ("radius",),
+                    "WrapEllipsoid": ("dimensions",),
+                    "WrapTorus": ("inner_radius", "outer_radius")}[wrap_node.tag]
+        missing = [tag for tag in required if tag not in dimensions]
+        if missing:
+            raise self.error(wrap_node, f"{wrap_node.tag} without <{missing[0]}>")
+        quadrant = self.text(wrap_node, "quadrant", "all")
+        if quadrant not in QUADRANTS:
+            raise self.error(self.child(wrap_node, "quadrant"), f"quadrant {quadrant!r} of "
+                             f"wrap object {name!r} is not one of all, x, +x, -x, y, +y, "
+                             "-y, z, +z, -z")
+        placement = Transform(
+            body_fixed_xyz(self.floats(wrap_node, "xyz_body_rotation", 3, [0, 0, 0])),
+            self.floats(wrap_node, "translation", 3, [0, 0, 0]))
+        return WrapObject(name, wrap_node.tag, body, placement, self.flag(wrap_node, "active", True),
+                          quadrant, dimensions, self.source(wrap_node))
 
     # -- muscles -------------------------------------------------------------------
     def read_muscles(self, bodies, coordinates, wraps, frames, ground):

@@ -49,7 +49,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from muscleopt.errors import ModelError, UnsupportedError, UserError
-from muscleopt.io.osim import _Reader, body_fixed_xyz
+from muscleopt.io.osim import _Reader
 from muscleopt.io.osim_write import edit_element_text
 from muscleopt.io.urdf_schema import MUSCLE_TYPES, schema
 from muscleopt.io.xml import parse_xml, parse_xml_bytes
@@ -540,20 +540,7 @@ class _UrdfReader:
             name = node.get("name")
             if name in wraps:
                 raise _error(self.muscles_file, node, f"duplicate wrap object name {name!r}")
-            body = self.link(node, bodies)
-            dimensions: dict[str, Any] = {}
-            for tag in ("radius", "length", "inner_radius", "outer_radius"):
-                value = reader.number(node, tag)
-                if value is not None:
-                    dimensions[tag] = value
-            radii = reader.floats(node, "dimensions", 3)
-            if radii is not None:
-                dimensions["dimensions"] = radii
-            placement = Transform(body_fixed_xyz(reader.floats(node, "xyz_body_rotation", 3, [0, 0, 0])),
-                                  reader.floats(node, "translation", 3, [0, 0, 0]))
-            wraps[name] = WrapObject(name, node.tag, body, placement, reader.flag(node, "active", True),
-                                     reader.text(node, "quadrant", "all"), dimensions,
-                                     _source(self.muscles_file, node))
+            wraps[name] = reader.wrap_object(node, self.link(node, bodies))
         return wraps
 
     def muscles(self, bodies, coordinates, wraps) -> dict[str, Muscle]:

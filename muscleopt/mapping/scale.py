@@ -19,10 +19,10 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 
 from muscleopt.errors import UserError
-from muscleopt.kinematics.skeleton import Skeleton, build_skeleton
+from muscleopt.kinematics.skeleton import build_skeleton
 from muscleopt.mapping.coordinates import spanned_coordinates
 from muscleopt.mapping.fit import LinearFit, fit_parameters
-from muscleopt.mapping.grid import PoseGrid, pose_grid
+from muscleopt.mapping.grid import pose_grid
 from muscleopt.mapping.sampling import ReferenceSample, grid_lengths, sample_reference
 from muscleopt.model.description import Model
 

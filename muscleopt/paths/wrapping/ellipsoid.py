@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import (EPS, INSIDE_RADIUS, MANDATORY_WRAP, NO_WRAP, ROUNDOFF_ERROR, WrapResult,
+from ._common import (EPS, INSIDE_RADIUS, MANDATORY_WRAP, ROUNDOFF_ERROR, WrapResult,
                       dot, dsign, empty_result, norm, normalize_or_zero, parse_quadrant)
 
 _MU_BLEND_MIN = 0.7073      # below: 100% fan

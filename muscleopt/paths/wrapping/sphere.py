@@ -80,8 +80,6 @@ def _compute(p1, p2, radius, axis, sign, out):
     second_a = (c1 | c3)[:, None]
     r1 = np.where(first_a, r1a, r1b)
     r2 = np.where(second_a, r2a, r2b)
-    r11 = np.where(first_a, r1b, r1a)  # the other candidates, for the flip below
-    r22 = np.where(second_a, r2b, r2a)
     far_side = np.zeros(n, bool)
 
     if sign != 0:
