@@ -20,7 +20,7 @@ from muscleopt.io.xml import parse_xml
 from muscleopt.model import functions as fn
 from muscleopt.model.description import (
     Body, Coordinate, CoordinateCoupler, Frame, Joint, Model, Muscle, PathPoint, PathWrap,
-    Source, Transform, TransformAxis, WrapObject)
+    Source, Transform, TransformAxis, WrapObject, order_couplers)
 
 MUSCLE_TYPES = (
     "Thelen2003Muscle", "Millard2012EquilibriumMuscle", "Millard2012AccelerationMuscle",
@@ -562,27 +562,7 @@ class _Reader:
                 function = fn.MultiplierFunction(function, scale)
             couplers.append(CoordinateCoupler(node.get("name", dependent), dependent, independents,
                                               function, self.source(node)))
-        # Order couplers so that a coupler's independent is resolved before use.
-        dependents = {c.dependent: c for c in couplers}
-        if len(dependents) != len(couplers):
-            raise ModelError("a coordinate is the dependent of two couplers", self.path)
-        ordered, done = [], set()
-
-        def visit(coupler, trail):
-            if coupler.dependent in done:
-                return
-            if coupler.dependent in trail:
-                raise ModelError(f"couplers form a cycle through {coupler.dependent!r}", self.path,
-                                 coupler.source.line, coupler.source.element)
-            for independent in coupler.independents:
-                if independent in dependents:
-                    visit(dependents[independent], trail | {coupler.dependent})
-            ordered.append(coupler)
-            done.add(coupler.dependent)
-
-        for coupler in couplers:
-            visit(coupler, frozenset())
-        return ordered
+        return order_couplers(couplers)
 
     # -- wrap objects ----------------------------------------------------------------
     def read_wrap_objects(self, bodies, ground):

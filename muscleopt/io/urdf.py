@@ -56,7 +56,7 @@ from muscleopt.io.xml import parse_xml, parse_xml_bytes
 from muscleopt.model import functions as fn
 from muscleopt.model.description import (
     Body, Coordinate, CoordinateCoupler, Frame, Joint, Model, Muscle, PathPoint, PathWrap,
-    Source, Transform, TransformAxis, WrapObject)
+    Source, Transform, TransformAxis, WrapObject, order_couplers)
 
 SCHEMA_VERSION = 1
 # No value in a model (metres, radians) is this large: larger ones are mistakes.
@@ -478,23 +478,7 @@ class _UrdfReader:
             found[name] = CoordinateCoupler(f"{name}_mimic", name, (independent,),
                                             fn.LinearFunction(multiplier, offset),
                                             _source(self.path, mimic))
-        ordered, done = [], set()
-
-        def visit(coupler, trail):
-            if coupler.dependent in done:
-                return
-            if coupler.dependent in trail:
-                raise ModelError(f"mimic joints form a cycle through {coupler.dependent!r}",
-                                 self.path, coupler.source.line, coupler.source.element)
-            independent = coupler.independents[0]
-            if independent in found:
-                visit(found[independent], trail | {coupler.dependent})
-            ordered.append(coupler)
-            done.add(coupler.dependent)
-
-        for coupler in found.values():
-            visit(coupler, frozenset())
-        return ordered
+        return list(order_couplers(list(found.values()), "mimic joints"))
 
     # -- muscles document -----------------------------------------------------------------
     def elements(self, tags):

@@ -111,6 +111,35 @@ class CoordinateCoupler:
     source: Source
 
 
+def order_couplers(couplers, what: str = "couplers") -> tuple[CoordinateCoupler, ...]:
+    """Couplers ordered so that each one's independent coordinates are set
+    before it is applied; a cycle is a ``ModelError`` at the coupler."""
+    from muscleopt.errors import ModelError
+
+    dependents = {c.dependent: c for c in couplers}
+    if len(dependents) != len(couplers):
+        repeated = next(c for c in couplers if dependents[c.dependent] is not c)
+        raise ModelError(f"coordinate {repeated.dependent!r} is the dependent of two {what}",
+                         repeated.source.file, repeated.source.line, repeated.source.element)
+    ordered, done = [], set()
+
+    def visit(coupler, trail):
+        if coupler.dependent in done:
+            return
+        if coupler.dependent in trail:
+            raise ModelError(f"{what} form a cycle through {coupler.dependent!r}",
+                             coupler.source.file, coupler.source.line, coupler.source.element)
+        for independent in coupler.independents:
+            if independent in dependents:
+                visit(dependents[independent], trail | {coupler.dependent})
+        ordered.append(coupler)
+        done.add(coupler.dependent)
+
+    for coupler in couplers:
+        visit(coupler, frozenset())
+    return tuple(ordered)
+
+
 @dataclass(frozen=True)
 class Body:
     name: str
