@@ -63,13 +63,13 @@ def report_bytes(result, path: str) -> bytes:
 
 def summary_text(result) -> str:
     frame = report_frame(result)
-    lines = [f"{'muscle':<16} {'method':<15} {'poses':>11} {'l_o [m]':>9} {'dl_o %':>7} "
+    lines = [f"{'muscle':<16} {'method':<15} {'poses used':>13} {'l_o [m]':>9} {'dl_o %':>7} "
              f"{'l_s [m]':>9} {'dl_s %':>7} {'rmse mm':>8}"]
     for row in frame.itertuples():
         if row.status != "optimized":
             lines.append(f"{row.muscle:<16} skipped: {row.reason}")
             continue
-        lines.append(f"{row.muscle:<16} {row.method:<15} {row.poses_used:>5}/{row.poses_sampled:<5} "
+        lines.append(f"{row.muscle:<16} {row.method:<15} {row.poses_used:>6}/{row.poses_sampled:<6} "
                      f"{row.optimal_fiber_length:>9.5f} {row.optimal_fiber_length_change_percent:>+7.2f} "
                      f"{row.tendon_slack_length:>9.5f} {row.tendon_slack_length_change_percent:>+7.2f} "
                      f"{row.rmse_mm:>8.3f}")
