@@ -543,3 +543,35 @@ def test_a_failed_second_rename_restores_the_first_file(tmp_path, monkeypatch):
         write_all_atomically([(first, b"new a"), (second, b"new b")])
     assert first.read_text() == "old a" and not second.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt"]
+
+
+def test_muscle_properties_missing_in_the_file_come_from_its_defaults(tmp_path):
+    """OpenSim registers the <defaults> objects of a file as the default of
+    their type: a muscle that leaves out a property takes the default's."""
+    from muscleopt.io import read_osim
+    text = REFERENCE.read_text()
+    start = text.index("<Thelen2003Muscle name=")
+    end = text.index("</Thelen2003Muscle>", start)
+    muscle = text[start:end]
+    name = muscle.split('"')[1]
+    stripped = muscle.replace(re.search(r"<max_isometric_force>[^<]*</max_isometric_force>",
+                                        muscle).group(0), "")
+    defaults = ('<defaults><Thelen2003Muscle name="default"><max_isometric_force>777'
+                '</max_isometric_force><FmaxTendonStrain>0.05</FmaxTendonStrain>'
+                '</Thelen2003Muscle></defaults>')
+    model_start = text.index(">", text.index("<Model ")) + 1
+    edited = text[:model_start] + defaults + text[model_start:start] + stripped + text[end:]
+    path = tmp_path / "defaults.osim"
+    path.write_text(edited)
+    read = read_osim(path).muscles[name]
+    assert read.max_isometric_force == 777
+    original = read_osim(REFERENCE).muscles[name]
+    expected = original.properties.get("FmaxTendonStrain", 0.05)
+    assert read.properties["FmaxTendonStrain"] == expected  # its own value wins
+    assert read.optimal_fiber_length == original.optimal_fiber_length
+    try:
+        import opensim
+    except ImportError:
+        return
+    opensim.Logger.setLevelString("error")
+    assert opensim.Model(str(path)).getMuscles().get(name).getMaxIsometricForce() == 777

@@ -231,6 +231,9 @@ class _Reader:
     # -- the model -----------------------------------------------------------------
     def read(self) -> Model:
         model = self.model
+        holder = self.child(model, "defaults")
+        self.defaults = {n.tag: n for n in (holder if holder is not None else [])
+                         if isinstance(n.tag, str)}
         name = model.get("name", Path(self.path).stem)
         if self.version >= 40000:
             bodies, ground, joints, coordinates, frames = self.read_skeleton_4()
@@ -640,7 +643,6 @@ class _Reader:
                        for p in self.objects(path_node, "PathPointSet"))
         if len(points) < 2:
             raise self.error(path_node, "a muscle path needs at least 2 points")
-        names = [p.name for p in points]
         path_wraps = []
         for wrap_node in self.objects(path_node, "PathWrapSet"):
             wrap_name = self.text(wrap_node, "wrap_object")
@@ -664,14 +666,25 @@ class _Reader:
             path_wraps.append(PathWrap(wrap_name, method,
                                        (int(value_range[0]), int(value_range[1])),
                                        self.source(wrap_node)))
-        del names
+        # A property the muscle does not state comes from the file's <defaults>
+        # object of its type, as OpenSim registers it (Object::
+        # updateDefaultObjectsFromXMLNode).
+        default_node = self.defaults.get(node.tag)
+        own = [c for c in node if isinstance(c.tag, str) and c.tag != "GeometryPath"]
+        inherited = [c for c in (default_node if default_node is not None else [])
+                     if isinstance(c.tag, str) and c.tag != "GeometryPath"
+                     and self.child(node, c.tag) is None]
         properties = {self.property_name(child): self.property_value(child)
-                      for child in node if isinstance(child.tag, str) and child.tag != "GeometryPath"}
+                      for child in (*inherited, *own)}
         values = {}
         for tag, default in (("max_isometric_force", None), ("optimal_fiber_length", None),
                              ("tendon_slack_length", None), ("pennation_angle_at_optimal", 0.0),
                              ("max_contraction_velocity", 10.0)):
-            value = self.number(node, tag, default)
+            value = self.number(node, tag)
+            if value is None and default_node is not None:
+                value = self.number(default_node, tag)
+            if value is None:
+                value = default
             if value is None:
                 raise self.error(node, f"missing <{tag}>")
             values[tag] = value
