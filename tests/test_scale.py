@@ -128,3 +128,31 @@ def test_arnold_onto_lhdl_matches_the_published_toolbox_output():
     assert others == {"lstsq"}
     print(f"test2: 27 muscles, max l_o deviation {100 * worst_lo:.3f}%, "
           f"max l_s deviation {1000 * worst_ls:.3f} mm from the published output")
+
+
+def test_scale_many_samples_the_reference_once_and_equals_scale():
+    from muscleopt.mapping import scale as scale_module
+
+    reference = shared_model("opensim-models/gait10dof18musc.osim")
+    targets = [shared_model("opensim-models/gait10dof18musc_subject01.osim"), reference]
+    calls = []
+    original = scale_module.sample_reference
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return original(*args, **kwargs)
+
+    scale_module.sample_reference = counting
+    try:
+        results = list(scale_module.scale_many(reference, targets, n_eval=4))
+    finally:
+        scale_module.sample_reference = original
+    groups = len({m.coordinates for m in results[0].optimized})
+    assert len(calls) == groups  # one sampling per coordinate group, shared by both targets
+    single = scale(reference, targets[0], n_eval=4)
+    for a, b in zip(results[0].muscles, single.muscles):
+        assert a.optimal_fiber_length == b.optimal_fiber_length
+        assert a.tendon_slack_length == b.tendon_slack_length
+    for muscle in results[1].optimized:  # onto itself: its own values back
+        assert muscle.optimal_fiber_length == pytest.approx(muscle.reference_optimal_fiber_length,
+                                                            abs=1e-12)

@@ -14,15 +14,15 @@ import fnmatch
 import math
 import time
 from dataclasses import dataclass, replace
-from typing import Callable, Iterable, Sequence
+from typing import Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
 from muscleopt.errors import UserError
 from muscleopt.kinematics.skeleton import build_skeleton
-from muscleopt.mapping.coordinates import spanned_coordinates
+from muscleopt.mapping.coordinates import SpannedCoordinates, spanned_coordinates
 from muscleopt.mapping.fit import LinearFit, fit_parameters
-from muscleopt.mapping.grid import pose_grid
+from muscleopt.mapping.grid import PoseGrid, pose_grid
 from muscleopt.mapping.sampling import ReferenceSample, grid_lengths, sample_reference
 from muscleopt.model.description import Model
 
@@ -124,16 +124,30 @@ def _load(model) -> Model:
     return read_model(model)
 
 
-def scale(reference, target, *, n_eval: int = 10, min_increment: float | None = None,
-          activation: float = 1.0, muscles: Iterable[str] | None = None,
-          coordinates: Iterable[str] | None = None,
-          fiber_range: tuple[float, float] | None = None,
-          progress: Callable[[int, int], None] | None = None) -> ScaleResult:
-    """Map the reference's muscle operating ranges onto the target.
-    ``reference``/``target`` are paths or ``Model``s; ``muscles`` and
-    ``coordinates`` restrict the work (names or glob patterns);
-    ``min_increment`` is in radians; ``progress(done, total)`` is called as
-    muscles complete."""
+@dataclass(frozen=True)
+class ReferencePlan:
+    """Everything a scaling needs from the reference, independent of any
+    target: the spanned coordinates of each muscle, the muscles grouped by
+    the coordinates they span, each group's grid and its equilibrated
+    samples. Compute it once and map it onto many targets (``scale_many``)."""
+
+    model: Model
+    settings: ScaleSettings
+    muscles: tuple[str, ...]  # the chosen reference muscles, in model order
+    spans: Mapping[str, SpannedCoordinates]
+    groups: Mapping[tuple[str, ...], tuple[str, ...]]  # coordinates -> muscles
+    grids: Mapping[tuple[str, ...], PoseGrid]
+    samples: Mapping[str, ReferenceSample]
+    seconds: float
+
+
+def plan_reference(reference, *, n_eval: int = 10, min_increment: float | None = None,
+                   activation: float = 1.0, muscles: Iterable[str] | None = None,
+                   coordinates: Iterable[str] | None = None,
+                   fiber_range: tuple[float, float] | None = None,
+                   progress: Callable[[int, int], None] | None = None) -> ReferencePlan:
+    """Sample and equilibrate the reference's muscles (options as ``scale``;
+    ``progress(done, total)`` counts sampled muscles)."""
     started = time.perf_counter()
     if n_eval < 2:
         raise UserError(f"--n-eval must be at least 2, got {n_eval}")
@@ -144,52 +158,98 @@ def scale(reference, target, *, n_eval: int = 10, min_increment: float | None = 
     settings = ScaleSettings(n_eval, min_increment, activation,
                              tuple(muscles) if muscles is not None else None,
                              tuple(coordinates) if coordinates is not None else None, fiber_range)
-    reference_model, target_model = _load(reference), _load(target)
-    chosen = _select(list(reference_model.muscles), settings.muscles, "muscle")
+    model = _load(reference)
+    chosen = _select(list(model.muscles), settings.muscles, "muscle")
     restrict = None
     if settings.coordinates is not None:
-        restrict = set(_select(list(reference_model.coordinates), settings.coordinates, "coordinate"))
-    reference_skeleton = build_skeleton(reference_model)
-    target_skeleton = build_skeleton(target_model)
-
-    results: dict[str, MuscleResult] = {}
+        restrict = set(_select(list(model.coordinates), settings.coordinates, "coordinate"))
+    skeleton = build_skeleton(model)
+    spans = {name: spanned_coordinates(skeleton, name, restrict) for name in chosen}
     groups: dict[tuple[str, ...], list[str]] = {}
-    spans = {}
     for name in chosen:
-        muscle = reference_model.muscles[name]
+        if spans[name].coordinates:
+            groups.setdefault(spans[name].coordinates, []).append(name)
+    grids, samples = {}, {}
+    total = sum(len(names) for names in groups.values())
+    for coordinate_names, names in groups.items():
+        grids[coordinate_names] = pose_grid(model, coordinate_names, n_eval, min_increment)
+        samples.update(sample_reference(skeleton, grids[coordinate_names], names, activation,
+                                        fiber_range))
+        if progress is not None:
+            progress(len(samples), total)
+    return ReferencePlan(model, settings, tuple(chosen), spans,
+                         {k: tuple(v) for k, v in groups.items()}, grids, samples,
+                         time.perf_counter() - started)
+
+
+def map_onto(plan: ReferencePlan, target,
+             progress: Callable[[int, int], None] | None = None) -> ScaleResult:
+    """Fit the target's parameters to a reference plan."""
+    started = time.perf_counter()
+    reference_model, target_model = plan.model, _load(target)
+    target_skeleton = build_skeleton(target_model)
+    results: dict[str, MuscleResult] = {}
+    for name in plan.muscles:
+        muscle, span = reference_model.muscles[name], plan.spans[name]
         if name not in target_model.muscles:
             results[name] = MuscleResult(name, muscle.type, SKIPPED, "not in the target model")
-            continue
-        span = spanned_coordinates(reference_skeleton, name, restrict)
-        spans[name] = span
-        if not span.coordinates:
+        elif not span.coordinates:
             detail = "; ".join(f"{c}: {r}" for c, r in span.skipped) or "no joint between its bodies"
             results[name] = MuscleResult(name, muscle.type, SKIPPED,
                                          f"spans no unlocked coordinate ({detail})")
-            continue
-        missing = [c for c in span.coordinates if c not in target_model.coordinates]
-        if missing:
+        elif missing := [c for c in span.coordinates if c not in target_model.coordinates]:
             results[name] = MuscleResult(name, muscle.type, SKIPPED,
                                          f"spans {', '.join(missing)}, which the target lacks")
+    done, evaluated = 0, 0
+    total = sum(1 for names in plan.groups.values() for n in names if n not in results)
+    for coordinate_names, names in plan.groups.items():
+        names = [n for n in names if n not in results]
+        if not names:
             continue
-        groups.setdefault(span.coordinates, []).append(name)
-
-    done, total, evaluated = 0, sum(len(g) for g in groups.values()), 0
-    for coordinate_names, names in groups.items():
-        grid = pose_grid(reference_model, coordinate_names, n_eval, min_increment)
+        grid = plan.grids[coordinate_names]
         evaluated += grid.size * 2
-        samples = sample_reference(reference_skeleton, grid, names, activation, fiber_range)
         target_lengths = grid_lengths(target_skeleton, grid, names)
         range_warnings = _range_warnings(reference_model, target_model, coordinate_names)
         for name in names:
-            results[name] = _fit_muscle(reference_model, target_model, samples[name],
-                                        target_lengths[name], spans[name], range_warnings)
+            results[name] = _fit_muscle(reference_model, target_model, plan.samples[name],
+                                        target_lengths[name], plan.spans[name], range_warnings)
             done += 1
             if progress is not None:
                 progress(done, total)
-    ordered = tuple(results[name] for name in chosen)
-    return ScaleResult(reference_model, target_model, settings, ordered,
-                       time.perf_counter() - started, evaluated)
+    ordered = tuple(results[name] for name in plan.muscles)
+    return ScaleResult(reference_model, target_model, plan.settings, ordered,
+                       time.perf_counter() - started + plan.seconds, evaluated)
+
+
+def scale(reference, target, *, n_eval: int = 10, min_increment: float | None = None,
+          activation: float = 1.0, muscles: Iterable[str] | None = None,
+          coordinates: Iterable[str] | None = None,
+          fiber_range: tuple[float, float] | None = None,
+          progress: Callable[[int, int], None] | None = None) -> ScaleResult:
+    """Map the reference's muscle operating ranges onto the target.
+    ``reference``/``target`` are paths or ``Model``s; ``muscles`` and
+    ``coordinates`` restrict the work (names or glob patterns);
+    ``min_increment`` is in radians; ``progress(done, total)`` is called as
+    muscles complete."""
+    # Progress over both halves: sampling the reference, then fitting the target.
+    first = second = None
+    if progress is not None:
+        def first(done, total):
+            progress(done, 2 * total)
+
+        def second(done, total):
+            progress(total + done, 2 * total)
+    plan = plan_reference(reference, n_eval=n_eval, min_increment=min_increment,
+                          activation=activation, muscles=muscles, coordinates=coordinates,
+                          fiber_range=fiber_range, progress=first)
+    return map_onto(plan, target, second)
+
+
+def scale_many(reference, targets: Iterable, **options) -> Iterator[ScaleResult]:
+    """Scale many targets from one reference, sampling the reference once."""
+    plan = plan_reference(reference, **options)
+    for target in targets:
+        yield map_onto(plan, target)
 
 
 def _range_warnings(reference: Model, target: Model, coordinates) -> tuple[str, ...]:
