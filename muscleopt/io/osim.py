@@ -248,19 +248,22 @@ class _Reader:
                      coordinates=coordinates, couplers=tuple(couplers), muscles=muscles,
                      wrap_objects=wraps, unsupported=tuple(self.unsupported), ground=ground)
 
-    def read_skeleton_4(self):
-        model = self.model
-        ground_node = self.child(model, "Ground")
-        ground = ground_node.get("name", "ground") if ground_node is not None else "ground"
-        bodies = {ground: Body(ground, self.source(ground_node) if ground_node is not None
-                               else Source(self.path))}
-        for node in self.objects(model, "BodySet"):
+    def read_bodies(self, bodies: dict[str, Body]) -> dict[str, Body]:
+        for node in self.objects(self.model, "BodySet"):
             if node.tag != "Body":
                 raise self.error(node, f"body type {node.tag} is not supported", UnsupportedError)
             body_name = self.required_name(node)
             if body_name in bodies:
                 raise self.error(node, f"duplicate body name {body_name!r}")
             bodies[body_name] = Body(body_name, self.source(node))
+        return bodies
+
+    def read_skeleton_4(self):
+        model = self.model
+        ground_node = self.child(model, "Ground")
+        ground = ground_node.get("name", "ground") if ground_node is not None else "ground"
+        bodies = self.read_bodies({ground: Body(ground, self.source(ground_node)
+                                                if ground_node is not None else Source(self.path))})
         # Frames known by path: bodies, ground, offset frames on joints and bodies.
         frames: dict[str, Frame] = {f"/bodyset/{b}": Frame(b) for b in bodies}
         frames[f"/{ground}"] = Frame(ground)
@@ -341,15 +344,8 @@ class _Reader:
 
     def read_skeleton_3(self):
         model = self.model
-        body_nodes = [n for n in self.objects(model, "BodySet")]
-        bodies: dict[str, Body] = {}
-        for node in body_nodes:
-            if node.tag != "Body":
-                raise self.error(node, f"body type {node.tag} is not supported", UnsupportedError)
-            body_name = self.required_name(node)
-            if body_name in bodies:
-                raise self.error(node, f"duplicate body name {body_name!r}")
-            bodies[body_name] = Body(body_name, self.source(node))
+        body_nodes = self.objects(model, "BodySet")
+        bodies = self.read_bodies({})
         ground = "ground" if "ground" in bodies else (body_nodes[0].get("name") if body_nodes else "ground")
         bodies.setdefault(ground, Body(ground, Source(self.path)))
         joints, coordinates = [], {}
