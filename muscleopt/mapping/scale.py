@@ -232,17 +232,15 @@ def scale(reference, target, *, n_eval: int = 10, min_increment: float | None = 
     ``min_increment`` is in radians; ``progress(done, total)`` is called as
     muscles complete."""
     # Progress over both halves: sampling the reference, then fitting the target.
-    first = second = None
-    if progress is not None:
-        def first(done, total):
-            progress(done, 2 * total)
+    def halves(offset):
+        if progress is None:
+            return None
+        return lambda done, total: progress(offset * total + done, 2 * total)
 
-        def second(done, total):
-            progress(total + done, 2 * total)
     plan = plan_reference(reference, n_eval=n_eval, min_increment=min_increment,
                           activation=activation, muscles=muscles, coordinates=coordinates,
-                          fiber_range=fiber_range, progress=first)
-    return map_onto(plan, target, second)
+                          fiber_range=fiber_range, progress=halves(0))
+    return map_onto(plan, target, halves(1))
 
 
 def scale_many(reference, targets: Iterable, **options) -> Iterator[ScaleResult]:
