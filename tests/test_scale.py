@@ -156,3 +156,12 @@ def test_scale_many_samples_the_reference_once_and_equals_scale():
     for muscle in results[1].optimized:  # onto itself: its own values back
         assert muscle.optimal_fiber_length == pytest.approx(muscle.reference_optimal_fiber_length,
                                                             abs=1e-12)
+
+
+def test_progress_counts_up_to_its_total_once():
+    path = shared_model("opensim-models/gait10dof18musc.osim")
+    calls = []
+    scale(path, path, n_eval=3, progress=lambda done, total: calls.append((done, total)))
+    done = [d for d, _ in calls]
+    assert done == sorted(done) and len({t for _, t in calls}) == 1
+    assert calls[-1][0] == calls[-1][1] == 2 * 18
