@@ -15,8 +15,9 @@ from typing import Iterable, Mapping
 
 import numpy as np
 
-from muscleopt.kinematics.skeleton import Skeleton, body_placements
-from muscleopt.model.description import Muscle
+from muscleopt.kinematics.skeleton import Skeleton, body_placements, configurations
+from muscleopt.model.description import Muscle, WrapObject
+from muscleopt.paths.wrapping import wrapped_path_length
 
 # OpenSim/Simulation/Model/ConditionalPathPoint.cpp isActive(): range +- 1e-5.
 _CONDITIONAL_TOLERANCE = 1e-5
@@ -70,14 +71,11 @@ def straight_path_length(points: np.ndarray, active: np.ndarray) -> np.ndarray:
     return np.where(has_previous, np.linalg.norm(segment, axis=-1), 0.0).sum(axis=1)
 
 
-def wrap_frames(skeleton: Skeleton, muscle: Muscle, placements: Placements):
-    frames = []
-    for path_wrap in muscle.wraps:
-        wrap = skeleton.model.wrap_objects[path_wrap.wrap_object]
-        rotation, translation = placements[wrap.body]
-        frames.append((rotation @ wrap.placement.rotation,
-                       rotation @ wrap.placement.translation + translation))
-    return frames
+def wrap_frame(wrap: WrapObject, placements: Placements) -> tuple[np.ndarray, np.ndarray]:
+    """The wrap surface's frame in the world: rotations (P,3,3), translations (P,3)."""
+    rotation, translation = placements[wrap.body]
+    return (rotation @ wrap.placement.rotation,
+            rotation @ wrap.placement.translation + translation)
 
 
 def musculotendon_lengths(skeleton: Skeleton, coordinates: np.ndarray,
@@ -85,8 +83,6 @@ def musculotendon_lengths(skeleton: Skeleton, coordinates: np.ndarray,
                           q: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Musculotendon length (P,) of each muscle for full coordinate values
     (P, n_coordinates)."""
-    from muscleopt.kinematics.skeleton import configurations
-
     model = skeleton.model
     names = list(model.muscles if muscles is None else muscles)
     if q is None:
@@ -104,12 +100,10 @@ def musculotendon_lengths(skeleton: Skeleton, coordinates: np.ndarray,
 def muscle_length(skeleton: Skeleton, muscle: Muscle, coordinates: np.ndarray,
                   placements: Placements) -> np.ndarray:
     points, active = path_points(skeleton, muscle, coordinates, placements)
+    # Inactive wrap objects are left out of the path, as OpenSim does.
     wraps = [(skeleton.model.wrap_objects[w.wrap_object], w) for w in muscle.wraps]
     wraps = [(wrap, path_wrap) for wrap, path_wrap in wraps if wrap.active]
     if not wraps:
         return straight_path_length(points, active)
-    from muscleopt.paths.wrapping import wrapped_path_length
-
-    frames = [f for f, w in zip(wrap_frames(skeleton, muscle, placements), muscle.wraps)
-              if skeleton.model.wrap_objects[w.wrap_object].active]
+    frames = [wrap_frame(wrap, placements) for wrap, _ in wraps]
     return wrapped_path_length(points, active, wraps, frames)
