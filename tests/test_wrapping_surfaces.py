@@ -286,19 +286,25 @@ def test_surface_against_opensim(kind, dims, quadrant, method, extra):
     assert np.all(err <= 1e-6), err.max()
 
 
-def test_torus_against_opensim():
-    """The torus' circle point comes from MINPACK lmdif in OpenSim (1e-4
-    tolerance, sometimes another root): most, not all, poses agree."""
+TORUS_CASES = [({"inner_radius": 0.01, "outer_radius": 0.05}, q, 0.08) for q in ("all", "x", "-y", "z")] \
+    + [({"inner_radius": 0.02, "outer_radius": 0.04}, q, 0.2) for q in ("all", "-x")]
+
+
+@pytest.mark.parametrize("dims,quadrant,extent", TORUS_CASES)
+def test_torus_against_opensim(dims, quadrant, extent):
+    """OpenSim finds the torus' circle point with its modified MINPACK lmdif
+    at a loose tolerance; a converged root finder lands elsewhere on ~2-4% of
+    poses (up to 0.38 m here). We run the same lmdif, so every pose agrees to
+    rounding (max ~1e-14 m on 20000 poses)."""
     try:
         import opensim as osim
     except Exception as exc:  # pragma: no cover
         pytest.skip(f"opensim is not importable: {exc}")
     osim.Logger.setLevelString("error")
-    dims = {"inner_radius": 0.01, "outer_radius": 0.05}
-    m, state, mus, w = _synthetic(osim, "WrapTorus", dims, "all", "hybrid", False)
-    n = 200
+    m, state, mus, w = _synthetic(osim, "WrapTorus", dims, quadrant, "hybrid", False)
+    n = 300
     rng = np.random.default_rng(5)
-    pts = rng.uniform(-0.08, 0.08, (n, 2, 3))
+    pts = rng.uniform(-extent, extent, (n, 2, 3))
     coords = m.getCoordinateSet()
     expected = np.empty(n)
     for i in range(n):
@@ -310,11 +316,32 @@ def test_torus_against_opensim():
     X = w.getTransform()
     R = np.array([[X.R().asMat33().get(i, j) for j in range(3)] for i in range(3)])
     t = np.array([X.p().get(i) for i in range(3)])
-    wo = WrapObject("surf", "WrapTorus", "ground", Transform(R, t), True, "all", dims, Source("t"))
+    wo = WrapObject("surf", "WrapTorus", "ground", Transform(R, t), True, quadrant, dims, Source("t"))
     res = compute_wrapped_path(pts, np.ones((n, 2), bool),
                                [(wo, PathWrap("surf", "hybrid", (-1, -1), Source("t")))], [(R, t)])
     err = np.abs(res.length - expected)
-    good = err <= 1e-6
-    print(f"\nWrapTorus: {res.wrapped[:, 0].sum()} of {n} wrap; {good.sum()} within 1e-6 m, "
+    print(f"\nWrapTorus {quadrant} {dims}: {res.wrapped[:, 0].sum()} of {n} wrap; "
+          f"{(err <= 1e-6).sum()} within 1e-6 m, {(err <= 1e-12).sum()} within 1e-12 m, "
           f"max |error| {err.max():.3g} m")
-    assert good.mean() >= 0.9
+    assert res.wrapped[:, 0].sum() > 30
+    assert np.all(err <= 1e-10), err.max()
+
+
+def test_torus_degenerate_segments():
+    # p1 == p2 (NaN residual: lmdif keeps u = 0), a line along the torus axis
+    # (NaN circle point), and a well-posed vertical line: no exception, and the
+    # well-posed one wraps.
+    p1 = np.array([[0.01, 0.02, 0.03], [0.0, 0.0, 0.05], [0.045, 0.0, 0.03]])
+    p2 = np.array([[0.01, 0.02, 0.03], [0.0, 0.0, -0.05], [0.045, 0.0, -0.03]])
+    res = wrap_torus(p1, p2, 0.01, 0.05)
+    assert res.wrapped[2] and np.isfinite(res.length[2])
+    assert np.isnan(res.length[:2]).all()
+
+
+def test_lmdif1_matches_a_plain_root():
+    from muscleopt.paths.wrapping.lmdif import lmdif1
+    target = np.array([0.3, -2.0, 5.0])
+    x, info, nfev = lmdif1(lambda x, i: x - target[i], 3, 1e-10, 1e-10, 0.0, 500, 0.2)
+    assert np.allclose(x, target, atol=1e-8) and (info > 0).all() and (nfev < 500).all()
+    x, info, nfev = lmdif1(lambda x, i: np.full(len(i), np.nan), 2, 1e-4, 1e-4, 0.0, 500, 0.2, 1.5)
+    assert (x == 1.5).all() and (info == 5).all()

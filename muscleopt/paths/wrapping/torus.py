@@ -5,11 +5,13 @@ OpenSim finds the point of the muscle line "closest" to the torus' centre
 circle (radius ``outer_radius`` in the z = 0 plane), puts a cylinder of
 radius ``inner_radius`` tangent to that circle there, constrained to the side
 facing the torus axis, and wraps over that cylinder. Its "closest" point is
-the root of the residual calcCircleResids, which (as written in OpenSim)
-weighs the circle term twice; we solve the same residual, from both end
-points as OpenSim does, but with a converged Newton iteration where OpenSim
-runs MINPACK lmdif to a 1e-4 relative tolerance: results can differ from
-OpenSim's by that tolerance's effect.
+the zero (or least-squares minimum) of the residual calcCircleResids (as written in
+OpenSim, it weighs the circle term twice), found from each end point in turn
+by OpenSim's modified MINPACK lmdif at its loose settings (ftol = xtol = 1e-4,
+factor 0.2, start u = 0). We run the same lmdif (lmdif.py), operation for
+operation, so we land on the same one of the residual's several roots and,
+in practice, on the same floating-point result; a converged root finder
+differs on ~2-4% of segments (other root, or the tolerance's effect).
 
 WrapTorus always reports WRAPPED (never MANDATORY_WRAP), also when the
 cylinder does not wrap; such results carry NaN points (OpenSim: NaN from its
@@ -22,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import cylinder as _cylinder
+from .lmdif import lmdif1
 from ._common import WRAPPED, WrapResult, dsign, empty_result, normalize_or_zero, parse_quadrant
 
 _CYL_LENGTH = 10000.0
@@ -62,42 +65,38 @@ def wrap_torus(p1, p2, inner_radius: float, outer_radius: float, quadrant: str =
     return WrapResult(**out)
 
 
-def _residual(u, a, nvec, r):
-    """calcCircleResids for the line a + u n, and its derivative in u."""
-    c2 = 2.0 * np.sum(a * nvec, axis=1)
-    c3 = a[:, 0] * nvec[:, 0] + a[:, 1] * nvec[:, 1]
-    c4 = nvec[:, 0] ** 2 + nvec[:, 1] ** 2
-    c5 = a[:, 0] ** 2 + a[:, 1] ** 2
-    q = u * u * c4 + 2.0 * c3 * u + c5
-    sq = np.sqrt(q)
-    g = 2.0 * c4 * u + 2.0 * c3
-    f = c2 + 2.0 * u - 2.0 * r * g / sq
-    df = 2.0 - 2.0 * r * (2.0 * c4 / sq - 0.5 * g * g / (q * sq))
-    return f, df
+# WrapTorus::findClosestPoint's lmdif_C settings.
+_FTOL = 1e-4
+_XTOL = 1e-4
+_GTOL = 0.0
+_MAXFEV = 500
+_FACTOR = 0.2
+
+
+def _line(a, b):
+    """Unit direction of a->b, computed as calcCircleResids does."""
+    d = b - a
+    mag = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
+    return d / mag[:, None]
 
 
 def _solve(a, b, r):
-    """Root of the residual along a->b from u = 0 (safeguarded Newton)."""
-    nvec, _ = normalize_or_zero(b - a)
-    u = np.zeros(a.shape[0])
-    f, df = _residual(u, a, nvec, r)
-    for _ in range(100):
-        step = -f / df
-        step = np.where(np.isfinite(step), step, 0.0)
-        # Halve a step that does not reduce |f| (a few times at most).
-        trial = u + step
-        ft, dft = _residual(trial, a, nvec, r)
-        for _ in range(30):
-            bad = ~(np.abs(ft) <= np.abs(f)) & (step != 0.0)
-            if not bad.any():
-                break
-            step = np.where(bad, 0.5 * step, step)
-            trial = u + step
-            ft, dft = _residual(trial, a, nvec, r)
-        done = np.abs(step) <= 1e-13 * (1.0 + np.abs(u))
-        u, f, df = trial, ft, dft
-        if done.all():
-            break
+    """The point a + u n (n = unit a->b) that OpenSim's lmdif returns for
+    calcCircleResids, started at u = 0: the residual
+    c2 + 2u - 2 r (2 c4 u + 2 c3) / sqrt(c4 u^2 + 2 c3 u + c5)."""
+    nvec = _line(a, b)
+    ax, ay, az = a[:, 0], a[:, 1], a[:, 2]
+    nx, ny, nz = nvec[:, 0], nvec[:, 1], nvec[:, 2]
+    c2 = 2.0 * (ax * nx + ay * ny + az * nz)
+    c3 = ax * nx + ay * ny
+    c4 = nx * nx + ny * ny
+    c5 = ax * ax + ay * ay
+
+    def resid(u, i):
+        return (c2[i] + 2.0 * u) - 2.0 * r * (2.0 * c4[i] * u + 2.0 * c3[i]) / np.sqrt(
+            u * u * c4[i] + 2.0 * c3[i] * u + c5[i])
+
+    u, _, _ = lmdif1(resid, a.shape[0], _FTOL, _XTOL, _GTOL, _MAXFEV, _FACTOR, 0.0)
     return a + u[:, None] * nvec
 
 
@@ -105,15 +104,17 @@ def _closest_on_circle(radius, p1, p2, axis, sign):
     """WrapTorus::findClosestPoint: the circle point under the better of the two
     line points found from p1 and from p2; False where a constrained torus has
     neither on its active side (no wrap)."""
-    a1 = _solve(p1, p2, radius)
-    a2 = _solve(p2, p1, radius)
+    n = p1.shape[0]
+    both = _solve(np.concatenate([p1, p2]), np.concatenate([p2, p1]), radius)
+    a1, a2 = both[:n], both[n:]
 
     def distance(x):
-        rho = np.sqrt(x[:, 0] ** 2 + x[:, 1] ** 2)
-        return np.sqrt(np.sum(x * x, axis=1) + radius * radius - 2.0 * radius * rho)
+        xx, yy, zz = x[:, 0], x[:, 1], x[:, 2]
+        return np.sqrt(xx * xx + yy * yy + zz * zz + radius * radius
+                       - 2.0 * radius * np.sqrt(xx * xx + yy * yy))
 
     d1, d2 = distance(a1), distance(a2)
-    found = np.ones(p1.shape[0], bool)
+    found = np.ones(n, bool)
     if sign != 0:
         ok1 = dsign(a1[:, axis]) == sign
         ok2 = dsign(a2[:, axis]) == sign
@@ -122,7 +123,7 @@ def _closest_on_circle(radius, p1, p2, axis, sign):
     else:
         second = ~(d1 < d2)
     best = np.where(second[:, None], a2, a1)
-    rho = np.sqrt(best[:, 0] ** 2 + best[:, 1] ** 2)
+    rho = np.sqrt(best[:, 0] * best[:, 0] + best[:, 1] * best[:, 1])
     centre = np.stack([best[:, 0] * radius / rho, best[:, 1] * radius / rho,
                        np.zeros_like(rho)], axis=1)
     return centre, found
