@@ -237,5 +237,5 @@ def equilibrate(muscle, musculotendon_length, activation=1.0, **overrides) -> Eq
     mechanics = mechanics_of(muscle, **overrides)
     # Extreme but valid curve properties overflow exp() far from the solution;
     # the solver's bracket handles that, so keep numpy quiet about it.
-    with np.errstate(over="ignore", invalid="ignore"):
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         return equilibrate_mechanics(mechanics, musculotendon_length, activation)
