@@ -86,11 +86,14 @@ def _thelen(muscle) -> MuscleMechanics:
     # Thelen2003Muscle.cpp: constructProperties, calcfal/calcfpe/calcfse and
     # initMuscleState (equilibrium at the activation as given, fv = 1).
     p = muscle.properties
+    shape_passive = _number(p, "KshapePassive", 5.0)
+    if not shape_passive < 700.0:  # exp(KshapePassive) must stay finite
+        raise ValueError(f"<KshapePassive> {shape_passive:g} is too large (at most 700)")
     return MuscleMechanics(
         **_common(muscle),
         active_force_length=curves.ThelenActiveForceLength(_number(p, "KshapeActive", 0.45)),
         passive_force_length=curves.ThelenPassiveForceLength(_number(p, "FmaxMuscleStrain", 0.6),
-                                                             _number(p, "KshapePassive", 5.0)),
+                                                             shape_passive),
         tendon_force_length=curves.ThelenTendonForceLength(_number(p, "FmaxTendonStrain", 0.04)),
         pennation="fixed_width",
         maximum_pennation_angle=_number(p, "maximum_pennation_angle", float(np.arccos(0.1))),
