@@ -122,8 +122,8 @@ def test_arnold_onto_lhdl_matches_the_published_toolbox_output():
     assert pect.method == "tendon_fraction"
     assert [a[0] for a in pect.fit.attempts] == ["lstsq", "nnls", "tendon_fraction"]
     assert pect.fit.attempts[0][2] < 0 and pect.fit.attempts[1][2] == 0
-    assert pect.optimal_fiber_length == pytest.approx(0.14995, rel=2e-3)
-    assert pect.tendon_slack_length == pytest.approx(0.0010021, abs=0.3e-3)
+    assert pect.optimal_fiber_length == pytest.approx(0.14995, rel=5e-4)
+    assert pect.tendon_slack_length == pytest.approx(0.0010021, abs=5e-6)
     others = {m.method for m in result.optimized if m.muscle != "pect_r"}
     assert others == {"lstsq"}
     print(f"test2: 27 muscles, max l_o deviation {100 * worst_lo:.3f}%, "
@@ -165,3 +165,36 @@ def test_progress_counts_up_to_its_total_once():
     done = [d for d, _ in calls]
     assert done == sorted(done) and len({t for _, t in calls}) == 1
     assert calls[-1][0] == calls[-1][1] == 2 * 18
+
+
+def test_arnold_onto_lhdl_equals_the_algorithm_through_opensim():
+    """Same job through OpenSim 4.6's API: ours agrees within 1e-4 relative
+    on l_o and 0.02 mm on l_s (OpenSim stops Schutte1993 equilibria at 0.01 N,
+    so its own numbers are approximate to that order); both differ from the
+    toolbox's published output (made with OpenSim 3) by the same few
+    hundredths of a percent."""
+    opensim = opensim_or_skip()
+    reference = shared_model("MuscleParamOptimizer-tests/test2_reference.osim")
+    target = shared_model("MuscleParamOptimizer-tests/test2_target.osim")
+    result = scale(reference, target, n_eval=10)
+    plain = [m for m in result.optimized if m.method == "lstsq"]
+    coordinates = {m.coordinates for m in plain}
+    assert len(coordinates) == 1  # every Arnold muscle here spans the hip only
+    grid = pose_grid(result.reference, coordinates.pop(), 10).given()
+    names = [m.muscle for m in plain]
+    theirs = opensim_sample(opensim, reference, grid, names, equilibrate=True)
+    their_target = opensim_sample(opensim, target, grid, names, equilibrate=False)
+    worst_lo = worst_ls = 0.0
+    for muscle in plain:
+        described = result.reference.muscles[muscle.muscle]
+        solution, used = opensim_fit(theirs[muscle.muscle], their_target[muscle.muscle]["length"],
+                                     described.optimal_fiber_length,
+                                     described.tendon_slack_length,
+                                     described.pennation_angle_at_optimal)
+        assert used == muscle.poses_used
+        lo = abs(muscle.optimal_fiber_length / solution[0] - 1)
+        ls = abs(muscle.tendon_slack_length - solution[1])
+        worst_lo, worst_ls = max(worst_lo, lo), max(worst_ls, ls)
+        assert lo < 1e-4 and ls < 2e-5, muscle.muscle
+    print(f"test2 through OpenSim 4.6: {len(plain)} muscles, l_o within {worst_lo:.1e} relative, "
+          f"l_s within {1000 * worst_ls:.4f} mm")
