@@ -198,3 +198,33 @@ def test_arnold_onto_lhdl_equals_the_algorithm_through_opensim():
         assert lo < 1e-4 and ls < 2e-5, muscle.muscle
     print(f"test2 through OpenSim 4.6: {len(plain)} muscles, l_o within {worst_lo:.1e} relative, "
           f"l_s within {1000 * worst_ls:.4f} mm")
+
+
+def test_muscles_the_target_lacks_or_cannot_move_are_skipped_with_a_reason(tmp_path):
+    import re
+    from muscleopt.io import read_osim
+
+    reference = shared_model("opensim-models/gait10dof18musc.osim")
+    text = shared_model("opensim-models/gait10dof18musc_subject01.osim").read_text()
+    # The target loses soleus_l, and its right ankle coordinate has another name.
+    text = re.sub(r'<Millard2012EquilibriumMuscle name="soleus_l">.*?</Millard2012EquilibriumMuscle>',
+                  "", text, flags=re.S)
+    text = text.replace("ankle_angle_r", "ankle_r_renamed")
+    target = tmp_path / "target.osim"
+    target.write_text(text)
+    result = scale(reference, target, n_eval=3)
+    by_name = {m.muscle: m for m in result.muscles}
+    assert by_name["soleus_l"].status == "skipped"
+    assert by_name["soleus_l"].reason == "not in the target model"
+    for name in ("soleus_r", "tib_ant_r", "gastroc_r"):
+        assert by_name[name].status == "skipped"
+        assert "ankle_angle_r" in by_name[name].reason and "target lacks" in by_name[name].reason
+    assert by_name["soleus_r"].fit is None
+    assert by_name["hamstrings_r"].status == "optimized"
+    written = target.with_name("written.osim")
+    written.write_bytes(result.model_bytes())
+    original, after = read_osim(target), read_osim(written)
+    for name in ("soleus_r", "tib_ant_r", "gastroc_r"):  # left as they were
+        assert after.muscles[name].optimal_fiber_length == original.muscles[name].optimal_fiber_length
+    assert after.muscles["hamstrings_r"].optimal_fiber_length != \
+        original.muscles["hamstrings_r"].optimal_fiber_length
