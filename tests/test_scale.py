@@ -228,3 +228,29 @@ def test_muscles_the_target_lacks_or_cannot_move_are_skipped_with_a_reason(tmp_p
         assert after.muscles[name].optimal_fiber_length == original.muscles[name].optimal_fiber_length
     assert after.muscles["hamstrings_r"].optimal_fiber_length != \
         original.muscles["hamstrings_r"].optimal_fiber_length
+
+
+def test_a_coordinate_whose_effect_vanishes_in_the_default_pose_is_still_spanned():
+    """A path from a pelvis point on the hip-rotation axis (in the default
+    pose) to an off-axis femur point: hip rotation leaves its length unchanged
+    at the default pose, not once the hip is flexed."""
+    import dataclasses
+    from conftest import SAMPLE_MODELS
+    from muscleopt.io import read_osim
+    from muscleopt.kinematics.skeleton import build_skeleton
+    from muscleopt.mapping.coordinates import spanned_coordinates
+
+    model = read_osim(SAMPLE_MODELS / "leg_reference.osim")
+    hip = next(j for j in model.joints if j.name == "hip_r")
+    assert tuple(hip.rotations[2].axis) == (0.0, 1.0, 0.0)
+    offset = hip.parent.offset
+    on_axis = offset.translation + offset.rotation @ np.array([0.0, 0.15, 0.0])
+    template = model.muscles["glut_med_r"]
+    start = dataclasses.replace(template.path[0], location=on_axis, frame=hip.parent.__class__(
+        hip.parent.body))
+    end = dataclasses.replace(template.path[-1], location=np.array([0.04, -0.2, 0.03]))
+    probe = dataclasses.replace(template, name="probe", path=(start, end), wraps=())
+    model = dataclasses.replace(model, muscles={**model.muscles, "probe": probe})
+    span = spanned_coordinates(build_skeleton(model), "probe")
+    assert "hip_rotation_r" in span.coordinates
+    assert set(span.coordinates) == {"hip_flexion_r", "hip_adduction_r", "hip_rotation_r"}

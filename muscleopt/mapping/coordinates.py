@@ -24,6 +24,8 @@ from muscleopt.paths.length import musculotendon_lengths
 # not spanned (1 nm: far below any physiological effect, far above round-off).
 LENGTH_CHANGE_TOLERANCE = 1e-9
 _PROBE_POINTS = 9
+_RANDOM_BACKGROUNDS = 3
+_BACKGROUND_SEED = 2016
 
 
 @dataclass(frozen=True)
@@ -92,6 +94,49 @@ def candidate_coordinates(model: Model, muscle: Muscle) -> tuple[list[str], list
     return candidates, skipped
 
 
+def _length_changes(skeleton: Skeleton, muscle_name: str, swept: list[str],
+                    backgrounds: list[dict[str, float]]) -> np.ndarray:
+    """How much the muscle's length changes as each coordinate of ``swept``
+    sweeps its range with the other coordinates at each background's values
+    (a background gives every candidate a value): the largest change over the
+    backgrounds. All probes go through one batch of poses."""
+    model = skeleton.model
+    blocks = [(name, background) for background in backgrounds for name in swept]
+    count = _PROBE_POINTS * len(blocks)
+    given = {name: np.empty(count) for name in backgrounds[0]}
+    for b, (name, background) in enumerate(blocks):
+        rows = slice(b * _PROBE_POINTS, (b + 1) * _PROBE_POINTS)
+        for other, value in background.items():
+            given[other][rows] = value
+        given[name][rows] = np.linspace(*model.coordinates[name].range, _PROBE_POINTS)
+    coordinates = coordinate_values(skeleton, given, count)
+    lengths = musculotendon_lengths(skeleton, coordinates, [muscle_name])[muscle_name]
+    lengths = lengths.reshape(len(backgrounds), len(swept), _PROBE_POINTS)
+    # NaN (a path that cannot wrap in some probe pose) counts as no information.
+    with np.errstate(invalid="ignore"):
+        spans = np.nan_to_num(np.nanmax(lengths, axis=2) - np.nanmin(lengths, axis=2), nan=0.0)
+    return spans.max(axis=0)
+
+
+def _confirm(skeleton: Skeleton, muscle_name: str, candidates: list[str]) -> list[bool]:
+    """Whether each candidate changes the length: first with the others at
+    their defaults; a candidate that seems not to is probed again with the
+    others at fixed pseudo-random values, so that a coordinate whose effect
+    vanishes only in the default pose is not missed."""
+    model = skeleton.model
+    defaults = {name: model.coordinates[name].default_value for name in candidates}
+    changes = _length_changes(skeleton, muscle_name, candidates, [defaults])
+    doubtful = [name for name, change in zip(candidates, changes)
+                if not change > LENGTH_CHANGE_TOLERANCE]
+    if doubtful:
+        generator = np.random.default_rng(_BACKGROUND_SEED)
+        backgrounds = [{name: generator.uniform(*model.coordinates[name].range)
+                        for name in candidates} for _ in range(_RANDOM_BACKGROUNDS)]
+        again = dict(zip(doubtful, _length_changes(skeleton, muscle_name, doubtful, backgrounds)))
+        changes = [again.get(name, change) for name, change in zip(candidates, changes)]
+    return [change > LENGTH_CHANGE_TOLERANCE for change in changes]
+
+
 def spanned_coordinates(skeleton: Skeleton, muscle_name: str,
                         restrict: set[str] | None = None) -> SpannedCoordinates:
     model = skeleton.model
@@ -104,20 +149,8 @@ def spanned_coordinates(skeleton: Skeleton, muscle_name: str,
         candidates = [name for name in candidates if name in restrict]
     confirmed = []
     if candidates:
-        # All probes of all candidates in one batch of poses.
-        blocks = []
-        for name in candidates:
-            low, high = model.coordinates[name].range
-            blocks.append((name, np.linspace(low, high, _PROBE_POINTS)))
-        count = _PROBE_POINTS * len(blocks)
-        given = {name: np.full(count, model.coordinates[name].default_value) for name in candidates}
-        for b, (name, values) in enumerate(blocks):
-            given[name][b * _PROBE_POINTS:(b + 1) * _PROBE_POINTS] = values
-        coordinates = coordinate_values(skeleton, given, count)
-        lengths = musculotendon_lengths(skeleton, coordinates, [muscle_name])[muscle_name]
-        for b, (name, _) in enumerate(blocks):
-            change = np.ptp(lengths[b * _PROBE_POINTS:(b + 1) * _PROBE_POINTS])
-            if change > LENGTH_CHANGE_TOLERANCE:
+        for name, changes in zip(candidates, _confirm(skeleton, muscle_name, candidates)):
+            if changes:
                 confirmed.append(name)
             else:
                 skipped.append((name, "does not change the muscle's length"))
