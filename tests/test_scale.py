@@ -254,3 +254,17 @@ def test_a_coordinate_whose_effect_vanishes_in_the_default_pose_is_still_spanned
     span = spanned_coordinates(build_skeleton(model), "probe")
     assert "hip_rotation_r" in span.coordinates
     assert set(span.coordinates) == {"hip_flexion_r", "hip_adduction_r", "hip_rotation_r"}
+
+
+def test_rajagopal_onto_itself_returns_its_own_parameters():
+    """80 Millard muscles over 40 wrap cylinders and two patella couplers,
+    spanning up to 4 coordinates."""
+    path = shared_model("opensim-models/Rajagopal2016.osim")
+    result = scale(path, path, n_eval=3)
+    assert len(result.optimized) == 80
+    assert max(len(m.coordinates) for m in result.optimized) == 4
+    for muscle in result.optimized:
+        assert muscle.optimal_fiber_length == pytest.approx(
+            muscle.reference_optimal_fiber_length, abs=1e-12), muscle.muscle
+        assert muscle.tendon_slack_length == pytest.approx(
+            muscle.reference_tendon_slack_length, abs=1e-12), muscle.muscle
