@@ -91,12 +91,10 @@ def test_gcv_spline_without_smoothing_equals_opensim(half_order):
 
 
 def test_gcv_spline_is_read_from_osim_xml(tmp_path):
-    from muscleopt.io.osim import _Reader
+    from muscleopt.io.osim import OsimReader
     from lxml import etree
     node = etree.fromstring("<GCVSpline name='f'><half_order>3</half_order>"
                             f"<x>{' '.join(map(str, X))}</x><y>{' '.join(map(str, Y))}</y>"
                             "</GCVSpline>")
-    reader = _Reader.__new__(_Reader)
-    reader.path = "inline.osim"
-    function = reader.function(node)
+    function = OsimReader("inline.osim").function(node)
     np.testing.assert_allclose(function(X), Y, atol=1e-12)

@@ -50,25 +50,37 @@ def body_fixed_xyz(angles) -> np.ndarray:
     return rx @ ry @ rz
 
 
-class _Reader:
-    def __init__(self, path: str):
+class OsimReader:
+    """Reads OpenSim XML: the element helpers (numbers, flags, functions,
+    properties, wrap objects) work on any element in OpenSim's vocabulary,
+    so the URDF muscles reader uses them too; ``load`` reads a whole .osim
+    document and ``read`` turns it into a ``Model``."""
+
+    def __init__(self, path: str, version: int = 40000):
         self.path = path
-        self.tree = parse_xml(path)
-        root = self.tree.getroot()
+        self.version = version
+        self.unsupported: list[str] = []
+        self.unsupported_wraps: dict[str, str] = {}  # name -> type
+        self.placed: set[str] = set()  # bodies connected to ground
+        self.defaults: dict[str, object] = {}
+
+    @classmethod
+    def load(cls, path: str) -> "OsimReader":
+        reader = cls(path)
+        reader.tree = parse_xml(path)
+        root = reader.tree.getroot()
         if not isinstance(root.tag, str) or root.tag != "OpenSimDocument":
             raise ModelError(f"not an OpenSim model (root element is <{root.tag}>, "
                              "expected <OpenSimDocument>)", path, root.sourceline)
         try:
-            self.version = int(root.get("Version", "0"))
+            reader.version = int(root.get("Version", "0"))
         except ValueError:
             raise ModelError("OpenSimDocument Version is not a number", path, root.sourceline) from None
         models = [child for child in root if child.tag == "Model"]
         if len(models) != 1:
             raise ModelError("expected exactly one <Model> element", path, root.sourceline)
-        self.model = models[0]
-        self.unsupported: list[str] = []
-        self.unsupported_wraps: dict[str, str] = {}  # name -> type
-        self.placed: set[str] = set()  # bodies connected to ground
+        reader.model = models[0]
+        return reader
 
     # -- small element helpers -------------------------------------------------
     def source(self, element) -> Source:
@@ -794,4 +806,4 @@ _FUNCTION_TAGS = ("Constant", "LinearFunction", "PolynomialFunction", "Multiplie
 
 def read_osim(path) -> Model:
     """Read an OpenSim model file into a ``Model`` description."""
-    return _Reader(str(path)).read()
+    return OsimReader.load(str(path)).read()

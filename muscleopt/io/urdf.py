@@ -49,7 +49,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from muscleopt.errors import ModelError, UnsupportedError, UserError
-from muscleopt.io.osim import _Reader
+from muscleopt.io.osim import OsimReader
 from muscleopt.io.osim_write import edit_element_text
 from muscleopt.io.urdf_schema import MUSCLE_TYPES, schema
 from muscleopt.io.xml import parse_xml, parse_xml_bytes
@@ -266,14 +266,9 @@ def _pinocchio_model(path: str, text: str):
 
 # -- the muscles document ----------------------------------------------------------------
 
-class _Properties(_Reader):
+class _Properties(OsimReader):
     """The .osim reader's property, number and function parsing, for the
     muscles document's elements (the same OpenSim tags, read the same way)."""
-
-    def __init__(self, path: str):  # no OpenSim document to parse: only the element helpers
-        self.path = path              # (number, floats, flag, text, property_value, function)
-        self.version = 40000          # are used, which need these attributes
-        self.unsupported: list[str] = []
 
     def source(self, element) -> Source:
         return _source(self.path, element)
