@@ -11,6 +11,20 @@ SHARED_MODELS = REPO.parent / "shared" / "models"
 SAMPLE_MODELS = REPO / "sample_models"
 
 
+def sample_generator(name: str):
+    """A script of sample_models/ (e.g. "make_sample_urdf"), imported once."""
+    import importlib.util
+    import sys
+
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, SAMPLE_MODELS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
 def shared_model_paths() -> list[Path]:
     if not SHARED_MODELS.is_dir():
         return []

@@ -4,7 +4,6 @@ described once as URDF and once as .osim giving the same lengths and the
 same optimized parameters."""
 from __future__ import annotations
 
-import importlib.util
 import math
 import subprocess
 import sys
@@ -13,7 +12,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from conftest import REPO, SAMPLE_MODELS, opensim_or_skip
+from conftest import REPO, SAMPLE_MODELS, opensim_or_skip, sample_generator
 from opensim_poses import opensim_at_poses, random_independent_values
 from muscleopt.errors import ModelError, UnsupportedError
 from muscleopt.io import read_osim
@@ -30,15 +29,7 @@ POSES = 300
 
 
 def _generator():
-    """sample_models/make_sample_urdf.py, imported once."""
-    if "make_sample_urdf" in sys.modules:
-        return sys.modules["make_sample_urdf"]
-    spec = importlib.util.spec_from_file_location("make_sample_urdf",
-                                                  SAMPLE_MODELS / "make_sample_urdf.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["make_sample_urdf"] = module
-    spec.loader.exec_module(module)
-    return module
+    return sample_generator("make_sample_urdf")
 
 
 make = _generator()

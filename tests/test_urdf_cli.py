@@ -3,14 +3,13 @@ the written URDF (only two values per muscle changed), muscles in a separate
 file, and one-line errors with exit code 2."""
 from __future__ import annotations
 
-import importlib.util
 import re
 import sys
 
 import pandas as pd
 import pytest
 
-from conftest import SAMPLE_MODELS
+from conftest import SAMPLE_MODELS, sample_generator
 from muscleopt.cli import entry
 from muscleopt.io.urdf import read_urdf
 
@@ -21,15 +20,7 @@ _VALUES = re.compile(rb"<(optimal_fiber_length|tendon_slack_length)>[^<]*</\1>")
 
 
 def _generator():
-    """sample_models/make_sample_urdf.py, imported once."""
-    if "make_sample_urdf" in sys.modules:
-        return sys.modules["make_sample_urdf"]
-    spec = importlib.util.spec_from_file_location("make_sample_urdf",
-                                                  SAMPLE_MODELS / "make_sample_urdf.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["make_sample_urdf"] = module
-    spec.loader.exec_module(module)
-    return module
+    return sample_generator("make_sample_urdf")
 
 
 def _without_values(data: bytes) -> bytes:
