@@ -5,6 +5,7 @@ same optimized parameters."""
 from __future__ import annotations
 
 import math
+import re
 import subprocess
 import sys
 
@@ -334,3 +335,27 @@ def test_sidecar_reads_like_embedded(sidecar, rng):
     lb = musculotendon_lengths(sb, coordinate_values(sb, given, 50))
     assert all(np.array_equal(la[n], lb[n]) for n in la)
     assert read_model(skeleton_path).muscles == {}
+
+
+def test_a_muscle_that_names_no_type_gets_the_hill_model(tmp_path):
+    from muscleopt.mechanics import equilibrate
+    text = (SAMPLE_MODELS / "arm_reference.urdf").read_text()
+    first = re.search(r"<(Thelen2003Muscle|Millard2012EquilibriumMuscle) name=\"([^\"]+)\"", text)
+    kind, name = first.group(1), first.group(2)
+    start = first.start()
+    end = text.index(f"</{kind}>", start) + len(f"</{kind}>")
+    block = text[start:end]
+    # Keep only the five classic parameters and the path: a generic muscle.
+    body = "".join(re.findall(r"\s*<(?:max_isometric_force|optimal_fiber_length|tendon_slack_length|"
+                              r"pennation_angle_at_optimal|max_contraction_velocity)>[^<]*</[^>]+>",
+                              block))
+    path_xml = re.search(r"<GeometryPath>.*?</GeometryPath>", block, re.S).group(0)
+    generic = f'<Muscle name="{name}">{body}{path_xml}</Muscle>'
+    urdf = tmp_path / "generic.urdf"
+    urdf.write_text(text[:start] + generic + text[end:])
+    muscle = read_urdf(urdf).muscles[name]
+    assert muscle.type == "Hill"
+    lengths = np.linspace(0.9, 1.1, 7) * (muscle.optimal_fiber_length + muscle.tendon_slack_length)
+    state = equilibrate(muscle, lengths)
+    assert np.all(state.converged)
+    assert np.all(np.diff(state.normalized_fiber_length) > 0)

@@ -582,7 +582,9 @@ class _UrdfReader:
         if not values["pennation_angle_at_optimal"] < math.pi / 2:
             raise _error(file, reader.child(node, "pennation_angle_at_optimal"),
                          "pennation angle must be in [0, pi/2)")
-        return Muscle(name=node.get("name"), type=node.tag, path=tuple(points),
+        # A <Muscle> names no OpenSim type: it gets the default dimensionless Hill model.
+        return Muscle(name=node.get("name"), type="Hill" if node.tag == "Muscle" else node.tag,
+                      path=tuple(points),
                       wraps=tuple(path_wraps), properties=properties, source=_source(file, node),
                       **values)
 

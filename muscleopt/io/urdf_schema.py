@@ -19,6 +19,7 @@ MUSCLE_TYPES = (
     "Thelen2003Muscle", "Millard2012EquilibriumMuscle", "Millard2012AccelerationMuscle",
     "RigidTendonMuscle", "DeGrooteFregly2016Muscle", "Schutte1993Muscle_Deprecated",
     "Delp1990Muscle_Deprecated",
+    "Muscle",  # names no type: muscleopt's dimensionless Hill model after Zajac (1989)
 )
 
 _MUSCLE_ELEMENTS = "\n".join(
