@@ -520,12 +520,6 @@ def _newton_block(t, done, au, bv, cw, A2, B2, C2):
         k = tt.size
         P, Q, R, P2, Q2, R2, f, tmp, PQ, PR, QR, fp = buf[:, :k]
         conv = cbuf[:k]
-        if it == 0 and not tt.any():
-            # All start at t = 0 (inside): P, Q, R are the scalars A2, B2, C2
-            # (0 + A2 == A2), so the same operations run on scalars.
-            if _newton_first_step_at_zero(tt, conv, au, bv, cw, A2, B2, C2, f, tmp, fp):
-                break
-            continue
         np.add(tt, A2, out=P)
         np.add(tt, B2, out=Q)
         np.add(tt, C2, out=R)
@@ -587,40 +581,6 @@ def _newton_block(t, done, au, bv, cw, A2, B2, C2):
     else:
         t[idx] = tt
         done[idx] = conv
-
-
-def _newton_first_step_at_zero(tt, conv, au, bv, cw, A2, B2, C2, f, tmp, fp):
-    """First iteration of :func:`_newton_block` where every t is 0; True if
-    all converged (then tt is unchanged)."""
-    P, Q, R = 0.0 + A2, 0.0 + B2, 0.0 + C2
-    P2, Q2, R2 = P * P, Q * Q, R * R
-    np.multiply(au, Q2, out=f)
-    np.multiply(f, R2, out=f)
-    np.subtract(P2 * Q2 * R2, f, out=f)
-    np.multiply(bv, P2, out=tmp)
-    np.multiply(tmp, R2, out=tmp)
-    np.subtract(f, tmp, out=f)
-    np.multiply(cw, P2, out=tmp)
-    np.multiply(tmp, Q2, out=tmp)
-    np.subtract(f, tmp, out=f)
-    np.abs(f, out=tmp)
-    np.less(tmp, 1e-09, out=conv)
-    if conv.all():
-        return True
-    PQ, PR, QR = P * Q, P * R, Q * R
-    np.multiply(au, QR, out=tmp)
-    np.multiply(tmp, Q + R, out=tmp)
-    np.subtract(PQ * R * (QR + PR + PQ), tmp, out=fp)
-    np.multiply(bv, PR, out=tmp)
-    np.multiply(tmp, P + R, out=tmp)
-    np.subtract(fp, tmp, out=fp)
-    np.multiply(cw, PQ, out=tmp)
-    np.multiply(tmp, P + Q, out=tmp)
-    np.subtract(fp, tmp, out=fp)
-    np.multiply(fp, 2.0, out=fp)
-    np.divide(f, fp, out=f)
-    np.subtract(tt, f, out=tt, where=~conv)
-    return False
 
 
 def _closest_point_on_ellipse(a, b, u, v):
