@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 
+from opensim_poses import set_pose
+
 
 def opensim_sample(opensim, path, coordinate_values, muscles, equilibrate):
     """For poses {coordinate: (P,)} set in OpenSim (others at default, couplers
@@ -13,19 +15,13 @@ def opensim_sample(opensim, path, coordinate_values, muscles, equilibrate):
     pennation angle and tendon length at full activation."""
     model = opensim.Model(str(path))
     state = model.initSystem()
-    coordinates = model.getCoordinateSet()
     muscle_set = model.getMuscles()
     count = len(next(iter(coordinate_values.values())))
     keys = ["length"] + (["normalized_fiber_length", "pennation_angle", "tendon_length"]
                          if equilibrate else [])
     out = {m: {k: np.empty(count) for k in keys} for m in muscles}
-    has_constraints = model.getConstraintSet().getSize() > 0
     for i in range(count):
-        for name, values in coordinate_values.items():
-            coordinates.get(name).setValue(state, float(values[i]), False)
-        if has_constraints:
-            model.assemble(state)
-        model.realizePosition(state)
+        set_pose(model, state, coordinate_values, i)
         if equilibrate:
             for m in muscles:
                 muscle_set.get(m).setActivation(state, 1.0)

@@ -11,6 +11,17 @@ def random_independent_values(model, rng, count):
             for name, c in model.coordinates.items() if not c.locked and name not in dependents}
 
 
+def set_pose(model, state, given, i):
+    """Pose ``i`` of ``given`` {coordinate: (P,)} in OpenSim, couplers
+    assembled, realized to position."""
+    coordinate_set = model.getCoordinateSet()
+    for name, values in given.items():
+        coordinate_set.get(name).setValue(state, float(values[i]), False)
+    if model.getConstraintSet().getSize() > 0:
+        model.assemble(state)
+    model.realizePosition(state)
+
+
 def opensim_at_poses(opensim, path, given, count, muscles=None, equilibrate=False):
     """Set ``given`` coordinate values in OpenSim, assemble couplers, and
     return (coordinates read back {name: (P,)}, lengths {muscle: (P,)},
@@ -22,16 +33,11 @@ def opensim_at_poses(opensim, path, given, count, muscles=None, equilibrate=Fals
     names = [muscle_set.get(i).getName() for i in range(muscle_set.getSize())]
     if muscles is not None:
         names = [n for n in names if n in muscles]
-    has_constraints = model.getConstraintSet().getSize() > 0
     all_coordinates = [coordinate_set.get(i).getName() for i in range(coordinate_set.getSize())]
     read_back = {n: np.empty(count) for n in all_coordinates}
     lengths = {n: np.empty(count) for n in names}
     for i in range(count):
-        for name, values in given.items():
-            coordinate_set.get(name).setValue(state, float(values[i]), False)
-        if has_constraints:
-            model.assemble(state)
-        model.realizePosition(state)
+        set_pose(model, state, given, i)
         for name in all_coordinates:
             read_back[name][i] = coordinate_set.get(name).getValue(state)
         for name in names:
