@@ -102,3 +102,29 @@ def test_motion_reader_full_paths_and_errors(tmp_path):
     bad.write_text("x\nversion=1\nendheader\ntime\ta\n0\t1\t2\n")
     with pytest.raises(UserError, match="3 values for 2 columns"):
         read_motion(bad)
+
+
+def test_lowpass_resampling_is_capped_as_opensim(tmp_path):
+    """A stray tiny time step (1e-6 s in a 1 kHz file) would resample 2 s of
+    padded data at 1e-6 s: OpenSim caps the samples at MAX_RESAMPLE_SIZE
+    (100,000) and filters at the raised step. Same rows, same values."""
+    opensim = opensim_or_skip()
+    time = np.concatenate([[0.0, 1e-6], np.arange(1, 1001) * 1e-3])
+    values = np.sin(2 * np.pi * 1.5 * time) + 0.01 * np.sin(2 * np.pi * 40 * time)
+    path = tmp_path / "motion.sto"
+    lines = ["motion", "version=1", f"nRows={time.size}", "nColumns=2", "inDegrees=no",
+             "endheader", "time\tq"] + [f"{t:.17g}\t{v:.17g}" for t, v in zip(time, values)]
+    path.write_text("\n".join(lines) + "\n")
+    storage = opensim.Storage(str(path))
+    storage.pad(storage.getSize() // 2)
+    storage.lowpassIIR(6.0)
+    ours_time, ours = filter_motion(time, values[:, None], 6.0)
+    # 100,000 steps accumulated in floating point miss the last time: 100,000 rows
+    # (2,000,000 uncapped).
+    assert ours_time.size == storage.getSize() == 100_000
+    picks = np.linspace(0, ours_time.size - 1, 500).astype(int)
+    expected = np.array([storage.getStateVector(int(i)).getData().get(0) for i in picks])
+    expected_time = np.array([storage.getStateVector(int(i)).getTime() for i in picks])
+    np.testing.assert_allclose(ours_time[picks], expected_time, rtol=0, atol=1e-12)
+    # 2e-8 measured: a 6 Hz Butterworth at 50 kHz has ill-conditioned coefficients.
+    assert np.abs(ours[picks, 0] - expected).max() < 1e-7

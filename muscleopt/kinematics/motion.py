@@ -11,7 +11,9 @@ Common/GCVSplineSet.cpp):
    epsilon, true of any file written with rounded times) it is first
    resampled at the smallest step — quintic GCV splines through every
    column, evaluated at t = t_0, t_0 + dt, ... accumulated in floating
-   point while t <= t_last — then every column goes through a third-order
+   point while t <= t_last; the step is raised to span / MAX_RESAMPLE_SIZE
+   (100,000) when the smallest one would give more samples, and the filter
+   uses that step — then every column goes through a third-order
    Butterworth IIR filter forwards and backwards (zero phase).
 2. Angles in degrees are converted to radians.
 3. A quintic GCV spline (no smoothing) through each column gives q(t), its
@@ -35,6 +37,8 @@ from muscleopt.model.description import Model
 from scipy.interpolate import make_interp_spline
 
 _EPS = np.finfo(float).eps
+# Storage::MAX_RESAMPLE_SIZE: resample() never makes more steps than this.
+MAX_RESAMPLE_SIZE = 100_000
 
 
 @dataclass(frozen=True)
@@ -128,8 +132,14 @@ def filter_motion(time: np.ndarray, values: np.ndarray, cutoff: float):
     values = pad(values, count // 2)
     count = time.shape[0]
     smallest = float(np.min(np.diff(time)))
+    if smallest < _EPS:
+        # Storage::lowpassIIR: "storage cannot be resampled", returns unfiltered.
+        return time, values
     mean = (time[-1] - time[0]) / (count - 1)
     if mean - smallest > _EPS:
+        span = float(time[-1] - time[0])
+        if span / smallest > MAX_RESAMPLE_SIZE:
+            smallest = span / MAX_RESAMPLE_SIZE
         time, values = resample(time, values, smallest)
     if time.shape[0] < 4:
         return time, values
