@@ -18,16 +18,31 @@ from muscleopt.errors import UserError
 @click.option("--criterion", type=click.Choice(["activation-squared", "activation"]), default=None,
               help="Sum of a^p (the setup's activation_exponent) or sum of a (an LP); default "
                    "from the setup's exponent (1: the LP).")
+@click.option("--actuators", "actuator_files", multiple=True, type=click.Path(dir_okay=False),
+              help="OpenSim ForceSet XML of CoordinateActuator, PointActuator and TorqueActuator "
+                   "(residuals, reserves) added as unknowns after the setup's force_set_files; "
+                   "repeatable.")
+@click.option("--reserves", type=float, default=None, metavar="N_M",
+              help="Add a reserve CoordinateActuator <coordinate>_reserve with this optimal "
+                   "force (N m, or N) on every unconstrained coordinate.")
+@click.option("--moments", "moments_file", type=click.Path(dir_okay=False), default=None,
+              help="InverseDynamicsTool output (<coordinate>_moment / _force columns) to use "
+                   "instead of computing the generalized forces (the setup's external loads "
+                   "are then not applied: they are in the file); frames matched by time.")
 @click.option("--force", is_flag=True, help="Overwrite existing outputs.")
-def forces(setup_file, results_dir, criterion, force):
+def forces(setup_file, results_dir, criterion, actuator_files, reserves, moments_file, force):
     """Muscle activations and forces that produce the motion's joint moments
     (OpenSim's static optimization), written as OpenSim writes them."""
-    from muscleopt.forces.setup import read_static_optimization_setup, static_optimization
+    from muscleopt.forces.setup import (read_static_optimization_setup,
+                                        static_optimization_outputs)
     from muscleopt.forces.storage import activation_bytes, force_bytes
     from muscleopt.io.files import check_outputs, write_all_atomically
 
     if not Path(setup_file).is_file():
         raise UserError(f"{setup_file}: no such setup file")
+    for path in (*actuator_files, *([moments_file] if moments_file else [])):
+        if not Path(path).is_file():
+            raise UserError(f"{path}: no such file")
     setup = read_static_optimization_setup(setup_file)
     folder = Path(results_dir) if results_dir is not None else setup.results_directory
     if not folder.is_dir():
@@ -35,13 +50,15 @@ def forces(setup_file, results_dir, criterion, force):
     outputs = [folder / f"{setup.name}_StaticOptimization_activation.sto",
                folder / f"{setup.name}_StaticOptimization_force.sto"]
     check_outputs([("results", path) for path in outputs], force=force)
-    sharing = static_optimization(setup, criterion)
+    sharing, records = static_optimization_outputs(setup, criterion, actuator_files, reserves,
+                                                   moments_file)
     for f in sharing.infeasible_frames:
         missing = ", ".join(f"{c} {m:.6g}" for c, m in zip(sharing.coordinates,
                                                            sharing.missing_moment[f]) if m)
         click.echo(f"warning: t = {sharing.time[f]:.6f} s: the muscles cannot produce the "
                    f"moments; missing {missing}", err=True)
-    write_all_atomically([(outputs[0], activation_bytes(sharing)),
-                          (outputs[1], force_bytes(sharing))], force=force)
+    write_all_atomically([(outputs[0], activation_bytes(sharing, setup.output_precision)),
+                          (outputs[1], force_bytes(sharing, records,
+                                                            setup.output_precision))], force=force)
     click.echo(f"{len(sharing.time)} frames, {len(sharing.infeasible_frames)} infeasible; "
                f"wrote {outputs[0]} and {outputs[1]}")

@@ -1,7 +1,14 @@
 """An OpenSim AnalyzeTool setup with a StaticOptimization analysis, and the
 whole job it describes as one library call.
 
-Paths in the setup are relative to the setup file, as OpenSim reads them.
+Paths in the setup are relative to the setup file, as OpenSim reads them
+(AnalyzeTool::run works from the setup's folder). ``external_loads_file``
+adds its ExternalForces to the model (they act in the static optimization's
+inverse dynamics, unfiltered: OpenSim 4 ignores
+``lowpass_cutoff_frequency_for_load_kinematics``); ``force_set_files`` are
+appended to the model's forces, after emptying them when
+``replace_force_set`` is true (AnalyzeTool's default false); see
+muscleopt.forces.actuators for what acts.
 Units: seconds, hertz.
 """
 from __future__ import annotations
@@ -28,6 +35,11 @@ class StaticOptimizationSetup:
     activation_exponent: float
     use_muscle_physiology: bool
     results_directory: Path
+    external_loads_file: Path | None = None
+    force_set_files: tuple[Path, ...] = ()
+    replace_force_set: bool = False
+    use_model_force_set: bool = True
+    output_precision: int = 8  # digits after the point in the .sto files (AbstractTool's 8)
 
 
 def read_static_optimization_setup(path) -> StaticOptimizationSetup:
@@ -63,10 +75,20 @@ def read_static_optimization_setup(path) -> StaticOptimizationSetup:
             raise ModelError(f"<{tag}> is empty: the setup must name it", str(path), line)
         return (path.parent / value)
 
-    for tag in ("external_loads_file", "states_file", "speeds_file", "force_set_files"):
+    def flag(element, tag, default):
+        value, line = text(element, tag)
+        if value is None:
+            return default
+        if value.lower() not in ("true", "false"):
+            raise ModelError(f"<{tag}> {value!r} is not true or false", str(path), line)
+        return value.lower() == "true"
+
+    for tag in ("states_file", "speeds_file"):
         value, line = text(tool, tag)
         if value is not None:
             raise UnsupportedError(f"<{tag}> is not supported yet", str(path), line)
+    loads, _ = text(tool, "external_loads_file")
+    force_sets, _ = text(tool, "force_set_files")
     physiology, line = text(analysis, "use_muscle_physiology")
     if physiology is not None and physiology.lower() not in ("true", "false"):
         raise ModelError(f"<use_muscle_physiology> {physiology!r} is not true or false", str(path),
@@ -82,34 +104,82 @@ def read_static_optimization_setup(path) -> StaticOptimizationSetup:
         final_time=number(tool, "final_time", math.inf),
         lowpass_cutoff=number(tool, "lowpass_cutoff_frequency_for_coordinates", -1.0),
         activation_exponent=number(analysis, "activation_exponent", 2.0),
-        use_muscle_physiology=True, results_directory=path.parent / (results or "."))
+        use_muscle_physiology=True, results_directory=path.parent / (results or "."),
+        external_loads_file=None if loads in (None, "Unassigned") else path.parent / loads,
+        force_set_files=tuple(path.parent / f for f in (force_sets or "").split()),
+        replace_force_set=flag(tool, "replace_force_set", False),
+        use_model_force_set=flag(analysis, "use_model_force_set", True),
+        output_precision=int(number(tool, "output_precision", 8)))
+    if not 0 <= setup.output_precision <= 40:
+        raise ModelError(f"<output_precision> {setup.output_precision} is not 0..40", str(path),
+                         text(tool, "output_precision")[1])
     if setup.activation_exponent <= 0:
         raise ModelError(f"<activation_exponent> {setup.activation_exponent:g} must be positive",
                          str(path), text(analysis, "activation_exponent")[1])
     return setup
 
 
-def static_optimization(setup: StaticOptimizationSetup, criterion: str | None = None):
-    """Activations and forces of the setup's job (a ForceSharing). Criterion:
+def static_optimization(setup: StaticOptimizationSetup, criterion: str | None = None,
+                        actuator_files=(), reserves: float | None = None, moments=None):
+    """The ForceSharing of :func:`static_optimization_outputs`."""
+    return static_optimization_outputs(setup, criterion, actuator_files, reserves, moments)[0]
+
+
+def static_optimization_outputs(setup: StaticOptimizationSetup, criterion: str | None = None,
+                                actuator_files=(), reserves: float | None = None, moments=None):
+    """(ForceSharing, (labels, values)): activations and forces of the
+    setup's job, and the other columns of OpenSim's force file. Criterion:
     "activation" for an exponent of 1 (the LP), else "activation-squared"
-    with the setup's exponent, unless given."""
-    from muscleopt.forces.sharing import muscle_capacities, share_forces
+    with the setup's exponent, unless given. ``actuator_files``: ForceSet
+    files appended after the setup's force_set_files; ``reserves``: the
+    optimal force of a reserve CoordinateActuator on every unconstrained
+    coordinate; ``moments``: an InverseDynamicsTool output to use instead of
+    computing the generalized forces (muscleopt.forces.inputs). The other
+    columns are the external forces' records
+    (muscleopt.forces.inputs.external_force_records)."""
+    from muscleopt.forces.actuators import actuator_moment_arms, with_actuators
+    from muscleopt.forces.inputs import (external_force_records, moments_from_file,
+                                         static_optimization_forces)
+    from muscleopt.forces.sharing import (muscle_capacities, share_forces,
+                                          unconstrained_coordinates)
     from muscleopt.io import read_osim
+    from muscleopt.io.external_loads import read_external_loads
     from muscleopt.io.motion import read_motion
-    from muscleopt.kinematics.dynamics import build_dynamics, inverse_dynamics
+    from muscleopt.kinematics.dynamics import build_dynamics, external_wrenches, inverse_dynamics
     from muscleopt.kinematics.motion import coordinate_trajectories
     from muscleopt.kinematics.skeleton import build_skeleton
 
     model = read_osim(setup.model_file)
     skeleton = build_skeleton(model)
+    unconstrained = unconstrained_coordinates(skeleton)
+    forces = static_optimization_forces(model, unconstrained,
+                                        tuple(setup.force_set_files) + tuple(actuator_files),
+                                        setup.replace_force_set, setup.use_model_force_set,
+                                        reserves)
+    loads = (read_external_loads(setup.external_loads_file, setup.file.parent)
+             if setup.external_loads_file is not None else None)
+    moment_table = read_motion(moments) if moments is not None else None
     trajectories = coordinate_trajectories(model, read_motion(setup.coordinates_file),
                                            setup.lowpass_cutoff, setup.initial_time,
                                            setup.final_time)
-    capacities = muscle_capacities(skeleton, trajectories)
+    capacities = muscle_capacities(skeleton, trajectories, forces.muscles)
     order = [trajectories.coordinates.index(c) for c in skeleton.coordinate_names]
-    moments = inverse_dynamics(build_dynamics(skeleton), trajectories.values[:, order],
-                               trajectories.speeds[:, order], trajectories.accelerations[:, order])
-    required = np.column_stack([moments.of(c) for c in capacities.coordinates])
+    values = trajectories.values[:, order]
+    dynamics = build_dynamics(skeleton)
+    if forces.actuators:
+        arms = actuator_moment_arms(dynamics, forces.actuators, values, capacities.coordinates)
+        capacities = with_actuators(capacities, forces.actuators, arms, forces.order)
+    if moment_table is not None:  # the external loads are in its moments already
+        required = moments_from_file(moment_table, capacities.coordinates, model,
+                                     trajectories.time)
+    else:
+        external = (external_wrenches(dynamics, loads, trajectories.time, values)
+                    if loads is not None else None)
+        generalized = inverse_dynamics(dynamics, values, trajectories.speeds[:, order],
+                                       trajectories.accelerations[:, order], external)
+        required = np.column_stack([generalized.of(c) for c in capacities.coordinates])
     if criterion is None:
         criterion = "activation" if setup.activation_exponent == 1.0 else "activation-squared"
-    return share_forces(capacities, required, criterion, setup.activation_exponent)
+    records = (external_force_records(skeleton, loads, trajectories.time, values)
+               if loads is not None else ((), np.zeros((trajectories.time.size, 0))))
+    return share_forces(capacities, required, criterion, setup.activation_exponent), records

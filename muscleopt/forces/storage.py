@@ -1,5 +1,5 @@
 """StaticOptimization's two output files, byte for byte in OpenSim's layout
-(Storage::print with output_precision 20)."""
+(Storage::print at the setup's output_precision)."""
 from __future__ import annotations
 
 import numpy as np
@@ -26,9 +26,17 @@ def storage_bytes(header: str, time: np.ndarray, labels, values: np.ndarray,
     return "".join(rows).encode()
 
 
-def activation_bytes(sharing) -> bytes:
-    return storage_bytes(ACTIVATION_HEADER, sharing.time, sharing.muscles, sharing.activations)
+def activation_bytes(sharing, precision: int = 20) -> bytes:
+    return storage_bytes(ACTIVATION_HEADER, sharing.time, sharing.muscles, sharing.activations,
+                         precision)
 
 
-def force_bytes(sharing) -> bytes:
-    return storage_bytes(FORCE_HEADER, sharing.time, sharing.muscles, sharing.forces)
+def force_bytes(sharing, records=None, precision: int = 20) -> bytes:
+    """``records``: (labels, values (F, n)) of the other forces OpenSim's
+    ForceReporter writes after the actuators (external forces)."""
+    if records is None or not records[0]:
+        return storage_bytes(FORCE_HEADER, sharing.time, sharing.muscles, sharing.forces,
+                             precision)
+    labels, values = records
+    return storage_bytes(FORCE_HEADER, sharing.time, (*sharing.muscles, *labels),
+                         np.column_stack([sharing.forces, values]), precision)

@@ -1,14 +1,17 @@
 """OpenSim ExternalLoads files: ExternalForce elements and their data file.
 
 As OpenSim 4.6 (Simulation/Model/ExternalLoads.cpp, ExternalForce.cpp): the
-data file (``<datafile>``, relative to the XML file) holds columns whose
+data file (``<datafile>``: first as given from the working directory — a
+tool's setup folder while the tool runs —, else relative to the XML file)
+holds columns whose
 labels start with each force's ``force_identifier``, ``point_identifier``
 and ``torque_identifier`` — exactly three each. Each column is interpolated
 over time by a natural cubic spline (GCVSpline of degree 3 without
 smoothing; piecewise linear below four rows, constant for one). The force
 and the torque are expressed in ``force_expressed_in_body``, the point in
 ``point_expressed_in_body``; both are applied to ``applied_to_body`` (at its
-origin when no point is given).
+origin when no point is given). A force with ``appliesForce`` false (3.x
+``isDisabled`` true) does not act.
 
 Units: N, m, N m, s.
 """
@@ -60,7 +63,9 @@ def _body(name: str | None) -> str:
     return name.strip().rstrip("/").split("/")[-1]
 
 
-def read_external_loads(path) -> ExternalLoads:
+def read_external_loads(path, working_directory=None) -> ExternalLoads:
+    """``working_directory``: where OpenSim looks for the datafile first
+    (the tool's setup folder); the loads file's folder otherwise."""
     path = Path(path)
     root = parse_xml(path).getroot()
     holder = root if root.tag == "ExternalLoads" else root.find("ExternalLoads")
@@ -74,11 +79,15 @@ def read_external_loads(path) -> ExternalLoads:
     datafile = text(holder, "datafile")
     if datafile is None:
         raise UserError(f"{path}:{holder.sourceline}: <ExternalLoads> has no <datafile>")
-    data = read_motion(path.parent / datafile)
+    first = Path(working_directory) / datafile if working_directory is not None else None
+    data = read_motion(first if first is not None and first.is_file() else path.parent / datafile)
     forces = []
     objects = holder.find("objects")
     for node in (objects if objects is not None else []):
         if node.tag != "ExternalForce":
+            continue
+        if (text(node, "appliesForce") or "true").lower() == "false" or \
+                (text(node, "isDisabled") or "false").lower() == "true":
             continue
         where = f"{path}:{node.sourceline}: ExternalForce {node.get('name')!r}"
         applied = text(node, "applied_to_body")

@@ -128,6 +128,48 @@ def axis_motion(skeleton: Skeleton, coordinates: np.ndarray, speeds: np.ndarray,
     return q, v, a, slope
 
 
+def body_placement(skeleton: Skeleton, q: np.ndarray, body: str):
+    """(rotation (P, 3, 3), origin (P, 3)) of a body in ground at Pinocchio
+    configurations q (P, nq)."""
+    model = skeleton.model
+    count = q.shape[0]
+    if body == model.ground:
+        return np.broadcast_to(np.eye(3), (count, 3, 3)), np.zeros((count, 3))
+    if body not in skeleton.body_joint:
+        raise UserError(f"body {body!r} is not in {model.file}")
+    return body_placements(skeleton, q, [body])[body]
+
+
+def joint_wrenches(skeleton: Skeleton, q: np.ndarray, loads) -> np.ndarray:
+    """Pinocchio joint wrenches (P, njoints, 6: force then moment about the
+    joint origin, in the joint frame) of ``loads``: (body, point, force,
+    torque), each (P, 3) in ground, the force acting at the point."""
+    count = q.shape[0]
+    rotation, translation = joint_placements(skeleton, q)
+    wrenches = np.zeros((count, skeleton.pin_model.njoints, 6))
+    for body, point, force, torque in loads:
+        joint = skeleton.body_joint[body] if body != skeleton.model.ground else 0
+        if joint == 0:
+            continue  # on the ground: no effect on the skeleton
+        to_local = np.swapaxes(rotation[joint], 1, 2)
+        moment = np.cross(point - translation[joint], force) + torque
+        wrenches[:, joint, :3] += np.einsum("pij,pj->pi", to_local, force)
+        wrenches[:, joint, 3:] += np.einsum("pij,pj->pi", to_local, moment)
+    return wrenches
+
+
+def wrench_generalized_forces(dynamics: Dynamics, coordinates: np.ndarray,
+                              wrenches: np.ndarray) -> GeneralizedForces:
+    """The generalized forces (P, n_coordinates) that joint wrenches (P,
+    njoints, 6) apply, J^T w, at coordinate values (P, n_coordinates):
+    inverse dynamics at rest without them minus with them (RNEA is linear in
+    the external forces)."""
+    zero = np.zeros_like(coordinates)
+    without = inverse_dynamics(dynamics, coordinates, zero, zero)
+    loaded = inverse_dynamics(dynamics, coordinates, zero, zero, wrenches)
+    return GeneralizedForces(without.coordinates, without.values - loaded.values)
+
+
 def external_wrenches(dynamics: Dynamics, loads, time: np.ndarray,
                       coordinates: np.ndarray) -> np.ndarray:
     """The ExternalLoads (muscleopt.io.external_loads) at ``time`` (P,) and
@@ -137,19 +179,16 @@ def external_wrenches(dynamics: Dynamics, loads, time: np.ndarray,
     from muscleopt.io.external_loads import interpolate
 
     skeleton = dynamics.skeleton
-    model = skeleton.model
     q = configurations(skeleton, coordinates)
     count = q.shape[0]
-    rotation, translation = joint_placements(skeleton, q)
-    wrenches = np.zeros((count, skeleton.pin_model.njoints, 6))
 
     def placement(body):
-        if body == model.ground:
-            return np.broadcast_to(np.eye(3), (count, 3, 3)), np.zeros((count, 3))
-        if body not in skeleton.body_joint:
-            raise UserError(f"{loads.file}: body {body!r} is not in {model.file}")
-        return body_placements(skeleton, q, [body])[body]
+        try:
+            return body_placement(skeleton, q, body)
+        except UserError as error:
+            raise UserError(f"{loads.file}: {error}") from None
 
+    applied = []
     for force in loads.forces:
         applied_rotation, applied_origin = placement(force.applied_to_body)
         expressed, _ = placement(force.force_expressed_in_body)
@@ -166,14 +205,8 @@ def external_wrenches(dynamics: Dynamics, loads, time: np.ndarray,
         if force.torque_columns:
             world_torque = np.einsum("pij,pj->pi", expressed,
                                      interpolate(loads.data, force.torque_columns, time))
-        joint = skeleton.body_joint[force.applied_to_body]
-        if joint == 0:
-            continue  # on the ground: no effect on the skeleton
-        to_local = np.swapaxes(rotation[joint], 1, 2)
-        moment = np.cross(point - translation[joint], world_force) + world_torque
-        wrenches[:, joint, :3] += np.einsum("pij,pj->pi", to_local, world_force)
-        wrenches[:, joint, 3:] += np.einsum("pij,pj->pi", to_local, moment)
-    return wrenches
+        applied.append((force.applied_to_body, point, world_force, world_torque))
+    return joint_wrenches(skeleton, q, applied)
 
 
 def inverse_dynamics(dynamics: Dynamics, coordinates: np.ndarray, speeds: np.ndarray,

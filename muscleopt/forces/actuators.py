@@ -1,0 +1,363 @@
+"""Actuators other than muscles in static optimization, and the forces a
+StaticOptimization sees, as OpenSim 4.6 builds them.
+
+OpenSim (Analyses/StaticOptimization.cpp begin/record,
+StaticOptimizationTarget.cpp, Tools/AnalyzeTool.cpp, Simulation/Model/
+AbstractTool.cpp updateModelForces):
+
+* The unknowns are the controls of every ScalarActuator of the model's force
+  set, in its order (muscles and other actuators interleaved as in the
+  file), the actuators of each ``force_set_files`` file appended after
+  them (``replace_force_set`` true empties the model's force set first,
+  muscles included; AnalyzeTool's default is false). Actuators that do not
+  apply force (``appliesForce`` false, 3.x ``isDisabled`` true) are removed.
+* Each actuator's force is control * optimal_force (overrideActuation), the
+  control bounded by min_control..max_control (default -inf..inf), and it
+  enters the objective sum |control|^p like a muscle's activation. The
+  output columns are the actuators' names, the forces control *
+  optimal_force.
+* ``use_model_force_set`` false: instead of the model's actuators, one
+  CoordinateActuator ``<coordinate>_actuator`` of optimal force 1 on every
+  unconstrained coordinate (CreateForceSetOfCoordinateActuatorsForModel),
+  then the model's actuators that are not muscles.
+* Every other force of the model acts in the inverse dynamics too (its
+  accelerations are the constraint). muscleopt computes none of them yet and
+  refuses a model or force set that has one that applies force, naming it.
+
+Actuator kinds: CoordinateActuator (a generalized force on its coordinate),
+PointActuator (a force along ``direction`` at ``point`` of ``body``, each in
+the body's frame or in ground), TorqueActuator (a torque about ``axis`` on
+``bodyA`` and its opposite on ``bodyB``, the axis in ground or bodyA's
+frame). Their generalized forces per unit actuation come from Pinocchio
+(J^T of the unit wrench).
+
+Units: N or N m per unit control (optimal_force), metres.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from muscleopt.errors import ModelError, UnsupportedError
+from muscleopt.io.xml import display_tag, parse_xml
+from muscleopt.mechanics.muscles import MUSCLE_TYPE_REGISTRY
+
+ACTUATOR_TYPES = ("CoordinateActuator", "PointActuator", "TorqueActuator")
+# Forces that apply nothing to the skeleton's bodies: none so far. Anything
+# else that applies force is refused by name.
+_MUSCLE_TAGS = frozenset(t.name for t in MUSCLE_TYPE_REGISTRY)
+
+
+@dataclass(frozen=True)
+class CoordinateActuator:
+    name: str
+    coordinate: str
+    optimal_force: float
+    min_control: float = -math.inf
+    max_control: float = math.inf
+
+
+@dataclass(frozen=True)
+class PointActuator:
+    name: str
+    body: str
+    point: tuple[float, float, float]
+    point_is_global: bool
+    direction: tuple[float, float, float]
+    force_is_global: bool
+    optimal_force: float
+    min_control: float = -math.inf
+    max_control: float = math.inf
+
+
+@dataclass(frozen=True)
+class TorqueActuator:
+    name: str
+    body_a: str
+    body_b: str  # the model's ground when not given
+    axis: tuple[float, float, float]
+    torque_is_global: bool
+    optimal_force: float
+    min_control: float = -math.inf
+    max_control: float = math.inf
+
+
+Actuator = CoordinateActuator | PointActuator | TorqueActuator
+
+
+@dataclass(frozen=True)
+class MuscleSlot:
+    """A muscle's place in the force set's order."""
+
+    name: str
+
+
+@dataclass(frozen=True)
+class ForceSetEntries:
+    """A force set's actuators in order: MuscleSlot or an Actuator each."""
+
+    file: str
+    entries: tuple
+
+    @property
+    def actuators(self) -> tuple:
+        return tuple(e for e in self.entries if not isinstance(e, MuscleSlot))
+
+
+def _text(node, tag):
+    found = node.find(tag)
+    if found is None or found.text is None or not found.text.strip():
+        return None
+    return found.text.strip()
+
+
+def _number(node, tag, default, file):
+    value = _text(node, tag)
+    if value is None:
+        return default
+    try:
+        return float(value.replace("Inf", "inf").replace("infinity", "inf"))
+    except ValueError:
+        raise ModelError(f"<{tag}> {value!r} is not a number", file,
+                         node.find(tag).sourceline, node.get("name")) from None
+
+
+def _flag(node, tag, default, file):
+    value = _text(node, tag)
+    if value is None:
+        return default
+    if value.lower() not in ("true", "false"):
+        raise ModelError(f"<{tag}> {value!r} is not true or false", file,
+                         node.find(tag).sourceline, node.get("name"))
+    return value.lower() == "true"
+
+
+def _vector(node, tag, default, file):
+    value = _text(node, tag)
+    if value is None:
+        return default
+    try:
+        numbers = tuple(float(v) for v in value.split())
+    except ValueError:
+        numbers = ()
+    if len(numbers) != 3 or not all(math.isfinite(v) for v in numbers):
+        raise ModelError(f"<{tag}> {value!r} is not 3 numbers", file, node.find(tag).sourceline,
+                         node.get("name"))
+    return numbers
+
+
+def _last_name(path: str | None) -> str | None:
+    """A 4.x socket path (/bodyset/pelvis, ../pelvis) or a 3.x name -> the name."""
+    if not path:
+        return None
+    return path.strip().rstrip("/").split("/")[-1]
+
+
+def _applies_force(node, file) -> bool:
+    applies = _flag(node, "appliesForce", True, file)
+    return applies and not _flag(node, "isDisabled", False, file)
+
+
+def _actuator(node, file, ground: str):
+    name = node.get("name")
+    if not name:
+        raise ModelError(f"{display_tag(node.tag)} without a name", file, node.sourceline)
+    where = dict(file=file, line=node.sourceline, element=f"{node.tag} {name!r}")
+    force = _number(node, "optimal_force", 1.0, file)
+    low = _number(node, "min_control", -math.inf, file)
+    high = _number(node, "max_control", math.inf, file)
+    if not math.isfinite(force) or force == 0.0:
+        raise ModelError(f"optimal_force {force:g} must be finite and non-zero", **where)
+    if low > high:
+        raise ModelError(f"min_control {low:g} is above max_control {high:g}", **where)
+    if node.tag == "CoordinateActuator":
+        coordinate = _last_name(_text(node, "coordinate") or _text(node, "socket_coordinate"))
+        if coordinate is None:
+            raise ModelError("no <coordinate>", **where)
+        return CoordinateActuator(name, coordinate, force, low, high)
+    if node.tag == "PointActuator":
+        body = _last_name(_text(node, "body"))
+        if body is None:
+            raise ModelError("no <body>", **where)
+        direction = _vector(node, "direction", (1.0, 0.0, 0.0), file)
+        if not any(direction):
+            raise ModelError("<direction> is zero", **where)
+        return PointActuator(name, body, _vector(node, "point", (0.0, 0.0, 0.0), file),
+                             _flag(node, "point_is_global", False, file), direction,
+                             _flag(node, "force_is_global", False, file), force, low, high)
+    body_a = _last_name(_text(node, "bodyA") or _text(node, "socket_bodyA"))
+    if body_a is None:
+        raise ModelError("no <bodyA>", **where)
+    axis = _vector(node, "axis", (0.0, 0.0, 1.0), file)
+    if not any(axis):
+        raise ModelError("<axis> is zero", **where)
+    body_b = _last_name(_text(node, "bodyB") or _text(node, "socket_bodyB")) or ground
+    return TorqueActuator(name, body_a, body_b, axis, _flag(node, "torque_is_global", True, file),
+                          force, low, high)
+
+
+def _entries(objects, file, ground: str, allow_muscles: bool) -> tuple:
+    entries = []
+    for node in objects:
+        if not isinstance(node.tag, str):
+            continue
+        if node.tag in _MUSCLE_TAGS:
+            if not allow_muscles:
+                raise UnsupportedError("muscles in a force set file are not supported (only "
+                                       f"{', '.join(ACTUATOR_TYPES)})", file, node.sourceline,
+                                       f"{node.tag} {node.get('name')!r}")
+            if _applies_force(node, file):
+                entries.append(MuscleSlot(node.get("name")))
+            continue
+        if not _applies_force(node, file):
+            continue  # removed by StaticOptimization (actuators) or never acting (forces)
+        if node.tag in ACTUATOR_TYPES:
+            entries.append(_actuator(node, file, ground))
+            continue
+        raise UnsupportedError(
+            f"{display_tag(node.tag)} {node.get('name')!r} acts in OpenSim's static "
+            "optimization but muscleopt does not compute it (supported besides muscles: "
+            f"{', '.join(ACTUATOR_TYPES)}); disable it (appliesForce false) to run without it",
+            file, node.sourceline)
+    return tuple(entries)
+
+
+def read_force_set_file(path, ground: str = "ground") -> ForceSetEntries:
+    """An OpenSim ForceSet XML file of actuators (force_set_files,
+    --actuators)."""
+    path = Path(path)
+    root = parse_xml(path).getroot()
+    holder = root if root.tag == "ForceSet" else root.find("ForceSet")
+    if holder is None:
+        raise ModelError("no <ForceSet> element (an actuators file is an OpenSim ForceSet)",
+                         str(path), root.sourceline)
+    objects = holder.find("objects")
+    return ForceSetEntries(str(path), _entries(objects if objects is not None else [], str(path),
+                                               ground, allow_muscles=False))
+
+
+def model_force_set(model) -> ForceSetEntries:
+    """The model file's ForceSet in order (its muscles as MuscleSlot)."""
+    root = parse_xml(model.file).getroot()
+    holder = root.find("Model") if root.tag != "Model" else root
+    force_set = holder.find("ForceSet") if holder is not None else None
+    objects = force_set.find("objects") if force_set is not None else None
+    entries = _entries(objects if objects is not None else [], model.file, model.ground,
+                       allow_muscles=True)
+    entries = tuple(e for e in entries if not isinstance(e, MuscleSlot) or e.name in model.muscles)
+    return ForceSetEntries(model.file, entries)
+
+
+def reserve_actuators(coordinates, optimal_force: float, suffix: str = "_reserve") -> tuple:
+    """One CoordinateActuator per coordinate, controls unbounded."""
+    return tuple(CoordinateActuator(c + suffix, c, float(optimal_force)) for c in coordinates)
+
+
+def check_actuators(model, actuators, where: str = "") -> None:
+    """Every actuator names a coordinate or body of the model."""
+    for actuator in actuators:
+        if isinstance(actuator, CoordinateActuator):
+            names, what = [actuator.coordinate], "coordinate"
+            known = model.coordinates
+        elif isinstance(actuator, PointActuator):
+            names, what, known = [actuator.body], "body", model.bodies
+        else:
+            names, what, known = [actuator.body_a, actuator.body_b], "body", model.bodies
+        for name in names:
+            if name not in known and name != model.ground:
+                raise ModelError(f"{type(actuator).__name__} {actuator.name!r}: {what} {name!r} "
+                                 f"is not in {model.file}", where or None)
+
+
+def actuator_moment_arms(dynamics, actuators, coordinates: np.ndarray, about) -> np.ndarray:
+    """(P, A, C): the generalized force on each coordinate of ``about`` per
+    unit actuation of each actuator, at coordinate values (P,
+    n_coordinates) in the skeleton's order. CoordinateActuators are the unit
+    column of their coordinate; point and torque actuators J^T of their unit
+    wrench (N m or N per N, or per N m)."""
+    from muscleopt.kinematics.dynamics import (body_placement, joint_wrenches,
+                                               wrench_generalized_forces)
+    from muscleopt.kinematics.skeleton import configurations
+
+    skeleton = dynamics.skeleton
+    count = coordinates.shape[0]
+    arms = np.zeros((count, len(actuators), len(about)))
+    column = {c: i for i, c in enumerate(about)}
+    q = None
+    for a, actuator in enumerate(actuators):
+        if isinstance(actuator, CoordinateActuator):
+            if actuator.coordinate not in column:
+                raise ModelError(f"CoordinateActuator {actuator.name!r}: coordinate "
+                                 f"{actuator.coordinate!r} is locked or constrained; static "
+                                 "optimization takes actuators on unconstrained coordinates")
+            arms[:, a, column[actuator.coordinate]] = 1.0
+            continue
+        if q is None:
+            q = configurations(skeleton, coordinates)
+        zero = np.zeros((count, 3))
+        if isinstance(actuator, PointActuator):
+            rotation, origin = body_placement(skeleton, q, actuator.body)
+            direction = np.asarray(actuator.direction, float)
+            direction = direction / np.linalg.norm(direction)
+            force = (np.broadcast_to(direction, (count, 3)) if actuator.force_is_global
+                     else rotation @ direction)
+            point = np.asarray(actuator.point, float)
+            # A global point is a ground station: where it is now, on the body.
+            point = (np.broadcast_to(point, (count, 3)) if actuator.point_is_global
+                     else rotation @ point + origin)
+            loads = [(actuator.body, point, force, zero)]
+        else:
+            rotation, origin = body_placement(skeleton, q, actuator.body_a)
+            axis = np.asarray(actuator.axis, float)
+            axis = axis / np.linalg.norm(axis)
+            torque = (np.broadcast_to(axis, (count, 3)) if actuator.torque_is_global
+                      else rotation @ axis)
+            _, origin_b = body_placement(skeleton, q, actuator.body_b)
+            loads = [(actuator.body_a, origin, zero, torque),
+                     (actuator.body_b, origin_b, zero, -torque)]
+        wrenches = joint_wrenches(skeleton, q, loads)
+        forces = wrench_generalized_forces(dynamics, coordinates, wrenches)
+        arms[:, a, :] = forces.values[:, [forces.coordinates.index(c) for c in about]]
+    return arms
+
+
+def with_actuators(capacities, actuators, arms: np.ndarray, order=None):
+    """``capacities`` (a MuscleCapacities) with ``actuators`` as extra
+    unknowns: moment arms ``arms`` (F, A, C) per unit actuation, force per
+    control their optimal force, bounds their control limits, every other
+    per-actuator quantity (passive force, lengthening speed) 0. ``order``:
+    the names of all columns in OpenSim's order (default: muscles, then
+    actuators)."""
+    from dataclasses import fields, replace
+
+    frames = capacities.time.shape[0]
+    count = len(actuators)
+    names = tuple(capacities.muscles) + tuple(a.name for a in actuators)
+    if len(set(names)) != len(names):
+        twice = sorted({n for n in names if names.count(n) > 1})
+        raise ModelError(f"actuator names used twice: {', '.join(twice)}")
+    order = names if order is None else tuple(order)
+    index = np.array([names.index(n) for n in order], dtype=int)
+    known = {
+        "moment_arms": arms,
+        "force_per_activation": np.broadcast_to(
+            np.array([a.optimal_force for a in actuators], float), (frames, count)),
+        "minimum_activation": np.array([a.min_control for a in actuators], float),
+        "maximum_activation": np.array([a.max_control for a in actuators], float),
+    }
+    muscles = len(capacities.muscles)
+    changes = {"muscles": tuple(names[i] for i in index)}
+    for field in fields(capacities):
+        value = getattr(capacities, field.name)
+        if field.name in ("time", "muscles") or not isinstance(value, np.ndarray):
+            continue
+        if value.ndim >= 2 and value.shape[:2] == (frames, muscles):
+            extra = known.get(field.name, np.zeros((frames, count) + value.shape[2:]))
+            changes[field.name] = np.concatenate([value, extra], axis=1)[:, index]
+        elif value.ndim == 1 and value.shape[0] == muscles:
+            extra = known.get(field.name, np.zeros(count))
+            changes[field.name] = np.concatenate([value, extra])[index]
+    return replace(capacities, **changes)

@@ -1,0 +1,148 @@
+"""What a static optimization takes besides the muscles: the actuators and
+their order, the external loads, and the generalized forces to produce —
+computed by inverse dynamics or read from an InverseDynamicsTool output.
+
+``--moments ID.sto``: columns ``<coordinate>_moment`` (rotational) or
+``<coordinate>_force`` (translational), as the InverseDynamicsTool writes
+them, for every unconstrained coordinate. Frames are matched by time: a
+frame within 1e-6 s of a row (the tolerance of OpenSim's
+Storage::interpolateAt) takes that row; one between rows is interpolated
+linearly, as Storage::getDataAtTime reads between rows; a frame outside the
+file's times is an error. Run the InverseDynamicsTool with the same
+``lowpass_cutoff_frequency_for_coordinates`` and time range to get the same
+frames — and then the same moments as computed here.
+
+Units: N m (rotational), N (translational), seconds.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from muscleopt.errors import ModelError, UserError
+from muscleopt.forces.actuators import (CoordinateActuator, MuscleSlot, check_actuators,
+                                        model_force_set, read_force_set_file, reserve_actuators)
+
+TIME_MATCH = 1e-6  # s, Storage::interpolateAt's "same time"
+
+
+@dataclass(frozen=True)
+class StaticOptimizationForces:
+    """``muscles`` and ``actuators`` that are the unknowns, and ``order``:
+    every column's name in OpenSim's order."""
+
+    muscles: tuple[str, ...]
+    actuators: tuple
+    order: tuple[str, ...]
+
+
+def static_optimization_forces(model, unconstrained, force_set_files=(),
+                               replace_force_set: bool = False,
+                               use_model_force_set: bool = True,
+                               reserves: float | None = None) -> StaticOptimizationForces:
+    """The unknowns of OpenSim's StaticOptimization for ``model`` with the
+    tool's force set files (AbstractTool::updateModelForces), then
+    muscleopt's ``reserves`` (optimal force in N m or N) on every
+    ``unconstrained`` coordinate, named ``<coordinate>_reserve``."""
+    entries = () if replace_force_set else model_force_set(model).entries
+    for file in force_set_files:
+        entries += read_force_set_file(file, model.ground).entries
+    if not use_model_force_set:
+        # StaticOptimization::begin: a CoordinateActuator of optimal force 1 on
+        # every unconstrained coordinate, then the model's other actuators.
+        entries = reserve_actuators(unconstrained, 1.0, "_actuator") + tuple(
+            e for e in entries if not isinstance(e, MuscleSlot))
+    if reserves is not None:
+        if not reserves > 0 or not np.isfinite(reserves):
+            raise UserError(f"--reserves {reserves:g}: the optimal force must be positive")
+        entries += reserve_actuators(unconstrained, reserves)
+    muscles = tuple(e.name for e in entries if isinstance(e, MuscleSlot))
+    actuators = tuple(e for e in entries if not isinstance(e, MuscleSlot))
+    check_actuators(model, actuators)
+    order = tuple(e.name for e in entries)
+    if len(set(order)) != len(order):
+        twice = sorted({n for n in order if order.count(n) > 1})
+        raise ModelError(f"two forces named {', '.join(map(repr, twice))} (model, force set "
+                         "files and reserves together)")
+    return StaticOptimizationForces(muscles, actuators, order)
+
+
+def moments_from_file(motion, coordinates, model, time: np.ndarray) -> np.ndarray:
+    """(F, C) generalized forces of ``coordinates`` at ``time`` from an
+    InverseDynamicsTool output (a muscleopt.io.motion.Motion); see the
+    module notes for the matching of frames."""
+    columns = []
+    for name in coordinates:
+        suffix = "_force" if model.coordinates[name].motion_type == "translational" else "_moment"
+        label = name + suffix
+        if label not in motion.labels:
+            raise UserError(f"{motion.file}: no column {label!r} (the generalized force of "
+                            f"{name}, as the InverseDynamicsTool names it)")
+        columns.append(motion.labels.index(label))
+    values = motion.values[:, columns]
+    first, last = motion.time[0], motion.time[-1]
+    outside = (time < first - TIME_MATCH) | (time > last + TIME_MATCH)
+    if outside.any():
+        raise UserError(f"{motion.file}: its times {first:g}..{last:g} s do not cover the frame "
+                        f"at t = {time[np.flatnonzero(outside)[0]]:.6f} s")
+    # The nearest row within TIME_MATCH, else linear interpolation.
+    right = np.clip(np.searchsorted(motion.time, time), 0, motion.time.size - 1)
+    left = np.clip(right - 1, 0, motion.time.size - 1)
+    nearest = np.where(np.abs(motion.time[left] - time) <= np.abs(motion.time[right] - time),
+                       left, right)
+    matched = np.abs(motion.time[nearest] - time) <= TIME_MATCH
+    result = np.empty((time.size, len(coordinates)))
+    result[matched] = values[nearest[matched]]
+    if (~matched).any():
+        result[~matched] = np.stack([np.interp(time[~matched], motion.time, values[:, c])
+                                     for c in range(len(coordinates))], axis=1)
+    return result
+
+
+def interpolated_frames(motion, time: np.ndarray) -> int:
+    """How many of ``time`` fall between the rows of ``motion`` (not within
+    TIME_MATCH of one)."""
+    right = np.clip(np.searchsorted(motion.time, time), 0, motion.time.size - 1)
+    left = np.clip(right - 1, 0, motion.time.size - 1)
+    distance = np.minimum(np.abs(motion.time[left] - time), np.abs(motion.time[right] - time))
+    return int(np.count_nonzero(distance > TIME_MATCH))
+
+
+__all__ = ["CoordinateActuator", "StaticOptimizationForces", "static_optimization_forces",
+           "moments_from_file", "interpolated_frames"]
+
+
+def external_force_records(skeleton, loads, time: np.ndarray, coordinates: np.ndarray):
+    """The columns OpenSim's ForceReporter writes for each ExternalForce
+    (after the actuators in the force file): ``<body>_<name>_Fx/Fy/Fz`` the
+    force in ground, ``_px/py/pz`` its point in the applied body's frame,
+    ``_Tx/Ty/Tz`` the torque in ground (ExternalForce::getRecordValues).
+    Returns (labels, values (F, n))."""
+    from muscleopt.io.external_loads import interpolate
+    from muscleopt.kinematics.dynamics import body_placement
+    from muscleopt.kinematics.skeleton import configurations
+
+    q = configurations(skeleton, coordinates)
+    labels, columns = [], []
+    for force in loads.forces:
+        stem = f"{force.applied_to_body}_{force.name}_"
+        if force.force_columns:
+            expressed, _ = body_placement(skeleton, q, force.force_expressed_in_body)
+            labels += [stem + "F" + a for a in "xyz"]
+            columns.append(np.einsum("pij,pj->pi", expressed,
+                                     interpolate(loads.data, force.force_columns, time)))
+            if force.point_columns:
+                rotation, origin = body_placement(skeleton, q, force.point_expressed_in_body)
+                ground = np.einsum("pij,pj->pi", rotation,
+                                   interpolate(loads.data, force.point_columns, time)) + origin
+                applied, applied_origin = body_placement(skeleton, q, force.applied_to_body)
+                labels += [stem + "p" + a for a in "xyz"]
+                columns.append(np.einsum("pji,pj->pi", applied, ground - applied_origin))
+        if force.torque_columns:
+            expressed, _ = body_placement(skeleton, q, force.force_expressed_in_body)
+            labels += [stem + "T" + a for a in "xyz"]
+            columns.append(np.einsum("pij,pj->pi", expressed,
+                                     interpolate(loads.data, force.torque_columns, time)))
+    values = np.concatenate(columns, axis=1) if columns else np.zeros((time.size, 0))
+    return tuple(labels), values
