@@ -208,17 +208,28 @@ def share_forces(capacities: MuscleCapacities, moments: np.ndarray,
                 continue
             activations[f] = result.x
         else:
-            result = minimize(lambda a: np.sum(np.abs(a) ** exponent), guess,
-                              jac=lambda a: exponent * np.sign(a) * np.abs(a) ** (exponent - 1.0),
-                              method="SLSQP", bounds=bounds,
-                              constraints=[{"type": "eq", "fun": lambda a: A @ a - tau,
-                                            "jac": lambda a: A}],
-                              options={"ftol": 1e-15, "maxiter": 500})
-            solution = result.x
-            if exponent == 2.0:
-                solution = _least_norm_active_set(A, tau, low, high, solution)
+            # p = 2: the exact active-set solve warm-started at the previous
+            # frame's answer (SLSQP, slow on unbounded actuators, only when it
+            # does not settle).
+            solution = (_least_norm_active_set(A, tau, low, high, guess)
+                        if exponent == 2.0 else None)
+            message = "optimal"
+            if solution is None:
+                result = minimize(lambda a: np.sum(np.abs(a) ** exponent), guess,
+                                  jac=lambda a: exponent * np.sign(a)
+                                  * np.abs(a) ** (exponent - 1.0),
+                                  method="SLSQP", bounds=bounds,
+                                  constraints=[{"type": "eq", "fun": lambda a: A @ a - tau,
+                                                "jac": lambda a: A}],
+                                  options={"ftol": 1e-15, "maxiter": 500})
+                solution = result.x
+                refined = (_least_norm_active_set(A, tau, low, high, solution)
+                           if exponent == 2.0 else None)
+                solution = solution if refined is None else refined
+                message = ("optimal" if result.success or refined is not None
+                           else str(result.message))
             activations[f] = solution
-            status.append("optimal" if result.success else str(result.message))
+            status.append(message)
             guess = solution
     forces = activations * capacities.force_per_activation
     return ForceSharing(capacities.time, capacities.muscles, capacities.coordinates, criterion,
@@ -230,7 +241,7 @@ def _least_norm_active_set(A, tau, low, high, start, iterations: int = 50) -> np
     """min |a|^2 subject to A a = tau, low <= a <= high, exactly (KKT of the
     free muscles solved directly), from an approximate solution ``start``:
     a primal-dual active-set method whose first guess of the bound set is
-    ``start``'s."""
+    ``start``'s. None when it does not settle."""
     tolerance = 1e-9
     at_low = start <= low + tolerance
     at_high = start >= high - tolerance
@@ -250,7 +261,10 @@ def _least_norm_active_set(A, tau, low, high, start, iterations: int = 50) -> np
         violate_low = free & (a < low - tolerance)
         violate_high = free & (a > high + tolerance)
         if not (release.any() or violate_low.any() or violate_high.any()):
-            return np.clip(a, low, high)
+            a = np.clip(a, low, high)
+            # A bound set that leaves the moments unreachable is no answer.
+            scale = max(1.0, np.abs(tau).max())
+            return a if np.abs(A @ a - tau).max() <= FEASIBILITY_TOLERANCE * scale else None
         at_low = (at_low & ~release) | violate_low
         at_high = (at_high & ~release) | violate_high
-    return start
+    return None
