@@ -50,7 +50,7 @@ def forces(setup_file, results_dir, criterion, actuator_files, reserves, moments
     outputs = [folder / f"{setup.name}_StaticOptimization_activation.sto",
                folder / f"{setup.name}_StaticOptimization_force.sto"]
     check_outputs([("results", path) for path in outputs], force=force)
-    sharing, records = static_optimization_outputs(setup, criterion, actuator_files, reserves,
+    sharing, table = static_optimization_outputs(setup, criterion, actuator_files, reserves,
                                                    moments_file)
     for f in sharing.infeasible_frames:
         missing = ", ".join(f"{c} {m:.6g}" for c, m in zip(sharing.coordinates,
@@ -58,7 +58,7 @@ def forces(setup_file, results_dir, criterion, actuator_files, reserves, moments
         click.echo(f"warning: t = {sharing.time[f]:.6f} s: the muscles cannot produce the "
                    f"moments; missing {missing}", err=True)
     write_all_atomically([(outputs[0], activation_bytes(sharing, setup.output_precision)),
-                          (outputs[1], force_bytes(sharing, records,
+                          (outputs[1], force_bytes(sharing, table,
                                                             setup.output_precision))], force=force)
     click.echo(f"{len(sharing.time)} frames, {len(sharing.infeasible_frames)} infeasible; "
                f"wrote {outputs[0]} and {outputs[1]}")

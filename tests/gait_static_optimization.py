@@ -42,10 +42,6 @@ RESIDUALS = """<?xml version="1.0" encoding="UTF-8" ?>
       <CoordinateActuator name="knee_angle_l_reserve">
         <coordinate>knee_angle_l</coordinate><optimal_force>2</optimal_force>
       </CoordinateActuator>
-      <CoordinateActuator name="disabled_reserve">
-        <appliesForce>false</appliesForce>
-        <coordinate>knee_angle_r</coordinate><optimal_force>2</optimal_force>
-      </CoordinateActuator>
     </objects>
   </ForceSet>
 </OpenSimDocument>
@@ -89,7 +85,9 @@ def write_table(path, time, labels, values, name=None):
 def thelen_copy(source: Path, target: Path, model_actuator: bool = True) -> Path:
     """The model with its Millard muscles as Thelen2003Muscle (same paths and
     sizes) and, in the middle of its force set, a CoordinateActuator
-    ``lumbar_model_actuator`` (optimal force 100, controls -1..1)."""
+    ``lumbar_model_actuator`` (optimal force 100, controls -1..1), a
+    CoordinateLimitForce ``knee_r_limit`` that acts beyond -20 degrees and a
+    disabled CoordinateActuator first."""
     tree = etree.parse(str(source))
     objects = tree.getroot().find("Model/ForceSet/objects")
     for index, node in enumerate(list(objects)):
@@ -107,6 +105,21 @@ def thelen_copy(source: Path, target: Path, model_actuator: bool = True) -> Path
             "<max_control>1</max_control><coordinate>lumbar_extension</coordinate>"
             "<optimal_force>100</optimal_force></CoordinateActuator>")
         objects.insert(9, actuator)
+        limit = etree.fromstring(
+            "<CoordinateLimitForce name='knee_r_limit'><coordinate>knee_angle_r</coordinate>"
+            "<upper_stiffness>4</upper_stiffness><upper_limit>-20</upper_limit>"
+            "<lower_stiffness>3</lower_stiffness><lower_limit>-50</lower_limit>"
+            "<damping>0.05</damping><transition>8</transition></CoordinateLimitForce>")
+        objects.insert(4, limit)
+        # A disabled actuator (left out by StaticOptimization) before any force
+        # that is not an actuator: OpenSim 4.6 removes disabled actuators by
+        # their index among the actuators from the whole force set, which fails
+        # ("over-constrained system") when a non-actuator comes first.
+        disabled = etree.fromstring(
+            "<CoordinateActuator name='disabled_actuator'><appliesForce>false</appliesForce>"
+            "<coordinate>knee_angle_r</coordinate><optimal_force>2</optimal_force>"
+            "</CoordinateActuator>")
+        objects.insert(0, disabled)
     tree.write(str(target))
     return target
 

@@ -2,7 +2,8 @@
 StaticOptimization, run in the test on a short walking-like case of
 gait10dof18musc (tests/gait_static_optimization.py): external loads on both
 calcanei, a residual ForceSet file of point, torque and coordinate
-actuators, a CoordinateActuator in the model between its muscles; and
+actuators, a CoordinateActuator and a CoordinateLimitForce in the model
+between its muscles; and
 --reserves, --moments, replace_force_set and refused force types
 (issue 13)."""
 from __future__ import annotations
@@ -44,8 +45,8 @@ def test_external_loads_and_actuators_equal_opensim(walk, capsys, tmp_path):
     result = static_optimization(setup)
     activation, force = opensim_table(walk, "activation"), opensim_table(walk, "force")
     # OpenSim's columns: the model's force set in its order (the model's own
-    # CoordinateActuator among the muscles), then the file's actuators, the
-    # disabled one left out.
+    # CoordinateActuator among the muscles, its disabled one left out), then
+    # the file's actuators.
     assert result.muscles == activation.labels
     assert result.muscles[9] == "lumbar_model_actuator"
     assert result.muscles[-5:] == ("FX", "FY", "MZ", "hip_flexion_r_reserve",
@@ -78,8 +79,15 @@ def test_external_loads_and_actuators_equal_opensim(walk, capsys, tmp_path):
     # setup's output_precision (8, OpenSim's default).
     assert ours.labels == force.labels
     assert ours.labels[-18:-15] == ("calcn_r_right_Fx", "calcn_r_right_Fy", "calcn_r_right_Fz")
-    external = slice(len(result.muscles), None)
+    external = slice(-18, None)
     assert np.abs(ours.values[:, external] - force.values[:, external]).max() < 1e-8
+    # The model's CoordinateLimitForce acts (up to 8 N m here, taken off the
+    # knee moment the unknowns produce) and is reported in its place with its
+    # potential energy.
+    limit = ours.labels.index("knee_r_limit")
+    assert ours.labels[limit + 1] == "PotentialEnergy" and limit == 4
+    assert np.abs(force.values[:, limit]).max() > 5.0
+    assert np.abs(ours.values[:, limit:limit + 2] - force.values[:, limit:limit + 2]).max() < 1e-7
     text = (tmp_path / "walk_StaticOptimization_force.sto").read_text().splitlines()
     assert text[text.index("endheader") + 2].split("\t")[0] == "      0.10000000"
 
@@ -217,17 +225,16 @@ def test_refused_forces_say_which_in_one_line(walk, capsys, tmp_path):
     assert code == 2 and err.count("\n") == 1, err
     assert "path_actuator.xml:2: PathActuator 'strap'" in err and "does not compute" in err
     assert list(tmp_path.glob("*.sto")) == []
-    # A model force that acts in the inverse dynamics (a CoordinateLimitForce).
+    # A model force that acts in the inverse dynamics and is not computed.
     text = walk["model"].read_text()
-    limit = ("<CoordinateLimitForce name='knee_limit'><coordinate>knee_angle_r</coordinate>"
-             "<upper_stiffness>10</upper_stiffness><upper_limit>5</upper_limit>"
-             "<lower_stiffness>10</lower_stiffness><lower_limit>-90</lower_limit>"
-             "<damping>0.01</damping><transition>2</transition></CoordinateLimitForce>")
+    limit = ("<PointToPointSpring name='strap'><socket_body1>/bodyset/pelvis</socket_body1>"
+             "<socket_body2>/bodyset/femur_r</socket_body2><stiffness>10</stiffness>"
+             "</PointToPointSpring>")
     at = text.index("<objects>", text.index("<ForceSet")) + len("<objects>")
     (tmp_path / "limited.osim").write_text(text[:at] + limit + text[at:])
     setup = read_static_optimization_setup(walk["setup"])
     from dataclasses import replace
-    with pytest.raises(UnsupportedError, match=r"CoordinateLimitForce 'knee_limit' acts in "
+    with pytest.raises(UnsupportedError, match=r"PointToPointSpring 'strap' acts in "
                                                r"OpenSim's static optimization"):
         static_optimization(replace(setup, model_file=tmp_path / "limited.osim"))
     # Muscles in an actuators file; an actuator on a coordinate the model lacks.

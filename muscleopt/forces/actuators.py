@@ -21,8 +21,13 @@ AbstractTool.cpp updateModelForces):
   unconstrained coordinate (CreateForceSetOfCoordinateActuatorsForModel),
   then the model's actuators that are not muscles.
 * Every other force of the model acts in the inverse dynamics too (its
-  accelerations are the constraint). muscleopt computes none of them yet and
-  refuses a model or force set that has one that applies force, naming it.
+  accelerations are the constraint): a CoordinateLimitForce's generalized
+  force is taken off what the unknowns must produce
+  (CoordinateLimitForce.cpp calcLimitForce: stiffnesses switched on past each
+  limit by Simbody's quintic step over ``transition``, damping scaled by the
+  same steps; limits, transition, stiffness and damping per degree for a
+  rotational coordinate). Any other force that applies force is refused,
+  named.
 
 Actuator kinds: CoordinateActuator (a generalized force on its coordinate),
 PointActuator (a force along ``direction`` at ``point`` of ``body``, each in
@@ -88,6 +93,55 @@ class TorqueActuator:
 Actuator = CoordinateActuator | PointActuator | TorqueActuator
 
 
+def _step(x, y0, y1, x0, x1):
+    """SimTK::Function::Step: y0 below x0, y1 above x1, between them
+    Simbody's stepUp 10u^3 - 15u^4 + 6u^5 (x0 < x1)."""
+    u = np.clip((x - x0) / (x1 - x0), 0.0, 1.0)
+    return y0 + (y1 - y0) * u ** 3 * (10.0 + u * (6.0 * u - 15.0))
+
+
+@dataclass(frozen=True)
+class CoordinateLimitForce:
+    """OpenSim's CoordinateLimitForce, in the file's units (degrees and per
+    degree for a rotational coordinate, metres otherwise)."""
+
+    name: str
+    coordinate: str
+    upper_stiffness: float
+    upper_limit: float
+    lower_stiffness: float
+    lower_limit: float
+    damping: float
+    transition: float
+
+    def _si(self, rotational: bool):
+        w = math.pi / 180.0 if rotational else 1.0
+        return (w, w * self.upper_limit, w * self.lower_limit, self.upper_stiffness / w,
+                self.lower_stiffness / w, self.damping / w, w * self.transition)
+
+    def generalized_force(self, q, qdot, rotational: bool) -> np.ndarray:
+        """N m (or N) at coordinate values q and speeds qdot (SI)."""
+        w, q_up, q_low, k_up, k_low, damping, transition = self._si(rotational)
+        stiff_up = _step(q, 0.0, k_up, q_up, q_up + transition)
+        stiff_low = _step(q, k_low, 0.0, q_low - transition, q_low)
+        return (-stiff_up * (q - q_up) + stiff_low * (q_low - q)
+                - damping * (stiff_up / k_up + stiff_low / k_low) * qdot)
+
+    def potential_energy(self, q, rotational: bool) -> np.ndarray:
+        """J: the integral of the stepped stiffness (computePotentialEnergy)."""
+        w, q_up, q_low, k_up, k_low, _, transition = self._si(rotational)
+        q = np.asarray(q, float)
+        k = np.where(q > q_up, k_up, np.where(q < q_low, k_low, 0.0))
+        delta = np.where(q > q_up, q - q_up, np.where(q < q_low, q_low - q, 0.0))
+        x = delta / transition
+        beyond = k * ((-2.0 / 14.0) * transition ** 2 + 0.5 * delta ** 2)
+        within = k * x ** 3 * (2.0 - 2.5 * x + (6.0 / 7.0) * x * x) * delta ** 2
+        return np.where(delta >= transition, beyond, within)
+
+
+OTHER_FORCE_TYPES = ("CoordinateLimitForce",)
+
+
 @dataclass(frozen=True)
 class MuscleSlot:
     """A muscle's place in the force set's order."""
@@ -104,7 +158,11 @@ class ForceSetEntries:
 
     @property
     def actuators(self) -> tuple:
-        return tuple(e for e in self.entries if not isinstance(e, MuscleSlot))
+        return tuple(e for e in self.entries if is_actuator(e))
+
+
+def is_actuator(entry) -> bool:
+    return isinstance(entry, (CoordinateActuator, PointActuator, TorqueActuator))
 
 
 def _text(node, tag):
@@ -199,6 +257,29 @@ def _actuator(node, file, ground: str):
                           force, low, high)
 
 
+def _limit_force(node, file) -> CoordinateLimitForce:
+    name = node.get("name")
+    where = dict(file=file, line=node.sourceline, element=f"CoordinateLimitForce {name!r}")
+    coordinate = _last_name(_text(node, "coordinate"))
+    if coordinate is None:
+        raise ModelError("no <coordinate>", **where)
+    force = CoordinateLimitForce(
+        name, coordinate, _number(node, "upper_stiffness", 1.0, file),
+        _number(node, "upper_limit", 0.0, file), _number(node, "lower_stiffness", 1.0, file),
+        _number(node, "lower_limit", 0.0, file), _number(node, "damping", 0.001, file),
+        _number(node, "transition", 0.1, file))
+    if not force.transition > 0:
+        raise ModelError(f"transition {force.transition:g} must be positive", **where)
+    if force.upper_stiffness == 0 or force.lower_stiffness == 0:
+        # calcLimitForce divides the damping's steps by both stiffnesses.
+        raise ModelError("a stiffness of 0 makes OpenSim's damping term 0/0", **where)
+    values = (force.upper_stiffness, force.upper_limit, force.lower_stiffness,
+              force.lower_limit, force.damping)
+    if not all(math.isfinite(v) for v in values):
+        raise ModelError("its stiffnesses, limits and damping must be finite", **where)
+    return force
+
+
 def _entries(objects, file, ground: str, allow_muscles: bool) -> tuple:
     entries = []
     for node in objects:
@@ -217,11 +298,14 @@ def _entries(objects, file, ground: str, allow_muscles: bool) -> tuple:
         if node.tag in ACTUATOR_TYPES:
             entries.append(_actuator(node, file, ground))
             continue
+        if node.tag == "CoordinateLimitForce":
+            entries.append(_limit_force(node, file))
+            continue
         raise UnsupportedError(
             f"{display_tag(node.tag)} {node.get('name')!r} acts in OpenSim's static "
             "optimization but muscleopt does not compute it (supported besides muscles: "
-            f"{', '.join(ACTUATOR_TYPES)}); disable it (appliesForce false) to run without it",
-            file, node.sourceline)
+            f"{', '.join(ACTUATOR_TYPES + OTHER_FORCE_TYPES)}); disable it (appliesForce "
+            "false) to run without it", file, node.sourceline)
     return tuple(entries)
 
 

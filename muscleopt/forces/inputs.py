@@ -10,7 +10,9 @@ Storage::interpolateAt) takes that row; one between rows is interpolated
 linearly, as Storage::getDataAtTime reads between rows; a frame outside the
 file's times is an error. Run the InverseDynamicsTool with the same
 ``lowpass_cutoff_frequency_for_coordinates`` and time range to get the same
-frames — and then the same moments as computed here.
+frames — and then the same moments as computed here. The file's moments are
+taken as they are: the InverseDynamicsTool has applied the external loads
+and the model's other forces (all but the muscles by default).
 
 Units: N m (rotational), N (translational), seconds.
 """
@@ -21,20 +23,25 @@ from dataclasses import dataclass
 import numpy as np
 
 from muscleopt.errors import ModelError, UserError
-from muscleopt.forces.actuators import (CoordinateActuator, MuscleSlot, check_actuators,
-                                        model_force_set, read_force_set_file, reserve_actuators)
+from muscleopt.forces.actuators import (CoordinateActuator, CoordinateLimitForce, MuscleSlot,
+                                        check_actuators, is_actuator, model_force_set,
+                                        read_force_set_file, reserve_actuators)
 
 TIME_MATCH = 1e-6  # s, Storage::interpolateAt's "same time"
 
 
 @dataclass(frozen=True)
 class StaticOptimizationForces:
-    """``muscles`` and ``actuators`` that are the unknowns, and ``order``:
-    every column's name in OpenSim's order."""
+    """``muscles`` and ``actuators`` that are the unknowns, ``order``: their
+    names in OpenSim's order; ``others``: the forces that act besides them
+    (CoordinateLimitForce); ``entries``: all of them in the force set's
+    order (the order of OpenSim's force file)."""
 
     muscles: tuple[str, ...]
     actuators: tuple
     order: tuple[str, ...]
+    others: tuple = ()
+    entries: tuple = ()
 
 
 def static_optimization_forces(model, unconstrained, force_set_files=(),
@@ -58,14 +65,40 @@ def static_optimization_forces(model, unconstrained, force_set_files=(),
             raise UserError(f"--reserves {reserves:g}: the optimal force must be positive")
         entries += reserve_actuators(unconstrained, reserves)
     muscles = tuple(e.name for e in entries if isinstance(e, MuscleSlot))
-    actuators = tuple(e for e in entries if not isinstance(e, MuscleSlot))
+    actuators = tuple(e for e in entries if is_actuator(e))
+    others = tuple(e for e in entries if isinstance(e, CoordinateLimitForce))
     check_actuators(model, actuators)
-    order = tuple(e.name for e in entries)
-    if len(set(order)) != len(order):
-        twice = sorted({n for n in order if order.count(n) > 1})
+    for force in others:
+        if force.coordinate not in model.coordinates:
+            raise ModelError(f"CoordinateLimitForce {force.name!r}: coordinate "
+                             f"{force.coordinate!r} is not in {model.file}")
+    names = [e.name for e in entries]
+    if len(set(names)) != len(names):
+        twice = sorted({n for n in names if names.count(n) > 1})
         raise ModelError(f"two forces named {', '.join(map(repr, twice))} (model, force set "
                          "files and reserves together)")
-    return StaticOptimizationForces(muscles, actuators, order)
+    order = tuple(e.name for e in entries if not isinstance(e, CoordinateLimitForce))
+    return StaticOptimizationForces(muscles, actuators, order, others, tuple(entries))
+
+
+def other_generalized_forces(model, others, coordinates, values, speeds, about) -> np.ndarray:
+    """(F, C): the generalized forces of the CoordinateLimitForces on the
+    coordinates ``about`` (unconstrained), at coordinate values and speeds
+    (F, n) in ``coordinates`` order. One on a locked coordinate acts on
+    nothing that moves (the lock takes it); one on a coupler's dependent
+    coordinate is refused."""
+    result = np.zeros((values.shape[0], len(about)))
+    for force in others:
+        coordinate = model.coordinates[force.coordinate]
+        if force.coordinate not in about:
+            if coordinate.locked:
+                continue
+            raise ModelError(f"CoordinateLimitForce {force.name!r} on {force.coordinate!r}, "
+                             "a coupled coordinate, is not supported")
+        c = coordinates.index(force.coordinate)
+        result[:, about.index(force.coordinate)] += force.generalized_force(
+            values[:, c], speeds[:, c], coordinate.motion_type == "rotational")
+    return result
 
 
 def moments_from_file(motion, coordinates, model, time: np.ndarray) -> np.ndarray:
@@ -111,6 +144,26 @@ def interpolated_frames(motion, time: np.ndarray) -> int:
 
 __all__ = ["CoordinateActuator", "StaticOptimizationForces", "static_optimization_forces",
            "moments_from_file", "interpolated_frames"]
+
+
+def force_table(model, sharing, forces, coordinates, values, speeds, external):
+    """The columns of OpenSim's force file (ForceReporter: every force that
+    applies force, in the model's order, then the external forces):
+    (labels, values (F, n)). Muscles and actuators: their force; a
+    CoordinateLimitForce: its generalized force and ``PotentialEnergy``."""
+    labels, columns = [], []
+    for entry in forces.entries:
+        if isinstance(entry, CoordinateLimitForce):
+            c = coordinates.index(entry.coordinate)
+            rotational = model.coordinates[entry.coordinate].motion_type == "rotational"
+            labels += [entry.name, "PotentialEnergy"]
+            columns += [entry.generalized_force(values[:, c], speeds[:, c], rotational),
+                        entry.potential_energy(values[:, c], rotational)]
+        else:
+            labels.append(entry.name)
+            columns.append(sharing.forces[:, sharing.muscles.index(entry.name)])
+    table = np.column_stack(columns) if columns else np.zeros((sharing.time.size, 0))
+    return (*labels, *external[0]), np.column_stack([table, external[1]])
 
 
 def external_force_records(skeleton, loads, time: np.ndarray, coordinates: np.ndarray):

@@ -128,17 +128,17 @@ def static_optimization(setup: StaticOptimizationSetup, criterion: str | None = 
 def static_optimization_outputs(setup: StaticOptimizationSetup, criterion: str | None = None,
                                 actuator_files=(), reserves: float | None = None, moments=None):
     """(ForceSharing, (labels, values)): activations and forces of the
-    setup's job, and the other columns of OpenSim's force file. Criterion:
+    setup's job, and the columns of OpenSim's force file. Criterion:
     "activation" for an exponent of 1 (the LP), else "activation-squared"
     with the setup's exponent, unless given. ``actuator_files``: ForceSet
     files appended after the setup's force_set_files; ``reserves``: the
     optimal force of a reserve CoordinateActuator on every unconstrained
     coordinate; ``moments``: an InverseDynamicsTool output to use instead of
-    computing the generalized forces (muscleopt.forces.inputs). The other
-    columns are the external forces' records
-    (muscleopt.forces.inputs.external_force_records)."""
+    computing the generalized forces (muscleopt.forces.inputs). The force
+    file's columns: muscleopt.forces.inputs.force_table."""
     from muscleopt.forces.actuators import actuator_moment_arms, with_actuators
-    from muscleopt.forces.inputs import (external_force_records, moments_from_file,
+    from muscleopt.forces.inputs import (external_force_records, force_table,
+                                         moments_from_file, other_generalized_forces,
                                          static_optimization_forces)
     from muscleopt.forces.sharing import (muscle_capacities, share_forces,
                                           unconstrained_coordinates)
@@ -178,8 +178,14 @@ def static_optimization_outputs(setup: StaticOptimizationSetup, criterion: str |
         generalized = inverse_dynamics(dynamics, values, trajectories.speeds[:, order],
                                        trajectories.accelerations[:, order], external)
         required = np.column_stack([generalized.of(c) for c in capacities.coordinates])
+        required -= other_generalized_forces(model, forces.others, skeleton.coordinate_names,
+                                             values, trajectories.speeds[:, order],
+                                             capacities.coordinates)
     if criterion is None:
         criterion = "activation" if setup.activation_exponent == 1.0 else "activation-squared"
-    records = (external_force_records(skeleton, loads, trajectories.time, values)
-               if loads is not None else ((), np.zeros((trajectories.time.size, 0))))
-    return share_forces(capacities, required, criterion, setup.activation_exponent), records
+    sharing = share_forces(capacities, required, criterion, setup.activation_exponent)
+    external = (external_force_records(skeleton, loads, trajectories.time, values)
+                if loads is not None else ((), np.zeros((trajectories.time.size, 0))))
+    table = force_table(model, sharing, forces, skeleton.coordinate_names, values,
+                        trajectories.speeds[:, order], external)
+    return sharing, table

@@ -31,12 +31,8 @@ def activation_bytes(sharing, precision: int = 20) -> bytes:
                          precision)
 
 
-def force_bytes(sharing, records=None, precision: int = 20) -> bytes:
-    """``records``: (labels, values (F, n)) of the other forces OpenSim's
-    ForceReporter writes after the actuators (external forces)."""
-    if records is None or not records[0]:
-        return storage_bytes(FORCE_HEADER, sharing.time, sharing.muscles, sharing.forces,
-                             precision)
-    labels, values = records
-    return storage_bytes(FORCE_HEADER, sharing.time, (*sharing.muscles, *labels),
-                         np.column_stack([sharing.forces, values]), precision)
+def force_bytes(sharing, table=None, precision: int = 20) -> bytes:
+    """``table``: (labels, values (F, n)), every column of the force file
+    (muscleopt.forces.inputs.force_table); default the sharing's forces."""
+    labels, values = table if table is not None else (sharing.muscles, sharing.forces)
+    return storage_bytes(FORCE_HEADER, sharing.time, labels, values, precision)
