@@ -15,11 +15,15 @@ import gait_static_optimization as case
 from conftest import opensim_or_skip, run_cli, shared_model
 from muscleopt.errors import ModelError, UnsupportedError, UserError
 from muscleopt.forces.actuators import read_force_set_file
-from muscleopt.forces.inputs import moments_from_file, static_optimization_forces
+from muscleopt.forces.inputs import (moments_from_file, other_generalized_forces,
+                                     static_optimization_forces)
 from muscleopt.forces.setup import read_static_optimization_setup, static_optimization
 from muscleopt.io import read_osim
 from muscleopt.io.external_loads import read_external_loads
 from muscleopt.io.motion import Motion, read_motion
+from muscleopt.kinematics.dynamics import build_dynamics, external_wrenches, inverse_dynamics
+from muscleopt.kinematics.motion import coordinate_trajectories
+from muscleopt.kinematics.skeleton import build_skeleton
 
 GAIT = "opensim-models/gait10dof18musc.osim"
 
@@ -62,13 +66,19 @@ def test_external_loads_and_actuators_equal_opensim(walk, capsys, tmp_path):
     print(f"walk: max |a - a_OpenSim| = {activation_error:.1e} ({relative.max():.1e} "
           f"relative), max |F - F_OpenSim| = {force_error:.3f} N")
     assert relative.max() < 2.5e-3 and force_error < 0.4  # 10x tighter than 0.025 / 4 N
+    # Same target accelerations as OpenSim (a spline through its speeds): the
+    # residual actuators, which carry the model's whole imbalance, agree to
+    # OpenSim's printed digits (5e-4 N with the coordinates' second derivative).
+    residual_error = np.abs(result.forces[:, -5:-2] - theirs[:, -5:-2]).max()
+    print(f"walk: max |residual - residual_OpenSim| = {residual_error:.1e} N")
+    assert residual_error < 5e-5
     # The residuals and reserves carry load, the bounded model actuator too.
     assert np.abs(result.forces[:, -5:]).max() > 10.0
     assert np.all(np.abs(result.activations[:, 9]) <= 1.0 + 1e-12)
-    # Both answers produce the same generalized forces; ours has the smaller
-    # objective (OpenSim's interior point stops at its tolerance).
+    # Both answers produce the same generalized forces; ours is no worse
+    # (OpenSim's interior point stops at its tolerance; its 8 printed digits).
     assert np.all((result.activations ** 2).sum(1)
-                  <= (activation.values ** 2).sum(1) + 1e-9)
+                  <= (activation.values ** 2).sum(1) + 1e-5)
 
     code, out, err = run_cli(capsys, "forces", "--setup", walk["setup"], "--results-dir",
                              tmp_path)
@@ -127,7 +137,9 @@ def test_reserves_equal_opensim_reserve_file(walk, capsys, tmp_path):
 
 def test_precomputed_moments_equal_computed(walk, capsys, tmp_path):
     """--moments with OpenSim's InverseDynamicsTool output of the same motion,
-    loads, cutoff and window: the same activations as computing them."""
+    loads, cutoff and window: its moments are ours (the ID tool's
+    accelerations, the coordinates' second derivative), and the activations
+    stay OpenSim's (whose static optimization differentiates the speeds)."""
     opensim = opensim_or_skip()
     folder = walk["setup"].parent
     (folder / "id_setup.xml").write_text(f"""<?xml version="1.0" encoding="UTF-8" ?>
@@ -140,22 +152,41 @@ def test_precomputed_moments_equal_computed(walk, capsys, tmp_path):
 <output_gen_force_file>id.sto</output_gen_force_file>
 </InverseDynamicsTool></OpenSimDocument>""")
     opensim.Logger.removeFileSink()
-    # The model's CoordinateActuator is a force the tool would apply (at
-    # control 0 it applies none); muscles are excluded, like StaticOptimization.
+    # The tool applies the model's other forces (the CoordinateLimitForce; the
+    # model's CoordinateActuator at control 0 applies none); muscles excluded.
     assert opensim.InverseDynamicsTool(str(folder / "id_setup.xml")).run()
-    computed = static_optimization(read_static_optimization_setup(walk["setup"]))
+    table = read_motion(tmp_path / "id.sto")
+    model = read_osim(walk["model"])
+    skeleton = build_skeleton(model)
+    trajectories = coordinate_trajectories(model, read_motion(walk["motion"]), 6.0, 0.1, 0.2)
+    order = [trajectories.coordinates.index(c) for c in skeleton.coordinate_names]
+    values, speeds = trajectories.values[:, order], trajectories.speeds[:, order]
+    dynamics = build_dynamics(skeleton)
+    loads = read_external_loads(walk["loads"])
+    computed = inverse_dynamics(dynamics, values, speeds, trajectories.accelerations[:, order],
+                                external_wrenches(dynamics, loads, trajectories.time, values))
+    forces = static_optimization_forces(model, skeleton.coordinate_names)
+    unconstrained = tuple(n for n, c in model.coordinates.items() if not c.locked)
+    expected = computed.values - other_generalized_forces(
+        model, forces.others, skeleton.coordinate_names, values, speeds,
+        skeleton.coordinate_names)
+    read = moments_from_file(table, skeleton.coordinate_names, model, trajectories.time)
+    difference = np.abs(read - expected).max()
+    print(f"--moments: max |OpenSim ID - ours| = {difference:.1e} N m")
+    assert difference < 1e-7  # the file's 8 printed digits
+    assert np.abs(expected).max() > 50.0 and len(unconstrained) == 10
+
     code, out, err = run_cli(capsys, "forces", "--setup", walk["setup"], "--moments",
                              tmp_path / "id.sto", "--results-dir", tmp_path)
     assert code == 0, err
-    read = read_motion(tmp_path / "walk_StaticOptimization_activation.sto")
-    difference = np.abs(read.values - computed.activations).max()
-    print(f"--moments: max |a(ID file) - a(computed)| = {difference:.1e}")
-    assert difference < 1e-6  # the file's 8 printed digits
+    ours = read_motion(tmp_path / "walk_StaticOptimization_activation.sto")
+    theirs = opensim_table(walk, "activation")
+    relative = np.abs(ours.values - theirs.values) / np.maximum(1.0, np.abs(theirs.values))
+    print(f"--moments: max |a - a_OpenSim| = {relative.max():.1e} (relative above 1)")
+    assert relative.max() < 2.5e-3
     # A moments file that does not cover the window is refused.
-    short = read_motion(tmp_path / "id.sto")
-    model = read_osim(walk["model"])
     with pytest.raises(UserError, match=r"do not cover the frame at t = 0\.300000"):
-        moments_from_file(short, ("hip_flexion_r",), model, np.array([0.15, 0.3]))
+        moments_from_file(table, ("hip_flexion_r",), model, np.array([0.15, 0.3]))
 
 
 def test_moments_file_frames_matched_by_time():

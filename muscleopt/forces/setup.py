@@ -159,9 +159,11 @@ def static_optimization_outputs(setup: StaticOptimizationSetup, criterion: str |
     loads = (read_external_loads(setup.external_loads_file, setup.file.parent)
              if setup.external_loads_file is not None else None)
     moment_table = read_motion(moments) if moments is not None else None
+    # StaticOptimization's target accelerations: the derivative of a spline
+    # through the speeds (not the coordinates' second derivative, as in ID).
     trajectories = coordinate_trajectories(model, read_motion(setup.coordinates_file),
                                            setup.lowpass_cutoff, setup.initial_time,
-                                           setup.final_time)
+                                           setup.final_time, accelerations_from_speeds=True)
     capacities = muscle_capacities(skeleton, trajectories, forces.muscles)
     order = [trajectories.coordinates.index(c) for c in skeleton.coordinate_names]
     values = trajectories.values[:, order]

@@ -147,10 +147,19 @@ def filter_motion(time: np.ndarray, values: np.ndarray, cutoff: float):
 
 
 def coordinate_trajectories(model: Model, motion: Motion, cutoff: float = -1.0,
-                            start: float = -math.inf, end: float = math.inf
+                            start: float = -math.inf, end: float = math.inf,
+                            accelerations_from_speeds: bool = False
                             ) -> CoordinateTrajectories:
     """The model's coordinates over the motion's frames within [start, end],
-    as InverseDynamicsTool computes them (see the module notes)."""
+    as InverseDynamicsTool computes them (see the module notes).
+
+    ``accelerations_from_speeds``: as StaticOptimization takes them — the
+    speeds sampled at every time of the (filtered) storage
+    (SimbodyEngine::formCompleteStorages), a quintic spline through those
+    and its derivative (StaticOptimization::begin, _statesDerivativeStore) —
+    instead of the second derivative of the coordinates' spline. They
+    differ by the spline's interpolation error (on OpenSim's subject01 walk,
+    up to 1e-2 N in the pelvis residual forces)."""
     time, values = motion.time, motion.values
     if cutoff >= 0:
         time, values = filter_motion(time, values, cutoff)
@@ -174,5 +183,8 @@ def coordinate_trajectories(model: Model, motion: Motion, cutoff: float = -1.0,
         spline = quintic_spline(time, values[:, [columns[names[j]] for j in present]])
         q[:, present] = spline(frames)
         u[:, present] = spline(frames, 1)
-        a[:, present] = spline(frames, 2)
+        if accelerations_from_speeds:
+            a[:, present] = quintic_spline(time, spline(time, 1))(frames, 1)
+        else:
+            a[:, present] = spline(frames, 2)
     return CoordinateTrajectories(frames, names, q, u, a)
