@@ -207,12 +207,19 @@ def write_case(folder: Path, model_source: Path, cutoff: float = 6.0, start: flo
 
 
 def run_opensim(setup: Path) -> Path:
-    """OpenSim 4.6's AnalyzeTool on the setup; its results folder."""
-    import opensim
+    """OpenSim 4.6's AnalyzeTool on the setup, in a fresh process: OpenSim
+    registers every model's <defaults> process-wide, and a model read by an
+    earlier test would give these Thelen muscles its defaults. Returns the
+    results folder."""
+    import subprocess
+    import sys
 
-    opensim.Logger.removeFileSink()
-    opensim.Logger.setLevelString("error")
     (setup.parent / "opensim").mkdir(exist_ok=True)
-    tool = opensim.AnalyzeTool(str(setup))
-    assert tool.run()
+    script = ("import opensim\n"
+              "opensim.Logger.removeFileSink()\n"
+              "opensim.Logger.setLevelString('error')\n"
+              f"assert opensim.AnalyzeTool({str(setup)!r}).run()\n")
+    done = subprocess.run([sys.executable, "-c", script], cwd=setup.parent, capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
     return setup.parent / "opensim"
