@@ -8,15 +8,12 @@ from pathlib import Path
 
 import click
 
+from muscleopt.cli_options import EXIT_GATE, mapping_gate_options
 from muscleopt.errors import UserError
 
 # The option each ScaleSettings field is given with here.
 OPTIONS = {"n_eval": "--n-error", "activation": "--activation", "muscles": "--muscles",
            "coordinates": "--coordinates"}
-
-
-class GateFailed(UserError):
-    """Some muscles are above the limits of --max-rmse/--max-mean-error-percent."""
 
 
 def _patterns(values) -> tuple[str, ...] | None:
@@ -44,12 +41,6 @@ def _refuse_existing(paths, force: bool) -> None:
             raise UserError(f"{path}: the folder {folder} does not exist")
         if path.exists() and not force:
             raise UserError(f"{path}: exists (use --force to overwrite)")
-
-
-def _limit(name: str, value: float | None) -> float | None:
-    if value is not None and not (math.isfinite(value) and value >= 0):
-        raise UserError(f"{name} must be a non-negative number, got {value}")
-    return value
 
 
 def summary_text(frame) -> str:
@@ -143,10 +134,7 @@ def report_bytes(assessment, path: Path, convergence=None) -> bytes:
               help="Per-muscle metrics, .csv or .json (one row per muscle and model).")
 @click.option("--format", "output_format", type=click.Choice(["text", "json"]), default="text",
               help="Metrics on stdout as a table or JSON.")
-@click.option("--max-rmse", type=float, default=None,
-              help="Fail (exit 2) when a muscle's RMSE is above this.")
-@click.option("--max-mean-error-percent", type=float, default=None,
-              help="Fail (exit 2) when a muscle's mean error is above this [%].")
+@mapping_gate_options
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
 @click.pass_obj
 def assess(obj, reference, models, n_error, activation, muscle_patterns, coordinate_patterns,
@@ -156,6 +144,10 @@ def assess(obj, reference, models, n_error, activation, muscle_patterns, coordin
     tracks REFERENCE's normalized fiber length over the joint ranges, with
     the metrics of Modenese et al. (2016): RMSE, mean/SD/max/min error [%],
     Pearson's r, and the change of l_o and l_s.
+
+    Exit status: 0 done, 1 a muscle breached --max-rmse or
+    --max-mean-error-percent (after every output was written), 2 a usage
+    error (bad model or option).
 
     \b
     Examples:
@@ -178,8 +170,6 @@ def assess(obj, reference, models, n_error, activation, muscle_patterns, coordin
     settings = _settings(n_eval=n_error, activation=activation,
                          muscles=_patterns(muscle_patterns),
                          coordinates=_patterns(coordinate_patterns))
-    _limit("--max-rmse", max_rmse)
-    _limit("--max-mean-error-percent", max_mean_error_percent)
     n_evals = parse_range(convergence_range) if convergence_range is not None else None
     if n_evals is not None and len(models) != 1:
         raise UserError("--convergence takes exactly one MODEL (the target to scale)")
@@ -245,5 +235,8 @@ def assess(obj, reference, models, n_error, activation, muscle_patterns, coordin
     if failures:
         for failure in failures:
             info(f"gate: {failure}")
-        raise GateFailed(f"{len(failures)} muscle metrics above the limits "
-                         f"(first: {failures[0]})")
+        # Shown even with --quiet: it is why the exit status is not 0.
+        click.echo(f"muscleopt: {len(failures)} muscle metrics above the limits "
+                   f"(first: {failures[0]})", err=True)
+        return EXIT_GATE
+    return 0

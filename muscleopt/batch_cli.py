@@ -14,9 +14,10 @@ from pathlib import Path
 
 import click
 
-from muscleopt.cli_options import reference_subject_options, sampling_options
+from muscleopt.cli_options import (EXIT_GATE, mapping_gate_options, reference_subject_options,
+                                   sampling_options)
 
-EXIT_GATE_OR_FAILED = 1
+EXIT_GATE_OR_FAILED = EXIT_GATE  # a failed target, like a breached gate, is a result
 EXIT_INTERRUPTED = 130
 
 
@@ -112,13 +113,8 @@ def _with_force_scaling(jobs, manifest, method, reference_height, reference_mass
 @click.option("--assess", "assess_targets", is_flag=True,
               help="Also assess each optimized model against the reference on the same poses "
                    "(see `muscleopt assess`): worst_fiber_rmse and worst_mean_error_percent in "
-                   "the summary.")
-@click.option("--max-rmse", type=float, default=None,
-              help="Gate (implies --assess): a muscle whose normalized fiber length RMSE is above "
-                   "this.")
-@click.option("--max-mean-error-percent", type=float, default=None,
-              help="Gate (implies --assess): a muscle whose mean normalized fiber length error is "
-                   "above P %.")
+                   "the summary. Implied by --max-rmse and --max-mean-error-percent.")
+@mapping_gate_options
 @click.option("--format", "output_format", type=click.Choice(["text", "json"]), default="text",
               help="The cohort's summary on stdout as a table or JSON.")
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
@@ -163,8 +159,6 @@ def batch(obj, reference, targets, manifest, out_dir, n_eval, min_increment, sam
     _check_number("--max-change-percent", max_change_percent)
     if workers is not None and workers < 1:
         raise UserError(f"--workers must be at least 1, got {workers}")
-    _check_number("--max-rmse", max_rmse)
-    _check_number("--max-mean-error-percent", max_mean_error_percent)
     gates = cohort.Gates(max_rmse_mm, max_change_percent, fail_on_skip, fail_on_fallback,
                          max_rmse, max_mean_error_percent)
     assess_targets = assess_targets or max_rmse is not None or max_mean_error_percent is not None

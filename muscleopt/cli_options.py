@@ -1,9 +1,11 @@
 """Options that several commands share, defined once: what the reference is
-sampled with (``scale``, ``batch``) and the reference subject of force
-scaling. Only click and the settings' defaults are imported here, so the
-command modules can import this at their top."""
+sampled with (``scale``, ``batch``), the reference subject of force
+scaling, and the gates on a mapping's quality (``assess``, ``batch``).
+Only click and the settings' defaults are imported here, so the command
+modules can import this at their top."""
 from __future__ import annotations
 
+import math
 from functools import reduce
 
 import click
@@ -46,4 +48,29 @@ reference_subject_options = _stack(
                  help="Body mass of the reference model's subject (kg)."),
     click.option("--specific-tension", type=float, default=60.0, show_default=True,
                  help="N/cm^2, for the muscle volumes V = F l_o / sigma in the report."),
+)
+
+# A breached gate is a result, not a mistake: exit 1 (2 stays a user's mistake).
+EXIT_GATE = 1
+
+
+def _non_negative_limit(context, parameter, value):
+    """Refuse a negative, NaN or infinite limit as a user's mistake (one line, exit 2)."""
+    from muscleopt.errors import UserError
+
+    if value is not None and not (math.isfinite(value) and value >= 0):
+        raise UserError(f"{parameter.opts[0]} must be a non-negative finite number, got {value}")
+    return value
+
+
+# The gates on the mapping's quality (normalized fiber length of the model against the
+# reference's, as `muscleopt assess` computes it), shared by ``assess`` and ``batch``.
+mapping_gate_options = _stack(
+    click.option("--max-rmse", type=float, default=None, callback=_non_negative_limit,
+                 help="Gate: exit 1 when an assessed muscle's normalized fiber length RMSE is "
+                      "above X."),
+    click.option("--max-mean-error-percent", type=float, default=None,
+                 callback=_non_negative_limit,
+                 help="Gate: exit 1 when an assessed muscle's mean normalized fiber length "
+                      "error is above P %."),
 )

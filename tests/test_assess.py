@@ -375,13 +375,37 @@ def test_assess_command_gates_fail_after_writing_the_report(tmp_path, capsys):
     report = tmp_path / "m.csv"
     code, out, err = run(capsys, "assess", LEG_REFERENCE, LEG_TARGET, "--n-error", "3",
                          "--report", report, "--max-rmse", "0.05")
-    assert code == 2
+    assert code == 1  # a breached gate is a result (as in batch); 2 is a user's mistake
     assert "muscle metrics above the limits" in err.splitlines()[-1]
     frame = pd.read_csv(report)
     assert err.count("gate: ") == int((frame.rmse > 0.05).sum()) > 0
     code, _, _ = run(capsys, "assess", LEG_REFERENCE, LEG_TARGET, "--n-error", "3",
                      "--max-rmse", "1", "--max-mean-error-percent", "100")
     assert code == 0
+
+
+def test_a_breached_gate_exits_1_even_quiet(capsys):
+    code, out, err = run(capsys, "-q", "assess", LEG_REFERENCE, LEG_TARGET, "--n-error", "3",
+                         "--max-mean-error-percent", "0")
+    assert code == 1 and out == ""
+    assert "muscle metrics above the limits" in err and err.count("\n") == 1, err
+
+
+def test_assess_and_batch_share_one_definition_of_the_mapping_gates(capsys):
+    """The same options, help and validation in both commands; --help says exit 1."""
+    from muscleopt.assess_cli import assess
+    from muscleopt.batch_cli import batch
+
+    def gate(command, name):
+        return next(p for p in command.params if p.name == name)
+
+    for name in ("max_rmse", "max_mean_error_percent"):
+        a, b = gate(assess, name), gate(batch, name)
+        assert (a.opts, a.help, a.callback) == (b.opts, b.help, b.callback)
+        assert "exit 1" in a.help
+    for command in ("assess", "batch"):
+        code, out, _ = run(capsys, command, "--help")
+        assert code == 0 and "exit 1" in " ".join(out.split())
 
 
 def test_assess_command_convergence(tmp_path, capsys):
@@ -396,7 +420,8 @@ def test_assess_command_convergence(tmp_path, capsys):
     (["--convergence", "9:5"], "--convergence must be FIRST:LAST"),
     (["--n-error", "1"], "--n-error must be an integer of at least 2"),
     (["--tolerance", "0"], "--tolerance must be a positive percentage"),
-    (["--max-rmse", "-1"], "--max-rmse must be a non-negative number"),
+    (["--max-rmse", "-1"], "--max-rmse must be a non-negative finite number"),
+    (["--max-mean-error-percent", "nan"], "--max-mean-error-percent must be a non-negative"),
     (["--report", "x.txt"], "--report must end in .csv or .json"),
     (["--muscles", "nothing*"], "matches nothing"),
 ])
