@@ -102,6 +102,15 @@ def _comments(text, first, second):
                         f"<!-- <{TSL}>9</{TSL}> --><{TSL}>{first[TSL]}</{TSL}>")
 
 
+def _after_comments(text, first, second):
+    """Values after a comment inside their element (OpenSim reads the one
+    text node wherever it is): on the same line, and on the line after."""
+    text = text.replace(f"<{OFL}>{first[OFL]}</{OFL}>",
+                        f"<{OFL}><!-- m, was <{OFL}>0.5</{OFL}> --> {first[OFL]}</{OFL}>")
+    return text.replace(f"<{TSL}>{second[TSL]}</{TSL}>",
+                        f"<{TSL}>\n  <!-- a --><!-- b -->\n  {second[TSL]}\n</{TSL}>")
+
+
 def _first_muscle(text):
     return "glut_med_r" if "glut_med_r" in text else "DELT1"
 
@@ -141,8 +150,8 @@ def _two_on_a_line(text, first, second):
     return text[:start] + re.sub(r">\s+<", "><", text[start:end]) + text[end:]
 
 
-FEATURES = [_plain, _comments, _cdata, _attributes, _two_on_a_line]
-URDF_FEATURES = [_plain, _comments, _cdata, _two_on_a_line]
+FEATURES = [_plain, _comments, _after_comments, _cdata, _attributes, _two_on_a_line]
+URDF_FEATURES = [_plain, _comments, _after_comments, _cdata, _two_on_a_line]
 
 
 def _sentinel_texts(edits):
@@ -186,7 +195,7 @@ def test_osim_any_layout_is_edited_only_in_the_values(tmp_path, layout, feature)
     _check_written(model, read_model(out), OSIM_EDITS)
 
 
-@pytest.mark.parametrize("feature", [_plain, _comments, _cdata, _attributes],
+@pytest.mark.parametrize("feature", [_plain, _comments, _after_comments, _cdata, _attributes],
                          ids=lambda f: f.__name__.strip("_"))
 @pytest.mark.parametrize("layout", [_minified, _cr], ids=lambda f: f.__name__.strip("_"))
 def test_opensim_reads_the_written_values(tmp_path, layout, feature):
@@ -201,6 +210,47 @@ def test_opensim_reads_the_written_values(tmp_path, layout, feature):
     for name, tags in _values(OSIM_EDITS).items():
         assert muscles.get(name).getOptimalFiberLength() == tags[OFL]
         assert muscles.get(name).getTendonSlackLength() == tags[TSL]
+
+
+# glut_med_r's <optimal_fiber_length> (0.067 in the sample) written in ways OpenSim reads
+# (value: what it reads) or refuses (None: "is not a value element").
+VALUE_ELEMENTS = {
+    "after_a_comment": (f"<{OFL}><!-- c --> 0.1</{OFL}>", 0.1),
+    "on_the_line_after_a_comment": (f"<{OFL}>\n  <!-- c -->\n  0.1\n</{OFL}>", 0.1),
+    "between_comments": (f"<{OFL}><!-- a --><!-- b -->0.1<!-- c --></{OFL}>", 0.1),
+    "before_a_comment": (f"<{OFL}>0.1<!-- c --></{OFL}>", 0.1),
+    "after_a_processing_instruction": (f"<{OFL}><?x y?>0.1</{OFL}>", 0.1),
+    "cdata_after_a_comment": (f"<{OFL}><!-- c --><![CDATA[0.1]]></{OFL}>", 0.1),
+    "only_a_comment": (f"<{OFL}><!-- 0.1 --></{OFL}>", 0.09),  # the <defaults> value
+    "split_by_a_comment": (f"<{OFL}>0.2<!-- c -->0.1</{OFL}>", None),
+    "split_by_a_processing_instruction": (f"<{OFL}>0.<?x?>1</{OFL}>", None),
+}
+
+
+@pytest.mark.parametrize("case", VALUE_ELEMENTS)
+def test_a_value_element_is_read_as_opensim_reads_it(tmp_path, case):
+    """OpenSim (Simbody's Xml) reads a value element's one text node, also after
+    comments, and refuses text split into two nodes; so does the reader."""
+    element, expected = VALUE_ELEMENTS[case]
+    text = _with_defaults(LEG.read_text())  # without its own value: 0.09 from <defaults>
+    start, end = _block(text, "glut_med_r")
+    block = text[start:end].replace(f"<{TSL}>", f"{element}<{TSL}>", 1)
+    path = tmp_path / "target.osim"
+    path.write_text(text[:start] + block + text[end:])
+    line = text[:start].count("\n") + block[:block.index(element)].count("\n") + 1
+    if expected is None:
+        with pytest.raises(ModelError, match=rf"target.osim:{line}: <{OFL}>: its text is split "
+                                             "by a comment or processing instruction into 2"):
+            read_model(path)
+    else:
+        assert read_model(path).muscles["glut_med_r"].optimal_fiber_length == expected
+    opensim = opensim_or_skip()
+    if expected is None:
+        with pytest.raises(Exception, match="is not a value element"):
+            opensim.Model(str(path))
+    else:
+        model = opensim.Model(str(path))  # keep it: the muscle set belongs to it
+        assert model.getMuscles().get("glut_med_r").getOptimalFiberLength() == expected
 
 
 DEFAULTS = (f'<defaults><Thelen2003Muscle name="default"><{OFL}>0.09</{OFL}>'
@@ -336,8 +386,11 @@ def _edit(document: str, values) -> str:
     ("<m name='a'><v></v></m>", "<m name='a'><v>0.25</v></m>"),
     ("<m name='a'><v><![CDATA[ 1.5 ]]></v></m>", "<m name='a'><v><![CDATA[ 0.25 ]]></v></m>"),
     ("<m name='a'><v>1.5<!-- m --></v></m>", "<m name='a'><v>0.25<!-- m --></v></m>"),
-    # A comment first: lxml reads no text; the value moves before it.
-    ("<m name='a'><v><!-- m -->1.5</v></m>", "<m name='a'><v>0.25<!-- m --></v></m>"),
+    # A comment first: the value stays after it, where OpenSim and the reader find it.
+    ("<m name='a'><v><!-- m -->1.5</v></m>", "<m name='a'><v><!-- m -->0.25</v></m>"),
+    ("<m name='a'><v>\n <!-- m -->\n 1.5\n</v></m>",
+     "<m name='a'><v>\n <!-- m -->\n 0.25\n</v></m>"),
+    ("<m name='a'><v><!-- m --></v></m>", "<m name='a'><v>0.25<!-- m --></v></m>"),
     # Text split by a comment, which OpenSim refuses: one text node remains.
     ("<m name='a'><v>1.<!-- m -->5</v></m>", "<m name='a'><v>0.25<!-- m --></v></m>"),
     ("<m name='a'><v a='/>' b=\"x>y\">1.5</v></m>",

@@ -19,7 +19,7 @@ import numpy as np
 
 from muscleopt.constants import MAX_MAGNITUDE
 from muscleopt.errors import ModelError, UnsupportedError
-from muscleopt.io.xml import display_tag, parse_xml
+from muscleopt.io.xml import display_tag, parse_xml, value_text
 from muscleopt.mechanics.muscles import MUSCLE_TYPE_REGISTRY, muscle_type
 from muscleopt.paths.wrapping.surfaces import WRAP_TYPES, wrap_surface
 from muscleopt.model import functions as fn
@@ -120,25 +120,30 @@ class OsimReader:
                 return node
         return None
 
+    def value(self, node) -> str | None:
+        """A value element's text as OpenSim reads it (its one text node, also
+        after a comment), stripped; None when it has none."""
+        return value_text(node, self.path)
+
     def text(self, element, tag: str, default: str | None = None) -> str | None:
         node = self.child(element, tag)
-        if node is None or node.text is None or not node.text.strip():
-            return default
-        return node.text.strip()
+        text = None if node is None else self.value(node)
+        return default if text is None else text
 
     def floats(self, element, tag: str, count: int | None = None, default=None) -> np.ndarray | None:
         node = self.child(element, tag)
-        if node is None or node.text is None or not node.text.strip():
+        if node is None or self.value(node) is None:
             if default is None:
                 return None
             return np.asarray(default, dtype=float)
         return self.parse_floats(node, count)
 
     def parse_floats(self, node, count: int | None = None) -> np.ndarray:
+        text = self.value(node) or ""
         try:
-            values = np.array([float(v) for v in node.text.split()])
+            values = np.array([float(v) for v in text.split()])
         except ValueError:
-            raise self.error(node, f"<{node.tag}> must hold numbers, got {node.text.strip()!r}") from None
+            raise self.error(node, f"<{node.tag}> must hold numbers, got {text!r}") from None
         if count is not None and values.size != count:
             raise self.error(node, f"<{node.tag}> must hold {count} numbers, got {values.size}")
         return self.check_numbers(node, values)
@@ -793,7 +798,7 @@ class OsimReader:
                 continue
             value = properties[tag]
             if isinstance(value, bool) or not isinstance(value, float):
-                raise self.error(child, f"<{tag}> must be a number, got {(child.text or '').strip()!r}")
+                raise self.error(child, f"<{tag}> must be a number, got {self.value(child) or ''!r}")
             if not value > low:
                 raise self.error(child, f"<{tag}> must be greater than {low:g}, got {value:g}")
         if not 0 <= values["pennation_angle_at_optimal"] < math.pi / 2:
@@ -815,7 +820,7 @@ class OsimReader:
             if len(children) == 1 and children[0].tag in _FUNCTION_TAGS:
                 return self.function(children[0])
             return {self.property_name(c): self.property_value(c) for c in children}
-        text = (node.text or "").strip()
+        text = self.value(node) or ""
         if text.lower() in ("true", "false"):
             return text.lower() == "true"
         parts = text.split()

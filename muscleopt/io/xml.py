@@ -80,6 +80,29 @@ _COLON_NAME = re.compile(rb"(</?)([^\s<>/!?=:\"']*:[^\s<>/=\"']*)")
 _ENCODING = re.compile(rb"^(?:\xef\xbb\xbf)?<\?xml[^>]*?\bencoding\s*=\s*[\"']([A-Za-z0-9._-]+)")
 
 
+def text_nodes(element) -> list[str]:
+    """The text nodes of ``element`` as OpenSim's XML reader (Simbody's Xml
+    over TinyXML) keeps them: the text before its first child node and the
+    text after each comment or processing instruction in it, blank ones
+    dropped. lxml merges a CDATA section into the text around it."""
+    pieces = [element.text] + [node.tail for node in element if not isinstance(node.tag, str)]
+    return [piece for piece in pieces if piece is not None and piece.strip()]
+
+
+def value_text(element, file: str | None = None) -> str | None:
+    """The text of a value element as OpenSim reads it, stripped: its one text
+    node, wherever it sits among comments (``<l><!-- m --> 0.1</l>`` holds
+    0.1); None when it has none. Text split by a comment is refused, as
+    OpenSim refuses it (Simbody's ``Xml::Element::getValue``: "is not a value
+    element")."""
+    pieces = text_nodes(element)
+    if len(pieces) > 1:
+        raise ModelError("its text is split by a comment or processing instruction into "
+                         f"{len(pieces)} pieces (OpenSim refuses such an element: one text "
+                         "only)", file, element.sourceline, f"<{display_tag(element.tag)}>")
+    return pieces[0].strip() if pieces else None
+
+
 def display_tag(tag) -> str:
     """An element's name as the file spells it (``Outer::Inner``)."""
     return tag.replace(NAME_COLON, ":") if isinstance(tag, str) else str(tag)

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from typing import Callable, Mapping
 
 from muscleopt.errors import ModelError
-from muscleopt.io.xml import display_tag, parse_xml_bytes
+from muscleopt.io.xml import display_tag, parse_xml_bytes, text_nodes
 
 _WHITESPACE = b" \t\r\n"  # XML's white space (production S)
 _NAME = rb"[^\s/>=<!?\"']+"
@@ -173,10 +173,10 @@ def _core(data: bytes, start: int, end: int) -> tuple[int, int]:
 def _text_edits(data: bytes, spans: list[Span], index: int, value: bytes, name: str):
     """Replacements [(start, end, bytes)] that make element ``index``'s text
     ``value``. Surrounding white space, comments and processing instructions
-    stay. The value goes where the old value was; it moves to the front only
-    when a comment came first (lxml, hence muscleopt's reader, reads only the
-    text before the first comment). Other character data is removed, so that
-    the element holds one text node, which is what OpenSim requires."""
+    stay. The value goes where the old value was, also after a comment (where
+    OpenSim and muscleopt's reader find it: ``xml.value_text``), else at the
+    front. Other character data is removed, so that the element holds one
+    text node, which is what OpenSim requires."""
     span = spans[index]
     if span.self_closing:
         slash = data.rindex(b"/", span.start, span.end)
@@ -195,19 +195,15 @@ def _text_edits(data: bytes, spans: list[Span], index: int, value: bytes, name: 
             continue
         if core[1] > core[0] or piece.kind == "cdata":
             data_pieces.append((piece, *core))
-    first_markup = next((p.start for p in pieces if p.kind in ("comment", "pi")), None)
-    edits = []
-    if data_pieces and (first_markup is None or data_pieces[0][0].start < first_markup):
+    if data_pieces:
         _, start, end = data_pieces[0]
-        edits.append((start, end, value))
-        rest = data_pieces[1:]
+        edits = [(start, end, value)]
     else:
         front = span.content_start
         if pieces and pieces[0].kind == "text":
             front = _core(data, pieces[0].start, pieces[0].end)[0]
-        edits.append((front, front, value))
-        rest = data_pieces
-    for piece, start, end in rest:
+        edits = [(front, front, value)]
+    for piece, start, end in data_pieces[1:]:
         if piece.kind == "cdata":
             edits.append((piece.start, piece.end, b""))
         else:
@@ -256,12 +252,14 @@ def _first_child(element, tag: str):
 
 def child_value(element, tag: str) -> float | None:
     """The number in ``element``'s first ``<tag>`` child, as muscleopt's
-    readers read it; None when absent or not a number."""
+    readers (and OpenSim) read it; None when absent, not a number, or not
+    one text node."""
     child = _first_child(element, tag)
-    if child is None or child.text is None:
+    pieces = None if child is None else text_nodes(child)
+    if not pieces or len(pieces) > 1:
         return None
     try:
-        return float(child.text)
+        return float(pieces[0])
     except ValueError:
         return None
 
