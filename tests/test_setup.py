@@ -3,9 +3,10 @@ from __future__ import annotations
 
 import math
 
+import pandas as pd
 import pytest
 
-from conftest import shared_model
+from conftest import SAMPLE_MODELS, shared_model
 from muscleopt.cli import entry
 from muscleopt.io import read_osim
 from muscleopt.io.setup import read_setup
@@ -91,3 +92,61 @@ def test_setup_without_model_is_one_clear_line(tmp_path, capsys):
     assert entry(["run", str(setup)]) == 2
     err = capsys.readouterr().err
     assert "<model> is missing" in err and "bad.xml:1" in err and len(err.splitlines()) == 1
+
+
+LEG_REFERENCE = SAMPLE_MODELS / "leg_reference.osim"
+LEG_TARGET = SAMPLE_MODELS / "leg_target.osim"
+
+
+@pytest.mark.parametrize("options, sampling, max_poses, designs", [
+    (["--sampling", "sobol", "--max-poses", "256"], "sobol", 256, {"sobol"}),
+    (["--sampling", "grid", "--max-poses", "20000"], "grid", 20000, {"grid"}),
+    # auto: the 3- and 4-coordinate groups (5^3, 5^4 poses) are over the budget, go Sobol
+    (["--n-eval", "5", "--max-poses", "100"], "auto", 100, {"grid", "sobol"}),
+])
+def test_write_setup_records_the_pose_design_and_run_reproduces_scale(tmp_path, capsys, options,
+                                                                      sampling, max_poses,
+                                                                      designs):
+    """`scale --write-setup` records --sampling and --max-poses; `run` of that
+    setup writes the same model and report as the scale run did."""
+    folder = tmp_path / "models"
+    folder.mkdir()
+    reference, target = folder / "reference.osim", folder / "target.osim"
+    reference.write_bytes(LEG_REFERENCE.read_bytes())
+    target.write_bytes(LEG_TARGET.read_bytes())
+    setup, output = tmp_path / "setup.xml", tmp_path / "opt.osim"
+    code = entry(["-q", "scale", str(reference), str(target), "-o", str(output), "--report",
+                  str(tmp_path / "scale.csv"), "--write-setup", str(setup), "--no-cache",
+                  *options])
+    assert code == 0, capsys.readouterr().err
+    settings = read_setup(setup).settings
+    assert (settings.sampling, settings.max_poses) == (sampling, max_poses)
+    scaled, report = output.read_bytes(), (tmp_path / "scale.csv").read_text()
+    assert set(pd.read_csv(tmp_path / "scale.csv").sampling) == designs
+    output.unlink()
+    code = entry(["-q", "run", str(setup), "--report", str(tmp_path / "run.csv")])
+    assert code == 0, capsys.readouterr().err
+    assert output.read_bytes() == scaled
+    assert (tmp_path / "run.csv").read_text() == report
+
+
+def test_a_setup_without_the_pose_design_runs_the_defaults(tmp_path):
+    path = tmp_path / "setup.xml"
+    path.write_text(SETUP.format(target="t.osim", reference="r.osim"))
+    settings = read_setup(path).settings
+    assert (settings.sampling, settings.max_poses) == ("auto", 65536)
+
+
+@pytest.mark.parametrize("element, message", [
+    ("<sampling>random</sampling>", "setup.xml:12: <sampling> must be one of auto, grid, sobol"),
+    ("<max_poses>1e6</max_poses>", "setup.xml:12: <max_poses> must be an integer, got '1e6'"),
+    ("<max_poses>1</max_poses>", "setup.xml:12: <max_poses> must be an integer of at least 2"),
+])
+def test_a_bad_pose_design_in_a_setup_is_one_line(tmp_path, capsys, element, message):
+    path = tmp_path / "setup.xml"
+    (tmp_path / "out").mkdir()
+    path.write_text(SETUP.format(target="t.osim", reference="r.osim").replace(
+        "\t\t\t<output_model_file>", f"\t\t\t{element}\n\t\t\t<output_model_file>"))
+    assert entry(["run", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.splitlines()) == 1, err

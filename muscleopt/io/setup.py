@@ -2,7 +2,11 @@
 read it to run the same job, write one from a run's settings.
 
 Paths in the file are relative to the setup file; empty or ALL coordinates
-and muscles mean all of them.
+and muscles mean all of them. Two elements are muscleopt's own, in
+<MuscleOptimizer>: <sampling> (auto, grid or sobol) and <max_poses>, the pose
+design (README "Pose designs"); the plugin ignores them (OpenSim reads only
+the elements it knows), and without them a setup runs auto with the default
+budget.
 """
 from __future__ import annotations
 
@@ -13,12 +17,13 @@ from pathlib import Path
 from xml.sax.saxutils import escape
 
 from muscleopt.errors import ModelError
-from muscleopt.io.xml import parse_xml
-from muscleopt.mapping.settings import ScaleSettings, SettingError
+from muscleopt.io.xml import parse_xml, value_text
+from muscleopt.mapping.settings import DEFAULT_MAX_POSES, ScaleSettings, SettingError
 
 # The setup file's element for each ScaleSettings field it can hold.
 ELEMENTS = {"n_eval": "n_evaluation_points", "min_increment": "min_degrees_increment",
-            "muscles": "muscles", "coordinates": "coordinates"}
+            "muscles": "muscles", "coordinates": "coordinates", "sampling": "sampling",
+            "max_poses": "max_poses"}
 
 
 @dataclass(frozen=True)
@@ -54,7 +59,7 @@ def read_setup(path) -> MuscleOptimizeSetup:
 
     def text(element, tag):
         node = element.find(tag)
-        return node.text.strip() if node is not None and node.text and node.text.strip() else None
+        return None if node is None else value_text(node, str(path))
 
     def required_path(tag):
         value = text(tool, tag)
@@ -68,12 +73,15 @@ def read_setup(path) -> MuscleOptimizeSetup:
         node = holder.find(tag)
         return (node if node is not None else holder).sourceline
 
-    n_text = text(holder, "n_evaluation_points") or "10"
-    try:
-        n_eval = int(n_text)
-    except ValueError:
-        raise ModelError(f"<n_evaluation_points> must be an integer, got {n_text!r}", str(path),
-                         line("n_evaluation_points")) from None
+    def integer(tag, default):
+        given = text(holder, tag)
+        try:
+            return default if given is None else int(given)
+        except ValueError:
+            raise ModelError(f"<{tag}> must be an integer, got {given!r}", str(path),
+                             line(tag)) from None
+
+    n_eval = integer("n_evaluation_points", 10)
     increment_text = text(holder, "min_degrees_increment")
     try:
         increment = float(increment_text) if increment_text is not None else None
@@ -85,7 +93,9 @@ def read_setup(path) -> MuscleOptimizeSetup:
         settings = ScaleSettings(n_eval=n_eval,
                                  min_increment=math.radians(increment) if increment else None,
                                  muscles=_names(text(holder, "muscles")),
-                                 coordinates=_names(text(holder, "coordinates")))
+                                 coordinates=_names(text(holder, "coordinates")),
+                                 sampling=text(holder, "sampling") or "auto",
+                                 max_poses=integer("max_poses", DEFAULT_MAX_POSES))
     except SettingError as error:
         tag = ELEMENTS.get(error.field, error.field)
         shown = increment_text if error.field == "min_increment" else None
@@ -119,6 +129,8 @@ def setup_bytes(result, setup_path, output_path) -> bytes:
         f"\t\t\t<muscles>{escape(' '.join(settings.muscles or ['ALL']))}</muscles>\n"
         f"\t\t\t<n_evaluation_points>{settings.n_eval}</n_evaluation_points>\n"
         f"{increment}"
+        f"\t\t\t<sampling>{settings.sampling}</sampling>\n"
+        f"\t\t\t<max_poses>{settings.max_poses}</max_poses>\n"
         f"\t\t\t<output_model_file>{relative(output_path)}</output_model_file>\n"
         "\t\t</MuscleOptimizer>\n"
         "\t</MuscleOptimizeTool>\n"
