@@ -170,10 +170,12 @@ def test_progress_counts_up_to_its_total_once():
 
 
 def test_arnold_onto_lhdl_equals_the_algorithm_through_opensim():
-    """Same job through OpenSim 4.6's API: ours agrees within 1e-4 relative
-    on l_o and 0.02 mm on l_s (OpenSim stops Schutte1993 equilibria at 0.01 N,
-    so its own numbers are approximate to that order); both differ from the
-    toolbox's published output (made with OpenSim 3) by the same few
+    """Same job through OpenSim 4.6's API, at the grid's own poses (unclamped:
+    OpenSim's assembler moves a clamped coordinate set at its range limit
+    ~2e-5 rad inwards, which alone made 3.2e-5 of l_o and 12 um of l_s).
+    Measured: l_o within 2.3e-6 relative, l_s within 1.2 um (sar_r, both), the
+    rest of Schutte1993's 0.01 N stop in OpenSim's equilibria; both differ from
+    the toolbox's published output (made with OpenSim 3) by the same few
     hundredths of a percent."""
     opensim = opensim_or_skip()
     reference = shared_model("MuscleParamOptimizer-tests/test2_reference.osim")
@@ -184,8 +186,9 @@ def test_arnold_onto_lhdl_equals_the_algorithm_through_opensim():
     assert len(coordinates) == 1  # every Arnold muscle here spans the hip only
     grid = pose_grid(result.reference, coordinates.pop(), 10).given()
     names = [m.muscle for m in plain]
-    theirs = opensim_sample(opensim, reference, grid, names, equilibrate=True)
-    their_target = opensim_sample(opensim, target, grid, names, equilibrate=False)
+    theirs = opensim_sample(opensim, reference, grid, names, equilibrate=True, unclamped=True)
+    their_target = opensim_sample(opensim, target, grid, names, equilibrate=False,
+                                  unclamped=True)
     worst_lo = worst_ls = 0.0
     for muscle in plain:
         described = result.reference.muscles[muscle.muscle]
@@ -197,9 +200,10 @@ def test_arnold_onto_lhdl_equals_the_algorithm_through_opensim():
         lo = abs(muscle.optimal_fiber_length / solution[0] - 1)
         ls = abs(muscle.tendon_slack_length - solution[1])
         worst_lo, worst_ls = max(worst_lo, lo), max(worst_ls, ls)
-        assert lo < 1e-4 and ls < 2e-5, muscle.muscle
-    print(f"test2 through OpenSim 4.6: {len(plain)} muscles, l_o within {worst_lo:.1e} relative, "
-          f"l_s within {1000 * worst_ls:.4f} mm")
+        # Just above the measured 2.3e-6 and 1.19e-6 m: OpenSim's 0.01 N stop, nothing else.
+        assert lo < 3e-6 and ls < 1.5e-6, muscle.muscle
+    print(f"test2 through OpenSim 4.6: {len(plain)} muscles, l_o within {worst_lo:.2e} relative, "
+          f"l_s within {1e6 * worst_ls:.2f} um")
 
 
 def test_muscles_the_target_lacks_or_cannot_move_are_skipped_with_a_reason(tmp_path):
