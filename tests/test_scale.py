@@ -274,3 +274,64 @@ def test_rajagopal_onto_itself_returns_its_own_parameters():
             muscle.reference_optimal_fiber_length, abs=1e-12), muscle.muscle
         assert muscle.tendon_slack_length == pytest.approx(
             muscle.reference_tendon_slack_length, abs=1e-12), muscle.muscle
+
+
+def test_rajagopal_glmax1_residual_is_opensims_far_side_wrap(tmp_path):
+    """Rajagopal2016's glmax1_r onto a copy scaled by OpenSim's Model::scale leaves an
+    11 mm rms residual at N=10 (the next worst muscle 2.2 mm). Not the fit: in 5 of the
+    1000 poses, all at a range limit, one model's path goes round the far side of its
+    quadrant-constrained (-x) cylinder Gmax1_at_pelvis_r, 5 to 19 cm longer than the
+    straight path, and the other model's does not. OpenSim's lengths there are ours;
+    without those 5 poses the residual is 2.4 mm."""
+    import dataclasses
+
+    from opensim_scaling import opensim_scaled_copy
+    from muscleopt.io import read_osim
+    from muscleopt.mapping.fit import fit_parameters
+    from muscleopt.mapping.scale import plan_reference
+    from muscleopt.mapping.settings import ScaleSettings
+    from muscleopt.sample import sample_model
+
+    opensim = opensim_or_skip()
+    source = shared_model("opensim-models/Rajagopal2016.osim")
+    # benchmarks/convergence.py's factors for the two bodies glmax1_r's path and wrap are on
+    scaled = opensim_scaled_copy(opensim, source, {"pelvis": (1.04, 0.96, 1.09),
+                                                   "femur_r": (1.08, 1.12, 1.05)},
+                                 tmp_path / "scaled.osim")
+    name = "glmax1_r"
+    reference, target = read_osim(source), read_osim(scaled)
+    settings = ScaleSettings(muscles=(name,), n_eval=10)
+    result = scale(reference, target, settings)
+    assert result.muscles[0].fit.rmse == pytest.approx(11.03e-3, abs=0.05e-3)
+
+    sample = plan_reference(reference, settings).samples[name]
+    poses = sample.design.given()
+
+    def lengths(model, wrapped=True):
+        if not wrapped:
+            muscle = dataclasses.replace(model.muscles[name], wraps=())
+            model = dataclasses.replace(model, muscles={**model.muscles, name: muscle})
+        return sample_model(model, poses, muscles=[name], equilibrium=False).mtl.to_numpy()
+
+    ours = {"reference": lengths(reference), "target": lengths(target)}
+    far = {key: ours[key] - lengths(model, wrapped=False) > 0.05
+           for key, model in (("reference", reference), ("target", target))}
+    flips = far["reference"] ^ far["target"]
+    assert np.count_nonzero(flips) == 5
+    at_limit = np.zeros(flips.size, dtype=bool)
+    for coordinate, values in poses.items():
+        low, high = reference.coordinates[coordinate].range
+        at_limit |= np.isclose(values, low, atol=1e-12) | np.isclose(values, high, atol=1e-12)
+    assert at_limit[flips].all()
+    extra = (ours["reference"] - lengths(reference, wrapped=False))[far["reference"]]
+    assert 0.05 < extra.min() and extra.max() < 0.2
+    flipped = {coordinate: values[flips] for coordinate, values in poses.items()}
+    for key, path in (("reference", source), ("target", scaled)):
+        theirs = opensim_sample(opensim, path, flipped, [name], False, unclamped=True)[name]
+        np.testing.assert_allclose(ours[key][flips], theirs["length"], rtol=0, atol=1e-12)
+
+    keep = sample.used & ~flips
+    without = fit_parameters(sample.fiber_on_tendon[keep], sample.normalized_tendon_length[keep],
+                             ours["target"][keep], sample.tendon_length[keep],
+                             sample.musculotendon_length[keep])
+    assert without.rmse == pytest.approx(2.39e-3, abs=0.02e-3)
