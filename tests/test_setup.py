@@ -103,6 +103,10 @@ LEG_TARGET = SAMPLE_MODELS / "leg_target.osim"
     (["--sampling", "grid", "--max-poses", "20000"], "grid", 20000, {"grid"}),
     # auto: the 3- and 4-coordinate groups (5^3, 5^4 poses) are over the budget, go Sobol
     (["--n-eval", "5", "--max-poses", "100"], "auto", 100, {"grid", "sobol"}),
+    # the other settings a setup holds: activation, fiber range, increment, muscles, coordinates
+    (["--n-eval", "4", "--activation", "0.3", "--fiber-range", "0.6,1.4", "--min-increment", "7",
+      "--muscles", "glut*,soleus_r", "--coordinates", "hip_*,ankle_angle_r"], "auto", 65536,
+     {"grid"}),
 ])
 def test_write_setup_records_the_pose_design_and_run_reproduces_scale(tmp_path, capsys, options,
                                                                       sampling, max_poses,
@@ -135,14 +139,29 @@ def test_a_setup_without_the_pose_design_runs_the_defaults(tmp_path):
     path.write_text(SETUP.format(target="t.osim", reference="r.osim"))
     settings = read_setup(path).settings
     assert (settings.sampling, settings.max_poses) == ("auto", 65536)
+    assert (settings.activation, settings.fiber_range) == (1.0, None)
+
+
+def test_a_setup_has_an_element_for_every_setting():
+    """A setting added to ScaleSettings must be given an element (else
+    --write-setup would drop it and `run` would not reproduce `scale`)."""
+    from muscleopt.io.setup import ELEMENTS
+    from muscleopt.mapping.settings import ScaleSettings
+
+    assert set(ELEMENTS) == set(ScaleSettings.names())
 
 
 @pytest.mark.parametrize("element, message", [
     ("<sampling>random</sampling>", "setup.xml:12: <sampling> must be one of auto, grid, sobol"),
     ("<max_poses>1e6</max_poses>", "setup.xml:12: <max_poses> must be an integer, got '1e6'"),
     ("<max_poses>1</max_poses>", "setup.xml:12: <max_poses> must be an integer of at least 2"),
+    ("<activation>0</activation>", "setup.xml:12: <activation> must be a number in (0, 1]"),
+    ("<activation>full</activation>", "setup.xml:12: <activation> must hold 1 number, got 'full'"),
+    ("<fiber_range>1.5</fiber_range>", "setup.xml:12: <fiber_range> must hold 2 numbers"),
+    ("<fiber_range>1.5 0.5</fiber_range>",
+     "setup.xml:12: <fiber_range> must be two finite numbers 0 < LO < HI"),
 ])
-def test_a_bad_pose_design_in_a_setup_is_one_line(tmp_path, capsys, element, message):
+def test_a_bad_muscleopt_setting_in_a_setup_is_one_line(tmp_path, capsys, element, message):
     path = tmp_path / "setup.xml"
     (tmp_path / "out").mkdir()
     path.write_text(SETUP.format(target="t.osim", reference="r.osim").replace(

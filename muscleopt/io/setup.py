@@ -2,11 +2,13 @@
 read it to run the same job, write one from a run's settings.
 
 Paths in the file are relative to the setup file; empty or ALL coordinates
-and muscles mean all of them. Two elements are muscleopt's own, in
-<MuscleOptimizer>: <sampling> (auto, grid or sobol) and <max_poses>, the pose
-design (README "Pose designs"); the plugin ignores them (OpenSim reads only
-the elements it knows), and without them a setup runs auto with the default
-budget.
+and muscles mean all of them. Four elements are muscleopt's own, in
+<MuscleOptimizer>, so that a setup holds every ScaleSettings field:
+<sampling> (auto, grid or sobol) and <max_poses>, the pose design (README
+"Pose designs"), <activation> of the reference's equilibrium and
+<fiber_range> (two numbers, LO HI). The plugin ignores them (OpenSim reads
+only the elements it knows); without them a setup runs auto with the default
+budget, at activation 1, with no fiber range.
 """
 from __future__ import annotations
 
@@ -23,7 +25,7 @@ from muscleopt.mapping.settings import DEFAULT_MAX_POSES, ScaleSettings, Setting
 # The setup file's element for each ScaleSettings field it can hold.
 ELEMENTS = {"n_eval": "n_evaluation_points", "min_increment": "min_degrees_increment",
             "muscles": "muscles", "coordinates": "coordinates", "sampling": "sampling",
-            "max_poses": "max_poses"}
+            "max_poses": "max_poses", "activation": "activation", "fiber_range": "fiber_range"}
 
 
 @dataclass(frozen=True)
@@ -81,7 +83,21 @@ def read_setup(path) -> MuscleOptimizeSetup:
             raise ModelError(f"<{tag}> must be an integer, got {given!r}", str(path),
                              line(tag)) from None
 
+    def numbers(tag, count):
+        given = text(holder, tag)
+        if given is None:
+            return None
+        try:
+            values = tuple(float(v) for v in given.split())
+        except ValueError:
+            values = ()
+        if len(values) != count:
+            raise ModelError(f"<{tag}> must hold {count} number{'s' if count > 1 else ''}, "
+                             f"got {given!r}", str(path), line(tag))
+        return values
+
     n_eval = integer("n_evaluation_points", 10)
+    activation = numbers("activation", 1)
     increment_text = text(holder, "min_degrees_increment")
     try:
         increment = float(increment_text) if increment_text is not None else None
@@ -95,7 +111,9 @@ def read_setup(path) -> MuscleOptimizeSetup:
                                  muscles=_names(text(holder, "muscles")),
                                  coordinates=_names(text(holder, "coordinates")),
                                  sampling=text(holder, "sampling") or "auto",
-                                 max_poses=integer("max_poses", DEFAULT_MAX_POSES))
+                                 max_poses=integer("max_poses", DEFAULT_MAX_POSES),
+                                 activation=activation[0] if activation else 1.0,
+                                 fiber_range=numbers("fiber_range", 2))
     except SettingError as error:
         tag = ELEMENTS.get(error.field, error.field)
         shown = increment_text if error.field == "min_increment" else None
@@ -117,6 +135,8 @@ def setup_bytes(result, setup_path, output_path) -> bytes:
     increment = ("" if settings.min_increment is None
                  else f"\t\t\t<min_degrees_increment>{math.degrees(settings.min_increment):.12g}"
                       "</min_degrees_increment>\n")
+    fiber_range = ("" if settings.fiber_range is None
+                   else "\t\t\t<fiber_range>{!r} {!r}</fiber_range>\n".format(*settings.fiber_range))
     return (
         '<?xml version="1.0" encoding="UTF-8" ?>\n'
         '<OpenSimDocument Version="30000">\n'
@@ -131,6 +151,8 @@ def setup_bytes(result, setup_path, output_path) -> bytes:
         f"{increment}"
         f"\t\t\t<sampling>{settings.sampling}</sampling>\n"
         f"\t\t\t<max_poses>{settings.max_poses}</max_poses>\n"
+        f"\t\t\t<activation>{settings.activation!r}</activation>\n"
+        f"{fiber_range}"
         f"\t\t\t<output_model_file>{relative(output_path)}</output_model_file>\n"
         "\t\t</MuscleOptimizer>\n"
         "\t</MuscleOptimizeTool>\n"
