@@ -396,7 +396,7 @@ def test_default_output_names():
 
 
 def test_every_format_reads_and_writes_its_own_models():
-    assert {f.name for f in FORMATS} == {"OpenSim", "URDF with muscles"}
+    assert {f.name for f in FORMATS} == {"OpenSim", "URDF with muscles", "MuJoCo (MJCF)"}
     assert format_of_file("a.OSIM").name == "OpenSim"
     for path in (LEG, ARM):
         model = read_model(path)

@@ -29,6 +29,9 @@ class ModelFormat:
     # The file whose copy receives the new values: the target itself, or a
     # sidecar file (the URDF's muscles file) when one is given.
     edited_file: Callable[[Path, Path | None], Path]
+    # When several formats share a suffix (.xml), the root element of the
+    # file decides; a format without root elements takes the rest.
+    root_elements: tuple[str, ...] = ()
 
 
 def _read_osim(path, muscles_file=None) -> Model:
@@ -53,6 +56,16 @@ def _write_urdf(model: Model, values) -> bytes:
     return write_urdf_parameters(model, values)
 
 
+def _read_mjcf(path, muscles_file=None) -> Model:
+    from muscleopt.io.mjcf import read_mjcf
+    return read_mjcf(path, muscles_file)
+
+
+def _write_mjcf(model: Model, values) -> bytes:
+    from muscleopt.io.mjcf_write import write_mjcf_parameters
+    return write_mjcf_parameters(model, values)
+
+
 def _the_target(target: Path, muscles_file: Path | None) -> Path:
     return target
 
@@ -66,6 +79,8 @@ FORMATS: tuple[ModelFormat, ...] = (
                 _the_target),
     ModelFormat("URDF with muscles", (".urdf",), ("urdf",), _read_urdf, _write_urdf,
                 _sidecar_or_target),
+    ModelFormat("MuJoCo (MJCF)", (".xml",), ("mjcf",), _read_mjcf, _write_mjcf, _the_target,
+                root_elements=("mujoco",)),
 )
 
 
@@ -75,11 +90,18 @@ def _expected() -> str:
 
 
 def format_of_file(path) -> ModelFormat:
-    """The format of a model file, by its name's suffix."""
+    """The format of a model file, by its name's suffix; among the formats
+    sharing a suffix, by the file's root element (read cheaply, without a
+    parse: <mujoco> is MJCF, anything else OpenSim's)."""
     suffix = Path(path).suffix.lower()
-    for entry in FORMATS:
-        if suffix in entry.suffixes:
-            return entry
+    candidates = [entry for entry in FORMATS if suffix in entry.suffixes]
+    if len(candidates) > 1:
+        from muscleopt.io.mjcf import root_element
+        root = root_element(path)
+        chosen = [entry for entry in candidates if root in entry.root_elements]
+        candidates = chosen or [entry for entry in candidates if not entry.root_elements]
+    if candidates:
+        return candidates[0]
     raise UserError(f"{path}: unknown model format (expected {_expected()})")
 
 

@@ -331,3 +331,73 @@ def _apply(data: bytes, replacements, name: str) -> bytes:
         position = end
     out.append(data[position:])
     return b"".join(out)
+
+
+_ATTRIBUTE_PARTS = re.compile(rb"\s+(" + _NAME + rb")\s*=\s*(\"[^\"<]*\"|'[^'<]*')")
+
+
+def _attributes(data: bytes, span: Span):
+    """(name, value start, value end) of each attribute of the start tag, in
+    order (the offsets are of the value inside its quotes)."""
+    position = span.start + 1 + len(span.tag.encode())
+    while True:
+        match = _ATTRIBUTE_PARTS.match(data, position, span.content_start)
+        if match is None:
+            return
+        yield match.group(1).decode("utf-8", "replace"), match.start(2) + 1, match.end(2) - 1
+        position = match.end()
+
+
+def _attribute_edit(data: bytes, span: Span, attribute: str, value: bytes, name: str):
+    """A replacement that makes ``attribute`` of element ``span``'s start tag
+    ``value``: its value replaced in place (its quotes kept), or, when
+    absent, `` attribute="value"`` added after the last attribute."""
+    tag_end = span.content_start  # just after the start tag's '>'
+    for found, start, end in _attributes(data, span):
+        if found == attribute:
+            return (start, end, value)
+    # After the last attribute (or the tag name): before white space and '/>' or '>'.
+    end = tag_end - (2 if span.self_closing else 1)
+    while end > span.start and data[end - 1] in _WHITESPACE:
+        end -= 1
+    return (end, end, b" " + attribute.encode() + b'="' + value + b'"')
+
+
+def write_attribute_values(data: bytes, name: str, owners: Callable[[object], Mapping[str, object]],
+                           values: Mapping[str, Mapping[str, str]], what: str = "muscles") -> bytes:
+    """``data`` with, for each key of ``values``, the attributes {name: text}
+    of the element ``owners(root)[key]`` set: an existing attribute's value
+    is replaced between its quotes, an absent one (its value came from a
+    default, or the program's) is added at the end of the start tag. Every
+    other byte is kept; the result is parsed again and every written value
+    read back. ``owners`` as for ``write_child_values``."""
+    tree = parse_xml_bytes(data, name)
+    found = owners(tree.getroot())
+    if not found:
+        raise ModelError(f"the model has no {what} to write into", name)
+    missing = sorted(set(values) - set(found))
+    if missing:
+        raise ModelError(f"{what} not found to write: {', '.join(missing)}", name)
+    if not any(values.values()):
+        return data
+    spans = scan(data, name)
+    elements = [e for e in tree.getroot().iter() if isinstance(e.tag, str)]
+    if len(elements) != len(spans) or any(
+            _local(element.tag) != _local(span.tag) for element, span in zip(elements, spans)):
+        raise ModelError("cannot locate the elements to edit (the file's structure is not "
+                         "what the XML parser reads)", name)
+    position = {element: i for i, element in enumerate(elements)}
+    replacements = []
+    for key, attributes in values.items():
+        span = spans[position[found[key]]]
+        for attribute, text in attributes.items():
+            if any(c in text for c in "<&"):
+                raise ModelError(f"cannot write {attribute}={text!r} of {key}", name)
+            replacements.append(_attribute_edit(data, span, attribute, text.encode(), name))
+    edited = _apply(data, replacements, name)
+    check = owners(parse_xml_bytes(edited, name).getroot())
+    for key, attributes in values.items():
+        for attribute, text in attributes.items():
+            if key not in check or check[key].get(attribute) != text:
+                raise ModelError(f"writing {attribute} of {key} failed", name)
+    return edited

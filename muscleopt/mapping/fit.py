@@ -57,23 +57,29 @@ def nonnegative_least_squares(matrix: np.ndarray, target: np.ndarray) -> np.ndar
 
 def fit_parameters(fiber_on_tendon: np.ndarray, normalized_tendon_length: np.ndarray,
                    target_length: np.ndarray, reference_tendon_length: np.ndarray,
-                   reference_length: np.ndarray) -> LinearFit:
+                   reference_length: np.ndarray, signed_tendon: bool = False) -> LinearFit:
     """Solve the n x 2 system. ``fiber_on_tendon`` is l~m cos(alpha) of the
     reference, ``normalized_tendon_length`` l~t of the reference,
     ``target_length`` the target's l_mt in the same poses; the reference's
-    tendon and musculotendon lengths feed the tendon-fraction fallback."""
+    tendon and musculotendon lengths feed the tendon-fraction fallback.
+    ``signed_tendon``: the tendon slack length is an offset that may be <= 0
+    (MuJoCo's muscle); only l_o <= 0 calls for a fallback."""
+
+    def invalid(solution) -> bool:
+        return solution[0] <= 0 if signed_tendon else np.min(solution) <= 0
+
     matrix = np.column_stack([fiber_on_tendon, normalized_tendon_length])
     # lstsq is an SVD solver: its singular values give the condition number.
     solution, _, _, singular = np.linalg.lstsq(matrix, target_length, rcond=None)
     condition = float(singular[0] / singular[-1]) if singular[-1] > 0 else float("inf")
     attempts = [(LSTSQ, float(solution[0]), float(solution[1]))]
     method, reason = LSTSQ, ""
-    if np.min(solution) <= 0:
+    if invalid(solution):
         reason = f"least squares gave l_o={solution[0]:.6g} m, l_s={solution[1]:.6g} m"
         solution = nonnegative_least_squares(matrix, target_length)
         attempts.append((NNLS, float(solution[0]), float(solution[1])))
         method = NNLS
-        if np.min(solution) <= 0:
+        if invalid(solution):
             reason += f"; non-negative least squares gave l_o={solution[0]:.6g} m, l_s={solution[1]:.6g} m"
             tendon_fraction = reference_tendon_length / reference_length
             fiber_part = target_length - tendon_fraction * target_length

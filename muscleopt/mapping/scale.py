@@ -25,6 +25,7 @@ from muscleopt.mapping.design import (GRID, PoseDesign, grid_size, largest_fitti
                                       pose_design)
 from muscleopt.mapping.sampling import ReferenceSample, design_lengths, sample_reference
 from muscleopt.mapping.selection import select_names
+from muscleopt.mechanics.muscles import signed_tendon_length
 from muscleopt.mapping.settings import PoseBudgetError, ScaleSettings, resolve_settings
 from muscleopt.model.description import Model
 
@@ -305,6 +306,9 @@ def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
                 reference_tendon_slack_length=muscle.tendon_slack_length,
                 target_optimal_fiber_length_before=target_muscle.optimal_fiber_length,
                 target_tendon_slack_length_before=target_muscle.tendon_slack_length)
+    # What the readers noted about a muscle (MJCF: a lengthrange MuJoCo computed).
+    warnings += [f"reference: {note}" for note in muscle.properties.get("notes", ())]
+    warnings += [f"target: {note}" for note in target_muscle.properties.get("notes", ())]
     if sample.not_converged:
         warnings.append(f"{sample.not_converged} poses without an equilibrium were dropped")
     if target_muscle.type != muscle.type:
@@ -316,6 +320,7 @@ def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
         warnings.append(f"{unwrappable} poses where the target's path has no length were dropped")
         used = used & np.isfinite(target_length)
     base["poses_used"] = int(np.count_nonzero(used))
+    signed = signed_tendon_length(muscle.type)
     if np.count_nonzero(used) < 2:
         return MuscleResult(status=SKIPPED, reason=f"only {np.count_nonzero(used)} poses with "
                             f"normalized fiber length above {sample.minimum_normalized_fiber_length:.3g}",
@@ -324,10 +329,11 @@ def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
                          sample.normalized_tendon_length[used],
                          target_length[used],
                          sample.tendon_length[used],
-                         sample.musculotendon_length[used])
+                         sample.musculotendon_length[used],
+                         signed_tendon=signed)
     if fit.condition_number > 1e8:
         warnings.append(f"the system is ill-conditioned (condition number {fit.condition_number:.3g})")
-    if fit.optimal_fiber_length <= 0 or fit.tendon_slack_length <= 0:
+    if fit.optimal_fiber_length <= 0 or (fit.tendon_slack_length <= 0 and not signed):
         return MuscleResult(status=SKIPPED, reason=f"no positive solution ({fit.reason})", fit=fit,
                             warnings=tuple(warnings), **base)
     return MuscleResult(status=OPTIMIZED, reason=fit.reason, fit=fit, warnings=tuple(warnings), **base)

@@ -16,7 +16,7 @@ import numpy as np
 
 from muscleopt.constants import ROUNDOFF_ERROR
 from muscleopt.errors import ModelError, UnsupportedError
-from muscleopt.mechanics import curves
+from muscleopt.mechanics import curves, mujoco_muscle
 from muscleopt.mechanics.equilibrium import (EquilibriumResult, MuscleMechanics,
                                              equilibrate_mechanics)
 from muscleopt.mechanics.millard_curves import millard_curves
@@ -173,13 +173,16 @@ class MuscleType:
     values (checked by the .osim reader where the file gives them);
     ``element`` is the XML element of a URDF muscles document when it is not
     ``name``; ``opensim`` is False for muscleopt's own types, which .osim
-    files cannot name."""
+    files cannot name; ``signed_tendon_length`` is True for a type whose
+    tendon slack length is an offset that may be zero or negative (MuJoCo's
+    muscle), so the fit needs only a positive optimal fiber length."""
 
     name: str
     build: Callable[[Any], MuscleMechanics] | None
     lower_bounds: Mapping[str, float] = field(default_factory=dict)
     element: str = ""
     opensim: bool = True
+    signed_tendon_length: bool = False
 
     @property
     def xml_element(self) -> str:
@@ -201,6 +204,8 @@ MUSCLE_TYPE_REGISTRY: tuple[MuscleType, ...] = (
     MuscleType("Delp1990Muscle_Deprecated", partial(_deprecated, exponential_passive_default=False)),
     # A URDF <Muscle> names no OpenSim type: the dimensionless Hill model after Zajac (1989).
     MuscleType("Hill", _hill, element="Muscle", opensim=False),
+    # MJCF <muscle> (muscleopt.io.mjcf): L0 and LT from range and lengthrange.
+    MuscleType("MuJoCoMuscle", mujoco_muscle.build, opensim=False, signed_tendon_length=True),
 )
 
 _BY_NAME = {t.name: t for t in MUSCLE_TYPE_REGISTRY}
@@ -216,6 +221,12 @@ def muscle_type(name: str) -> MuscleType | None:
 def muscle_type_of_element(element: str) -> MuscleType | None:
     """The registered type read from the XML element ``element``."""
     return _BY_ELEMENT.get(element)
+
+
+def signed_tendon_length(name: str) -> bool:
+    """Whether muscles of type ``name`` may have a tendon slack length <= 0."""
+    registered = muscle_type(name)
+    return registered is not None and registered.signed_tendon_length
 
 
 def mechanics_of(muscle, **overrides) -> MuscleMechanics:

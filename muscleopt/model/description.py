@@ -213,7 +213,7 @@ class Muscle:
 class Model:
     name: str
     file: str
-    format: str  # "osim3" | "osim4" | "urdf"
+    format: str  # "osim3" | "osim4" | "urdf" | "mjcf"
     version: int
     bodies: Mapping[str, Body]
     joints: tuple[Joint, ...]  # ordered from ground outwards
@@ -224,6 +224,10 @@ class Model:
     unsupported: tuple[str, ...] = ()  # messages about components read but not computed
     ground: str = GROUND
     gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, -9.80665, 0.0]))  # m/s^2
+    # Formats whose lengths another engine defines (MJCF: MuJoCo) give an object with
+    # ``lengths(coordinate_names, coordinates (P, n), muscles) -> {muscle: (P,)}``;
+    # None: muscleopt's own path and wrapping code.
+    length_engine: Any = None
 
     def joint_of_body(self, body: str) -> Joint | None:
         for joint in self.joints:

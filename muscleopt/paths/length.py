@@ -85,6 +85,8 @@ def musculotendon_lengths(skeleton: Skeleton, coordinates: np.ndarray,
     (P, n_coordinates)."""
     model = skeleton.model
     names = list(model.muscles if muscles is None else muscles)
+    if model.length_engine is not None:  # lengths defined by another engine (MJCF: MuJoCo)
+        return model.length_engine.lengths(skeleton.coordinate_names, coordinates, names)
     if q is None:
         q = configurations(skeleton, coordinates)
     bodies = set()
