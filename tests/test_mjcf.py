@@ -374,7 +374,7 @@ def test_missing_meshes_compile_without_them(tmp_path):
 
 def test_xml_files_go_to_their_format_by_root_element(tmp_path, arm):
     osim = tmp_path / "model.xml"
-    osim.write_text('<?xml version="1.0"?>\n<!-- <mujoco> -->\n<OpenSimDocument Version="40000"/>')
+    osim.write_text('<?xml version="1.0"?>\n<!-- a > b <mujoco> -->\n<OpenSimDocument Version="40000"/>')
     assert format_of_file(osim).name == "OpenSim"
     assert format_of_file(tmp_path / "missing.xml").name == "OpenSim"
     mjcf = tmp_path / "m.xml"
