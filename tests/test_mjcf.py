@@ -451,3 +451,32 @@ def test_attribute_edits_keep_every_other_byte():
         write_attribute_values(data, "t.xml", owners, {"z": {"x": "1"}})
     with pytest.raises(UserError):
         write_attribute_values(data, "t.xml", owners, {"a": {"x": "<"}})
+
+
+def test_moment_arms_are_mujocos_actuator_moment_along_the_coupler(arm, rng):
+    from muscleopt.paths.moment_arms import moment_arms
+
+    model = read_model(arm)
+    skeleton = build_skeleton(model)
+    count = 12
+    coordinates = coordinate_values(skeleton, random_given(model, count, rng), count)
+    arms = moment_arms(skeleton, coordinates)
+    assert arms.coordinates == ("elbow", "wrist") and arms.muscles == tuple(model.muscles)
+    mj_model = mujoco.MjModel.from_xml_path(str(arm))
+    data = mujoco.MjData(mj_model)
+    qpos = model.length_engine.qpos(skeleton.coordinate_names, coordinates)
+    dof = {name: mj_model.joint(name).dofadr[0] for name in ("elbow", "slide", "wrist")}
+    polycoef = mj_model.eq_data[0, :5]
+    for pose in range(count):
+        data.qpos[:] = qpos[pose]
+        mujoco.mj_fwdPosition(mj_model, data)
+        moment = np.zeros((mj_model.nu, mj_model.nv))
+        mujoco.mju_sparse2dense(moment, data.actuator_moment, data.moment_rownnz,
+                                data.moment_rowadr, data.moment_colind)
+        d = qpos[pose, mj_model.joint("elbow").qposadr[0]] - mj_model.qpos0[mj_model.joint("elbow").qposadr[0]]
+        slope = polycoef[1] + 2 * polycoef[2] * d + 3 * polycoef[3] * d ** 2 + 4 * polycoef[4] * d ** 3
+        np.testing.assert_allclose(arms.values[pose, :, 0],
+                                   -(moment[:, dof["elbow"]] + slope * moment[:, dof["slide"]]),
+                                   rtol=0, atol=1e-9)
+        np.testing.assert_allclose(arms.values[pose, :, 1], -moment[:, dof["wrist"]], rtol=0, atol=1e-9)
+    assert np.abs(arms.values).max() > 0.01

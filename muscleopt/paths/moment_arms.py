@@ -114,6 +114,9 @@ def moment_arms(skeleton: Skeleton, coordinates: np.ndarray,
         if name in dependents:
             raise ValueError(f"{name} is a dependent coordinate: moment arms are about independent ones")
     coordinates = np.asarray(coordinates, dtype=float)
+    if model.length_engine is not None:  # lengths from another engine (MJCF: MuJoCo)
+        return MomentArms(names, about, _engine_moment_arms(skeleton, coordinates, names, about,
+                                                            step))
     spans = {m: structural_coordinates(skeleton, m) for m in names}
     used = [c for c in about if any(c in spans[m] for m in names)]
     # Chunks of poses bound the (2 x coordinates x poses) kinematics arrays.
@@ -123,6 +126,27 @@ def moment_arms(skeleton: Skeleton, coordinates: np.ndarray,
                              for start in range(0, coordinates.shape[0], chunk)]
                             or [np.zeros((0, len(names), len(about)))])
     return MomentArms(names, about, values)
+
+
+def _engine_moment_arms(skeleton: Skeleton, coordinates: np.ndarray, names, about,
+                        step: float) -> np.ndarray:
+    """-dl/dq (P, M, C) by central differences of the engine's lengths, the
+    couplers applied to each perturbed pose (so the derivative is the total
+    one, as OpenSim's along its constraints)."""
+    from muscleopt.paths.length import musculotendon_lengths
+
+    index = {name: i for i, name in enumerate(skeleton.coordinate_names)}
+    count = coordinates.shape[0]
+    values = np.zeros((count, len(names), len(about)))
+    for c, name in enumerate(about):
+        plus, minus = coordinates.copy(), coordinates.copy()
+        plus[:, index[name]] += step
+        minus[:, index[name]] -= step
+        lengths = musculotendon_lengths(skeleton, apply_couplers(skeleton, np.concatenate([plus, minus])),
+                                        names)
+        for m, muscle in enumerate(names):
+            values[:, m, c] = -(lengths[muscle][:count] - lengths[muscle][count:]) / (2 * step)
+    return values
 
 
 def _muscle_path(skeleton: Skeleton, muscle, coordinates, placements):
