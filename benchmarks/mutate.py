@@ -46,6 +46,7 @@ FAST_TESTS = (
     "tests/test_sample_models.py",
     "tests/test_ordering.py",
     "tests/test_scale.py",  # without ../shared: only its sample-model tests run
+    "tests/test_mjcf.py",  # its own small model; myo-sim's models when installed
 )
 
 
@@ -150,6 +151,29 @@ MUTATIONS = (
     Mutation("urdf_not_written", "muscleopt/io/formats.py",
              "    return write_urdf_parameters(model, values)",
              "    return Path(model.file).read_bytes()"),
+    Mutation("mjcf_coupler_reference_ignored", "muscleopt/io/mjcf.py",
+             "difference = np.asarray(x, dtype=float) - self.independent_reference",
+             "difference = np.asarray(x, dtype=float)"),
+    Mutation("mjcf_joint_ref_ignored", "muscleopt/io/mjcf.py",
+             "return np.asarray(x, dtype=float) - self.reference", "return np.asarray(x, dtype=float)"),
+    Mutation("mjcf_tendon_not_computed", "muscleopt/io/mjcf.py",
+             "            mujoco.mj_tendon(model, data)\n", ""),
+    Mutation("mujoco_active_curve_off", "muscleopt/mechanics/mujoco_muscle.py",
+             "a, b = 0.5 * (low + 1.0), 0.5 * (1.0 + high)",
+             "a, b = 0.5 * (low + 1.01), 0.5 * (1.0 + high)"),
+    Mutation("signed_tendon_ignored", "muscleopt/mapping/scale.py",
+             "    signed = signed_tendon_length(muscle.type)", "    signed = False"),
+    Mutation("mjcf_lengthrange_off", "muscleopt/io/mjcf_write.py",
+             "format_value(tendon_length + high * optimal_length)}",
+             "format_value(tendon_length + high * optimal_length * 1.0000001)}"),
+    Mutation("attribute_inserted_after_white_space", "muscleopt/io/xml_edit.py",
+             "    while end > span.start and data[end - 1] in _WHITESPACE:\n        end -= 1\n"
+             "    return (end, end, b\" \"", "    return (end, end, b\" \""),
+    Mutation("mjcf_meshes_required", "muscleopt/io/mjcf.py",
+             "        if not _mesh_problem(str(error)):", "        if True:"),
+    Mutation("mjcf_moment_arms_without_couplers", "muscleopt/paths/moment_arms.py",
+             "musculotendon_lengths(skeleton, apply_couplers(skeleton, np.concatenate([plus, minus])),",
+             "musculotendon_lengths(skeleton, np.concatenate([plus, minus]),"),
 )
 
 

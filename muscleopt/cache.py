@@ -75,6 +75,12 @@ def _file_digest(path) -> str:
     return digest.hexdigest()
 
 
+def _included_files(reference) -> list:
+    """The files the reference includes (MJCF <include>), which the plan depends on too."""
+    from muscleopt.io.mjcf import included_files
+    return included_files(reference)
+
+
 def settings_data(settings: ScaleSettings) -> dict:
     """Every ScaleSettings field as JSON-ready data (tuples become lists)."""
     return json.loads(json.dumps(dataclasses.asdict(settings)))
@@ -85,6 +91,7 @@ def plan_key(reference, settings: ScaleSettings, muscles_file=None) -> str:
     described = {
         "format": ENTRY_FORMAT, "muscleopt": __version__,
         "reference": _file_digest(reference),
+        "included": [_file_digest(f) for f in _included_files(reference)],
         "muscles_file": _file_digest(muscles_file) if muscles_file is not None else None,
         "settings": settings_data(settings),
     }

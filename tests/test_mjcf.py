@@ -203,6 +203,18 @@ def test_muscle_forces_are_mujocos_gain_and_bias(arm):
             assert np.all(state.normalized_tendon_length == 1.0)
 
 
+def test_a_muscle_across_a_ball_joint_says_it_is_not_sampled(tmp_path):
+    path = tmp_path / "ball.xml"
+    path.write_text(ARM.replace('<joint name="wrist" type="hinge" axis="1 0 0" range="-1 1"/>',
+                                '<joint name="wrist" type="ball"/>')
+                    .replace('<muscle name="wrist_muscle" joint="wrist" lengthrange="-1 1" range="0.5 1.5"/>', ""))
+    model = read_model(path)
+    assert "wrist" not in model.coordinates
+    assert model.muscles["long"].properties["notes"] == ("crosses ball joint 'wrist', which is not sampled",)
+    assert model.muscles["flexor"].properties["notes"] == ()
+    assert "ball joint 'wrist' is not sampled (held at its qpos0)" in model.unsupported
+
+
 def test_the_arm_reads_lengthranges_from_class_element_and_mujoco(arm):
     model = read_model(arm)
     mj_model = mujoco.MjModel.from_xml_path(str(arm))
@@ -480,3 +492,18 @@ def test_moment_arms_are_mujocos_actuator_moment_along_the_coupler(arm, rng):
                                    rtol=0, atol=1e-9)
         np.testing.assert_allclose(arms.values[pose, :, 1], -moment[:, dof["wrist"]], rtol=0, atol=1e-9)
     assert np.abs(arms.values).max() > 0.01
+
+
+def test_the_plan_cache_key_covers_included_files(tmp_path):
+    from muscleopt.cache import plan_key
+    from muscleopt.mapping.settings import ScaleSettings
+
+    (tmp_path / "parts").mkdir()
+    top = tmp_path / "top.xml"
+    top.write_text('<mujoco><!-- <include file="nothing.xml"/> --><include file="parts/a.xml"/></mujoco>')
+    (tmp_path / "parts" / "a.xml").write_text('<mujoco><include file="b.xml"/></mujoco>')
+    nested = tmp_path / "parts" / "b.xml"  # relative to the including file, as MuJoCo reads it
+    nested.write_text("<mujoco/>")
+    before = plan_key(top, ScaleSettings())
+    nested.write_text('<mujoco><option timestep="0.001"/></mujoco>')
+    assert plan_key(top, ScaleSettings()) != before

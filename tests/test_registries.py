@@ -37,7 +37,8 @@ def test_readers_and_schema_accept_exactly_the_registered_muscle_types():
     assert len(set(names)) == len(names)
     assert osim_reader.MUSCLE_TYPES == tuple(t.name for t in MUSCLE_TYPE_REGISTRY if t.opensim)
     assert "Hill" not in osim_reader.MUSCLE_TYPES  # muscleopt's own: URDF <Muscle> only
-    assert urdf_reader.MUSCLE_TYPES == tuple(t.xml_element for t in MUSCLE_TYPE_REGISTRY)
+    assert urdf_reader.MUSCLE_TYPES == tuple(t.xml_element for t in MUSCLE_TYPE_REGISTRY if t.urdf)
+    assert "MuJoCoMuscle" not in urdf_reader.MUSCLE_TYPES + osim_reader.MUSCLE_TYPES  # MJCF only
     elements = _schema_choice_elements()
     assert [e for e in elements if e in urdf_reader.MUSCLE_TYPES] == list(urdf_reader.MUSCLE_TYPES)
     assert muscle_type("Hill").xml_element == "Muscle"

@@ -308,8 +308,8 @@ def test_a_muscle_type_that_differs_is_a_warning(tmp_path):
 
 
 def test_no_positive_solution_is_skipped_and_keeps_its_fit(monkeypatch):
-    def negative(*args):
-        fit = fit_parameters(*args)
+    def negative(*args, **options):
+        fit = fit_parameters(*args, **options)
         return type(fit)(fit.optimal_fiber_length, -0.01, "tendon_fraction", "constructed",
                          fit.sum_of_squares, fit.rmse, fit.condition_number, fit.attempts)
     monkeypatch.setattr(scale_module, "fit_parameters", negative)

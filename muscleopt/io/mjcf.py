@@ -28,7 +28,8 @@ Units: metres, radians, newtons (as MuJoCo's, for a model in SI units).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+import re
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -155,6 +156,35 @@ def root_element(path) -> str | None:
             return name.decode("utf-8", "replace") or None
 
 
+_INCLUDE = re.compile(rb"""<include\s[^>]*?\bfile\s*=\s*(["'])(.*?)\1""", re.DOTALL)
+
+
+def included_files(path) -> list[Path]:
+    """The files an MJCF file includes, recursively, in document order (as
+    MuJoCo resolves them: relative to the including file's folder); [] for a
+    file that is not MJCF or cannot be read. For cache keys: a model is its
+    file and its includes (meshes are not followed)."""
+    if root_element(path) != "mujoco":
+        return []
+    found: list[Path] = []
+
+    def walk(file: Path) -> None:
+        try:
+            text = file.read_bytes()
+        except OSError:
+            return
+        # MuJoCo's parser accepts "--" in comments, libxml2 does not: a scan, not a parse.
+        text = re.sub(rb"<!--.*?-->", b"", text, flags=re.DOTALL)
+        for match in _INCLUDE.finditer(text):
+            included = (file.parent / match.group(2).decode("utf-8", "replace")).resolve()
+            if included not in found and included.is_file():
+                found.append(included)
+                walk(included)
+
+    walk(Path(path).resolve())
+    return found
+
+
 # ---------------------------------------------------------------------------
 # Compiling
 
@@ -265,7 +295,7 @@ class _Reader:
             if not scalar:
                 kind = "weld" if not held else (
                     "free" if m.jnt_type[held[0]] == int(mj.mjtJoint.mjJNT_FREE) else "ball")
-                joints.append(Joint(f"{name}/{kind}", kind,
+                joints.append(Joint(self.joint_name(held[0]) if held else f"{name}/weld", kind,
                                     Frame(parent, placement), Frame(name), (), (), (),
                                     self.source(f"<body name={name!r}>")))
                 continue
@@ -452,6 +482,27 @@ class _Shift(Function):
         return np.asarray(x, dtype=float) - self.reference
 
 
+def _with_held_joint_notes(muscles, joints, wrap_objects):
+    """Each muscle whose path crosses a ball or free joint says so (the
+    report's warnings): those joints are not sampled."""
+    from muscleopt.mapping.coordinates import joints_between
+
+    held = {j.name: j.type for j in joints if j.type in ("ball", "free")}
+    if not held:
+        return muscles
+    probe = Model("", "", MJCF_FORMAT, 0, {}, tuple(joints), {}, (), {}, wrap_objects)
+    out = {}
+    for name, muscle in muscles.items():
+        bodies = [p.frame.body for p in reversed(muscle.path)]
+        bodies += [wrap_objects[w.wrap_object].body for w in muscle.wraps]
+        crossed = [j for j in joints_between(probe, bodies) if j in held] if bodies else []
+        notes = tuple(f"crosses {held[j]} joint {j!r}, which is not sampled" for j in crossed)
+        out[name] = replace(muscle, properties={**muscle.properties,
+                                                "notes": muscle.properties["notes"] + notes}) \
+            if notes else muscle
+    return out
+
+
 def read_mjcf(path, muscles_file=None) -> Model:
     """The description of an MJCF model, its lengths computed by MuJoCo."""
     name = str(path)
@@ -469,6 +520,7 @@ def read_mjcf(path, muscles_file=None) -> Model:
         coordinates[dependent] = Coordinate(c.name, c.joint, c.motion_type, value, (value, value),
                                             True, c.clamped, c.source)
     muscles, indices, wrap_objects = reader.muscles(parsed)
+    muscles = _with_held_joint_notes(muscles, joints, wrap_objects)
     engine = MujocoLengths(name, compiled, dict(reader.qpos_address), indices)
     return Model(model_name or Path(name).stem, name, MJCF_FORMAT, 0, bodies, tuple(joints),
                  coordinates, couplers, muscles, wrap_objects, tuple(reader.notes),

@@ -20,7 +20,7 @@ from muscleopt.paths.wrapping.surfaces import WRAP_SURFACE_REGISTRY
 
 # The muscle elements, from the muscle-type registry ("Muscle" names no
 # OpenSim type: muscleopt's dimensionless Hill model).
-MUSCLE_TYPES = tuple(t.xml_element for t in MUSCLE_TYPE_REGISTRY)
+MUSCLE_TYPES = tuple(t.xml_element for t in MUSCLE_TYPE_REGISTRY if t.urdf)
 
 _MUSCLE_ELEMENTS = "\n".join(
     f'        <xs:element name="{name}" type="Muscle"/>' for name in MUSCLE_TYPES)

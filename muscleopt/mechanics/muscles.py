@@ -173,8 +173,9 @@ class MuscleType:
     values (checked by the .osim reader where the file gives them);
     ``element`` is the XML element of a URDF muscles document when it is not
     ``name``; ``opensim`` is False for muscleopt's own types, which .osim
-    files cannot name; ``signed_tendon_length`` is True for a type whose
-    tendon slack length is an offset that may be zero or negative (MuJoCo's
+    files cannot name, ``urdf`` False for those URDF muscles documents
+    cannot name; ``signed_tendon_length`` is True for a type whose tendon
+    slack length is an offset that may be zero or negative (MuJoCo's
     muscle), so the fit needs only a positive optimal fiber length."""
 
     name: str
@@ -183,6 +184,7 @@ class MuscleType:
     element: str = ""
     opensim: bool = True
     signed_tendon_length: bool = False
+    urdf: bool = True  # False: URDF muscles documents cannot name it (MJCF's own type)
 
     @property
     def xml_element(self) -> str:
@@ -205,7 +207,8 @@ MUSCLE_TYPE_REGISTRY: tuple[MuscleType, ...] = (
     # A URDF <Muscle> names no OpenSim type: the dimensionless Hill model after Zajac (1989).
     MuscleType("Hill", _hill, element="Muscle", opensim=False),
     # MJCF <muscle> (muscleopt.io.mjcf): L0 and LT from range and lengthrange.
-    MuscleType("MuJoCoMuscle", mujoco_muscle.build, opensim=False, signed_tendon_length=True),
+    MuscleType("MuJoCoMuscle", mujoco_muscle.build, opensim=False, signed_tendon_length=True,
+               urdf=False),
 )
 
 _BY_NAME = {t.name: t for t in MUSCLE_TYPE_REGISTRY}
