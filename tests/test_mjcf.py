@@ -507,3 +507,11 @@ def test_the_plan_cache_key_covers_included_files(tmp_path):
     before = plan_key(top, ScaleSettings())
     nested.write_text('<mujoco><option timestep="0.001"/></mujoco>')
     assert plan_key(top, ScaleSettings()) != before
+
+
+def test_a_missing_mjcf_file_or_folder_is_one_line(tmp_path, capsys):
+    folder = tmp_path / "model.xml"
+    folder.mkdir()
+    for path in (tmp_path / "absent.xml", folder):
+        code, out, err = run_cli(capsys, "inspect", path)
+        assert code == 2 and len(err.strip().splitlines()) == 1 and str(path) in err

@@ -508,8 +508,10 @@ def read_mjcf(path, muscles_file=None) -> Model:
     name = str(path)
     if muscles_file is not None:
         raise UserError(f"{name}: --muscles-file applies to URDF models only")
-    if not Path(name).is_file():
-        raise UserError(f"{name}: no such file")
+    from muscleopt.io.files import read_regular
+    from muscleopt.io.limits import check_tags
+
+    check_tags(read_regular(name), name)  # a regular file within the input limits
     mujoco = import_mujoco(name)
     parsed, model_name, compiled, notes = compile_mjcf(name)
     reader = _Reader(name, mujoco, compiled, list(notes))

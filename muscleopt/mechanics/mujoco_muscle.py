@@ -16,6 +16,12 @@ negative (the type's ``signed_tendon_length``).
 Forces: F = force (or scale / acc0 when force < 0, as the file says), active
 F a FL(l~) FV(0) with FV(0) = 1, passive F FP(l~).
 
+The pose filter applies as to every muscle: poses with l~ <= 0.5 are left
+out of the fit (and --fiber-range narrows further). It rarely bites: the
+lengthrange spans the joint ranges, so l~ stays near [range0, range1]
+(typically [0.75, 1.05]); and where it does, MuJoCo's default lmin = 0.5 is
+exactly where its active force vanishes, the paper's reason for the filter.
+
 Units: metres, newtons.
 """
 from __future__ import annotations
