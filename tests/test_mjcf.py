@@ -515,3 +515,25 @@ def test_a_missing_mjcf_file_or_folder_is_one_line(tmp_path, capsys):
     for path in (tmp_path / "absent.xml", folder):
         code, out, err = run_cli(capsys, "inspect", path)
         assert code == 2 and len(err.strip().splitlines()) == 1 and str(path) in err
+
+
+def test_fixed_tendons_and_pulleys_span_their_joints(tmp_path, rng):
+    from muscleopt.mapping.coordinates import spanned_coordinates
+
+    path = tmp_path / "more.xml"
+    path.write_text(ARM.replace("  </tendon>", """    <fixed name="fixed_tendon"><joint joint="wrist" coef="0.02"/><joint joint="elbow" coef="-0.01"/></fixed>
+    <spatial name="pulley_tendon"><site site="o1"/><site site="i1"/><pulley divisor="2"/><site site="o2"/><site site="i3"/></spatial>
+  </tendon>""").replace("  </actuator>", """    <muscle name="on_fixed" tendon="fixed_tendon" lengthrange="-0.03 0.03"/>
+    <muscle name="on_pulley" tendon="pulley_tendon" lengthrange="0.4 0.5"/>
+  </actuator>"""))
+    model = read_model(path)
+    skeleton = build_skeleton(model)
+    assert set(spanned_coordinates(skeleton, "on_fixed").coordinates) == {"wrist", "elbow"}
+    assert set(spanned_coordinates(skeleton, "on_pulley").coordinates) == {"elbow", "wrist"}
+    count = 30
+    given = random_given(model, count, rng)
+    mj_model, skeleton, coordinates, lengths, violation, _ = mujoco_check(path, model, given, count)
+    ours = musculotendon_lengths(skeleton, coordinates, ["on_fixed", "on_pulley"])
+    for name in ours:
+        np.testing.assert_allclose(ours[name], lengths[:, mj_model.actuator(name).id], rtol=0,
+                                   atol=1e-12)
