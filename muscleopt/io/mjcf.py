@@ -39,7 +39,7 @@ from muscleopt.errors import ModelError, UserError
 from muscleopt.model.description import (Body, Coordinate, CoordinateCoupler, Frame, Joint,
                                          Model, Muscle, PathPoint, PathWrap, Source, Transform,
                                          TransformAxis, WrapObject, order_couplers)
-from muscleopt.model.functions import Constant, Function
+from muscleopt.model.functions import Function
 
 MJCF_FORMAT = "mjcf"
 MUJOCO_MUSCLE = "MuJoCoMuscle"
