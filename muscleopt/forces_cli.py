@@ -18,8 +18,12 @@ from muscleopt.errors import UserError
 @click.option("--criterion", type=click.Choice(["activation-squared", "activation"]), default=None,
               help="Sum of a^p (the setup's activation_exponent) or sum of a (an LP); default "
                    "from the setup's exponent (1: the LP).")
+@click.option("--passive", is_flag=True,
+              help="Include the muscles' passive fiber forces (Kaufman et al. 1991; OpenSim "
+                   "leaves them out): their moments are taken off what the activations must "
+                   "produce, and the forces written include them.")
 @click.option("--force", is_flag=True, help="Overwrite existing outputs.")
-def forces(setup_file, results_dir, criterion, force):
+def forces(setup_file, results_dir, criterion, passive, force):
     """Muscle activations and forces that produce the motion's joint moments
     (OpenSim's static optimization), written as OpenSim writes them."""
     from muscleopt.forces.setup import read_static_optimization_setup, static_optimization
@@ -35,7 +39,7 @@ def forces(setup_file, results_dir, criterion, force):
     outputs = [folder / f"{setup.name}_StaticOptimization_activation.sto",
                folder / f"{setup.name}_StaticOptimization_force.sto"]
     check_outputs([("results", path) for path in outputs], force=force)
-    sharing = static_optimization(setup, criterion)
+    sharing = static_optimization(setup, criterion, passive)
     for f in sharing.infeasible_frames:
         missing = ", ".join(f"{c} {m:.6g}" for c, m in zip(sharing.coordinates,
                                                            sharing.missing_moment[f]) if m)

@@ -71,9 +71,6 @@ def read_static_optimization_setup(path) -> StaticOptimizationSetup:
     if physiology is not None and physiology.lower() not in ("true", "false"):
         raise ModelError(f"<use_muscle_physiology> {physiology!r} is not true or false", str(path),
                          line)
-    if physiology is not None and physiology.lower() == "false":
-        raise UnsupportedError("use_muscle_physiology false is not supported yet (muscles as "
-                               "ideal force generators)", str(path), line)
     results, _ = text(tool, "results_directory")
     setup = StaticOptimizationSetup(
         name=tool.get("name") or path.stem, file=path, model_file=required_file("model_file"),
@@ -82,18 +79,22 @@ def read_static_optimization_setup(path) -> StaticOptimizationSetup:
         final_time=number(tool, "final_time", math.inf),
         lowpass_cutoff=number(tool, "lowpass_cutoff_frequency_for_coordinates", -1.0),
         activation_exponent=number(analysis, "activation_exponent", 2.0),
-        use_muscle_physiology=True, results_directory=path.parent / (results or "."))
+        use_muscle_physiology=physiology is None or physiology.lower() == "true",
+        results_directory=path.parent / (results or "."))
     if setup.activation_exponent <= 0:
         raise ModelError(f"<activation_exponent> {setup.activation_exponent:g} must be positive",
                          str(path), text(analysis, "activation_exponent")[1])
     return setup
 
 
-def static_optimization(setup: StaticOptimizationSetup, criterion: str | None = None):
+def static_optimization(setup: StaticOptimizationSetup, criterion: str | None = None,
+                        passive: bool = False):
     """Activations and forces of the setup's job (a ForceSharing). Criterion:
     "activation" for an exponent of 1 (the LP), else "activation-squared"
-    with the setup's exponent, unless given."""
-    from muscleopt.forces.sharing import muscle_capacities, share_forces
+    with the setup's exponent, unless given. ``passive``: include the passive
+    fiber forces (Kaufman et al. 1991; not OpenSim's)."""
+    from muscleopt.forces.sharing import (coupled_motion, muscle_capacities, share_forces,
+                                          unconstrained_moments)
     from muscleopt.io import read_osim
     from muscleopt.io.motion import read_motion
     from muscleopt.kinematics.dynamics import build_dynamics, inverse_dynamics
@@ -105,11 +106,13 @@ def static_optimization(setup: StaticOptimizationSetup, criterion: str | None = 
     trajectories = coordinate_trajectories(model, read_motion(setup.coordinates_file),
                                            setup.lowpass_cutoff, setup.initial_time,
                                            setup.final_time)
-    capacities = muscle_capacities(skeleton, trajectories)
+    capacities = muscle_capacities(skeleton, trajectories,
+                                   use_muscle_physiology=setup.use_muscle_physiology)
     order = [trajectories.coordinates.index(c) for c in skeleton.coordinate_names]
-    moments = inverse_dynamics(build_dynamics(skeleton), trajectories.values[:, order],
-                               trajectories.speeds[:, order], trajectories.accelerations[:, order])
-    required = np.column_stack([moments.of(c) for c in capacities.coordinates])
+    motion = coupled_motion(skeleton, trajectories.values[:, order],
+                            trajectories.speeds[:, order], trajectories.accelerations[:, order])
+    moments = inverse_dynamics(build_dynamics(skeleton), *motion)
+    required = unconstrained_moments(skeleton, motion[0], moments.values, capacities.coordinates)
     if criterion is None:
         criterion = "activation" if setup.activation_exponent == 1.0 else "activation-squared"
-    return share_forces(capacities, required, criterion, setup.activation_exponent)
+    return share_forces(capacities, required, criterion, setup.activation_exponent, passive)

@@ -6,19 +6,27 @@ As OpenSim 4.6's StaticOptimization with use_muscle_physiology
 * Each muscle's force is linear in its activation, F_i = a_i * F1_i, with
   F1_i its force per unit activation along the tendon
   (Muscle.calcInextensibleTendonActiveFiberForce(s, 1.0), computed once per
-  frame in prepareToOptimize): rigid tendon at its slack length, fiber length
-  from the fixed-width pennation model, fiber velocity = path lengthening
-  speed * cos(alpha), F1 = F_iso * f_L(l~m) * f_V(v~m) * cos(alpha) with
-  Thelen's force-velocity multiplier at activation 1.
+  frame in prepareToOptimize): rigid tendon at its slack length, each type's
+  rule registered with the muscle type (muscleopt.mechanics.
+  inextensible_tendon). With use_muscle_physiology false, F1_i = F_iso.
 * Passive fiber force is excluded: StaticOptimization overrides each
   muscle's whole actuation with a_i * F1_i (overrideActuation), so the
   passive curve never acts; the force reported is that override, a_i * F1_i.
+  ``passive=True`` adds it as Kaufman et al. (1991) do: a known force per
+  frame, its moments taken off the right-hand side, reported in the force.
 * The constraint is on the accelerations of the unconstrained coordinates
   (neither locked nor a coupler's dependent); with every actuation linear in
   a (USE_LINEAR_CONSTRAINT_MATRIX) that is the moment balance
   sum_i r_ij F1_i a_i = tau_j with tau the inverse-dynamics moments.
-* Bounds: each actuator's control limits, min_control..max_control (for
-  Thelen2003Muscle min_control defaults to minimum_activation, 0.01).
+* Bounds: each actuator's control limits, min_control..max_control
+  (defaults 0..1; Thelen2003 and Millard2012 construct min_control at their
+  default minimum_activation, 0.01, whatever the file's minimum_activation).
+* Couplers: a dependent coordinate moves as its constraint makes it
+  (q_d = f(q), qdot_d = f' qdot, qddot_d = f' qddot + f'' qdot^2), and the
+  moment balance of an independent coordinate j carries the dependent ones'
+  inverse-dynamics forces through the coupling, tau_j + sum_d (dq_d/dq_j)
+  tau_d, as the constraint forces transmit them (coupled_motion,
+  unconstrained_moments).
 * Objective: sum |a_i|^p (activation_exponent, default 2).
 
 Units: metres, seconds, newtons, N m for moments.
@@ -32,16 +40,19 @@ import numpy as np
 from muscleopt.errors import UnsupportedError
 from muscleopt.kinematics.motion import CoordinateTrajectories
 from muscleopt.kinematics.skeleton import Skeleton
-from muscleopt.mechanics.muscles import mechanics_of
-from muscleopt.mechanics.pennation import fiber_length_and_cosine
+from muscleopt.mechanics.inextensible_tendon import thelen_force_velocity  # noqa: F401 (API)
+from muscleopt.mechanics.muscles import MUSCLE_TYPE_REGISTRY, mechanics_of, muscle_type
 from muscleopt.mechanics.properties import number
 from muscleopt.paths.length import musculotendon_lengths
-from muscleopt.paths.moment_arms import independent_coordinates, moment_arms
+from muscleopt.paths.moment_arms import apply_couplers, independent_coordinates, moment_arms
 
 CRITERIA = ("activation-squared", "activation")
 # A frame whose moments the bounded muscles cannot reach by more than this
 # (N m, or N for a translational coordinate) is reported infeasible.
 FEASIBILITY_TOLERANCE = 1e-6
+# Muscle types force sharing computes (each registers its rigid-tendon forces).
+SHARING_TYPES = tuple(t.name for t in MUSCLE_TYPE_REGISTRY
+                      if t.build is not None and t.inextensible_tendon is not None)
 
 
 @dataclass(frozen=True)
@@ -49,7 +60,9 @@ class MuscleCapacities:
     """What the optimizer needs per frame, for all frames at once.
 
     ``moment_arms`` (F, M, C) about the unconstrained ``coordinates``;
-    ``force_per_activation`` (F, M) the tendon force at activation 1 (N);
+    ``force_per_activation`` (F, M) the tendon force at activation 1 (N;
+    F_iso without ``use_muscle_physiology``); ``passive_force`` (F, M) the
+    passive fiber force along the rigid tendon (N);
     ``minimum_activation``/``maximum_activation`` (M,) the control limits;
     ``lengthening_speed`` (F, M) of the path (m/s)."""
 
@@ -58,22 +71,30 @@ class MuscleCapacities:
     coordinates: tuple[str, ...]
     moment_arms: np.ndarray
     force_per_activation: np.ndarray
+    passive_force: np.ndarray
     lengthening_speed: np.ndarray
     minimum_activation: np.ndarray
     maximum_activation: np.ndarray
+    use_muscle_physiology: bool = True
 
     def moment_matrix(self) -> np.ndarray:
         """(F, C, M): the moment about each coordinate per unit activation."""
         return np.einsum("fmc,fm->fcm", self.moment_arms, self.force_per_activation)
 
+    def passive_moments(self) -> np.ndarray:
+        """(F, C): the moments of the passive forces."""
+        return np.einsum("fmc,fm->fc", self.moment_arms, self.passive_force)
+
 
 @dataclass(frozen=True)
 class ForceSharing:
-    """Per frame: ``activations`` and ``forces`` (F, M) of ``muscles``, the
+    """Per frame: ``activations`` and ``forces`` (F, M) of ``muscles`` (the
+    tendon force: a F1, plus the passive force when ``passive``), the
     ``moments`` (F, C) required and the ``missing_moment`` (F, C) the bounded
-    muscles could not produce (0 where feasible); ``status`` (F,) is the
-    solver's word per frame ("optimal", or HiGHS's status message);
-    ``feasible`` (F,) bool."""
+    muscles could not produce (0 where feasible); ``passive_forces`` (F, M)
+    the passive part of ``forces`` (zero without ``passive``); ``status``
+    (F,) is the solver's word per frame ("optimal", or HiGHS's status
+    message); ``feasible`` (F,) bool."""
 
     time: np.ndarray
     muscles: tuple[str, ...]
@@ -86,32 +107,12 @@ class ForceSharing:
     missing_moment: np.ndarray
     status: tuple[str, ...]
     feasible: np.ndarray
+    passive_forces: np.ndarray | None = None
+    passive: bool = False
 
     @property
     def infeasible_frames(self) -> np.ndarray:
         return np.flatnonzero(~self.feasible)
-
-
-def thelen_force_velocity(normalized_velocity, activation=1.0, af: float = 0.25,
-                          flen: float = 1.4, threshold: float = 0.95) -> np.ndarray:
-    """Thelen2003Muscle's force-velocity multiplier f_V for a normalized fiber
-    velocity v / (l_o v_max) (lengthening positive): the exact inverse of its
-    calcdlceN (Thelen 2003 eq. 6-7 with OpenSim's linear extrapolation past
-    fv_linear_extrap_threshold * Flen and below 0), which calcfvInv solves by
-    Newton's method to 1e-6. f_V does not depend on f_L: calcdlceN's
-    a f_L factors cancel."""
-    v = np.asarray(normalized_velocity, dtype=float)
-    k = 0.25 + 0.75 * np.asarray(activation, dtype=float)
-    c = (2.0 + 2.0 / af) / (flen - 1.0)
-    f0 = threshold * flen
-    v0 = k * (f0 - 1.0) / (c * (flen - f0))  # last velocity on Thelen's eccentric curve
-    slope = k * (flen - 1.0) / (c * (flen - f0) ** 2)  # dv/df there
-    with np.errstate(divide="ignore", invalid="ignore"):
-        concentric = (k + v) / (k - v / af)
-        eccentric = (k + c * flen * v) / (k + c * v)
-        extrapolated = f0 + (v - v0) / slope
-    return np.select([v <= -k, v <= 0.0, v < v0], [np.zeros_like(v), concentric, eccentric],
-                     extrapolated)
 
 
 def unconstrained_coordinates(skeleton: Skeleton) -> tuple[str, ...]:
@@ -120,16 +121,88 @@ def unconstrained_coordinates(skeleton: Skeleton) -> tuple[str, ...]:
     return tuple(c for c in independent_coordinates(skeleton) if not model.coordinates[c].locked)
 
 
+# Coupler derivatives by central differences: first-order step (rad or m),
+# and the displacement of the second-order (directional) difference.
+_COUPLING_STEP = 1e-6
+_CURVATURE_STEP = 1e-4
+
+
+def _coupling(skeleton: Skeleton, values: np.ndarray) -> np.ndarray:
+    """(F, n, n): d q_k / d q_j of the couplers at each frame (identity on
+    the independent coordinates, zero columns for dependent ones)."""
+    names = skeleton.coordinate_names
+    frames, n = values.shape
+    jacobian = np.zeros((frames, n, n))
+    dependent = {c.dependent for c in skeleton.model.couplers}
+    for j, name in enumerate(names):
+        if name in dependent:
+            continue
+        step = np.zeros(n)
+        step[j] = _COUPLING_STEP
+        jacobian[:, :, j] = (apply_couplers(skeleton, values + step)
+                             - apply_couplers(skeleton, values - step)) / (2 * _COUPLING_STEP)
+        jacobian[:, j, j] = 1.0
+    return jacobian
+
+
+def coupled_motion(skeleton: Skeleton, values, speeds, accelerations):
+    """Values, speeds and accelerations (F, n, skeleton order) with every
+    coupler's dependent coordinate as the constraint moves it."""
+    values, speeds, accelerations = (np.asarray(x, dtype=float) for x in
+                                     (values, speeds, accelerations))
+    if not skeleton.model.couplers:
+        return values, speeds, accelerations
+    dependent = [skeleton.coordinate_names.index(c.dependent) for c in skeleton.model.couplers]
+    free = np.ones(values.shape[1], dtype=bool)
+    free[dependent] = False
+    u = np.where(free, speeds, 0.0)
+    q = apply_couplers(skeleton, values)
+    jacobian = _coupling(skeleton, q)
+    # d^2/ds^2 of the couplers along the speeds: the f'' qdot^2 term.
+    size = np.maximum(np.abs(u).max(axis=1, keepdims=True), 1e-300)
+    h = _CURVATURE_STEP / size
+    curvature = (apply_couplers(skeleton, q + h * u) - 2.0 * q
+                 + apply_couplers(skeleton, q - h * u)) / (h * h)
+    curvature = np.where(np.abs(u).max(axis=1, keepdims=True) > 0, curvature, 0.0)
+    qdot = np.einsum("fkj,fj->fk", jacobian, u)
+    qddot = np.einsum("fkj,fj->fk", jacobian, np.where(free, accelerations, 0.0))
+    qddot[:, dependent] += curvature[:, dependent]
+    qdot[:, free] = speeds[:, free]
+    qddot[:, free] = accelerations[:, free]
+    return q, qdot, qddot
+
+
+def unconstrained_moments(skeleton: Skeleton, values, generalized_forces: np.ndarray,
+                          coordinates) -> np.ndarray:
+    """(F, C): the moments ``coordinates`` (independent ones) must balance,
+    tau_j + sum_d (dq_d/dq_j) tau_d, from the inverse-dynamics generalized
+    forces (F, n, skeleton order) at ``values``."""
+    columns = [skeleton.coordinate_names.index(c) for c in coordinates]
+    forces = np.asarray(generalized_forces, dtype=float)
+    if not skeleton.model.couplers:
+        return forces[:, columns]
+    jacobian = _coupling(skeleton, apply_couplers(skeleton, np.asarray(values, dtype=float)))
+    return np.einsum("fkj,fk->fj", jacobian, forces)[:, columns]
+
+
 def muscle_capacities(skeleton: Skeleton, trajectories: CoordinateTrajectories,
-                      muscles=None) -> MuscleCapacities:
-    """Moment arms, lengthening speeds and force per unit activation of
-    ``muscles`` (default all) at every frame of ``trajectories``."""
+                      muscles=None, use_muscle_physiology: bool = True) -> MuscleCapacities:
+    """Moment arms, lengthening speeds, force per unit activation and passive
+    force of ``muscles`` (default all) at every frame of ``trajectories``.
+    Without ``use_muscle_physiology`` a muscle is an ideal force generator,
+    F1 = F_iso (OpenSim's use_muscle_physiology false)."""
     model = skeleton.model
     names = tuple(model.muscles if muscles is None else muscles)
+    rules = []
     for name in names:
-        if model.muscles[name].type != "Thelen2003Muscle":
-            raise UnsupportedError(f"muscle {name}: force sharing supports Thelen2003Muscle only "
-                                   f"for now, not {model.muscles[name].type}")
+        muscle = model.muscles[name]
+        registered = muscle_type(muscle.type)
+        if registered is None or registered.inextensible_tendon is None:
+            source = muscle.source
+            raise UnsupportedError(f"muscle {name}: force sharing does not support "
+                                   f"{muscle.type} (supported: {', '.join(SHARING_TYPES)})",
+                                   source.file, source.line, source.element)
+        rules.append(registered)
     order = [trajectories.coordinates.index(c) for c in skeleton.coordinate_names]
     values = trajectories.values[:, order]
     speeds = trajectories.speeds[:, order]
@@ -141,44 +214,50 @@ def muscle_capacities(skeleton: Skeleton, trajectories: CoordinateTrajectories,
     lengthening = -np.einsum("fmc,fc->fm", arms.values, independent_speeds)
     lengths = musculotendon_lengths(skeleton, values, names)
     force = np.empty_like(lengthening)
+    passive = np.empty_like(lengthening)
     minimum = np.empty(len(names))
     maximum = np.empty(len(names))
-    for m, name in enumerate(names):
+    for m, (name, registered) in enumerate(zip(names, rules)):
         muscle = model.muscles[name]
         p = muscle.properties
-        mechanics = mechanics_of(muscle)
-        fiber, cos_pennation = fiber_length_and_cosine(lengths[name] - muscle.tendon_slack_length,
-                                                       mechanics.fiber_width)
-        shortest = mechanics.minimum_fiber_length
-        normalized_length = np.maximum(fiber, shortest) / muscle.optimal_fiber_length
-        normalized_velocity = (lengthening[:, m] * cos_pennation
-                               / (muscle.optimal_fiber_length * muscle.max_contraction_velocity))
-        velocity_factor = thelen_force_velocity(normalized_velocity, 1.0, number(p, "Af", 0.25),
-                                                number(p, "Flen", 1.4),
-                                                number(p, "fv_linear_extrap_threshold", 0.95))
-        active = muscle.max_isometric_force * mechanics.active_force_length(normalized_length)
-        force[:, m] = np.where(fiber > shortest, active * velocity_factor * cos_pennation, 0.0)
-        minimum[m] = number(p, "min_control", number(p, "minimum_activation", 0.01))
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            forces = registered.inextensible_tendon(muscle, mechanics_of(muscle), lengths[name],
+                                                    lengthening[:, m])
+        force[:, m] = forces.active if use_muscle_physiology else muscle.max_isometric_force
+        passive[:, m] = forces.passive
+        minimum[m] = number(p, "min_control", registered.minimum_control)
+        if model.version < 30513 and minimum[m] == 0.0:
+            # Muscle::updateFromXMLNode drops an old file's min_control of 0
+            # (a mistake of earlier versions): the class's default applies.
+            minimum[m] = registered.minimum_control
         maximum[m] = number(p, "max_control", 1.0)
     columns = [about.index(c) for c in unconstrained_coordinates(skeleton)]
     return MuscleCapacities(trajectories.time, names, tuple(about[c] for c in columns),
-                            arms.values[:, :, columns], force, lengthening, minimum, maximum)
+                            arms.values[:, :, columns], force, passive, lengthening, minimum,
+                            maximum, use_muscle_physiology)
 
 
 def share_forces(capacities: MuscleCapacities, moments: np.ndarray,
-                 criterion: str = "activation-squared", exponent: float = 2.0) -> ForceSharing:
+                 criterion: str = "activation-squared", exponent: float = 2.0,
+                 passive: bool = False) -> ForceSharing:
     """Activations and forces at every frame. ``moments`` (F, C): the
     inverse-dynamics moments of ``capacities.coordinates``. ``criterion``
     "activation-squared" minimizes sum a^exponent (a QP for 2, solved exactly
     by an active-set refinement of SLSQP's answer), "activation" sum a (an
     LP, HiGHS). A frame the muscles cannot balance is solved in the
-    bounded least-squares sense and reported with its missing moment."""
+    bounded least-squares sense and reported with its missing moment.
+    ``passive`` (Kaufman et al. 1991): each muscle's passive force acts too,
+    a known force per frame whose moments leave the active part less to
+    produce; OpenSim never includes it."""
     from scipy.optimize import linprog, lsq_linear, minimize  # slow import, kept off start-up
 
     if criterion not in CRITERIA:
         raise ValueError(f"criterion {criterion!r}: one of {', '.join(CRITERIA)}")
     matrix = capacities.moment_matrix()
     moments = np.asarray(moments, dtype=float)
+    passive_forces = (capacities.passive_force if passive
+                      else np.zeros_like(capacities.passive_force))
+    active_moments = moments - capacities.passive_moments() if passive else moments
     frames, muscles = capacities.force_per_activation.shape
     low, high = capacities.minimum_activation, capacities.maximum_activation
     bounds = list(zip(low, high))
@@ -188,7 +267,7 @@ def share_forces(capacities: MuscleCapacities, moments: np.ndarray,
     feasible = np.ones(frames, dtype=bool)
     guess = np.clip(np.zeros(muscles), low, high)
     for f in range(frames):
-        A, tau = matrix[f], moments[f]
+        A, tau = matrix[f], active_moments[f]
         scale = max(1.0, np.abs(tau).max())
         reachable = lsq_linear(A, tau, bounds=(low, high), method="bvls", tol=1e-14)
         gap = tau - A @ reachable.x
@@ -218,12 +297,36 @@ def share_forces(capacities: MuscleCapacities, moments: np.ndarray,
             if exponent == 2.0:
                 solution = _least_norm_active_set(A, tau, low, high, solution)
             activations[f] = solution
-            status.append("optimal" if result.success else str(result.message))
+            # SLSQP often ends on "Positive directional derivative for
+            # linesearch" at ftol 1e-15 although it is at the optimum: the
+            # KKT conditions decide.
+            optimal = result.success or _first_order_optimal(A, tau, low, high, solution,
+                                                             exponent)
+            status.append("optimal" if optimal else str(result.message))
             guess = solution
-    forces = activations * capacities.force_per_activation
+    forces = activations * capacities.force_per_activation + passive_forces
     return ForceSharing(capacities.time, capacities.muscles, capacities.coordinates, criterion,
                         1.0 if criterion == "activation" else exponent, activations, forces,
-                        moments, missing, tuple(status), feasible)
+                        moments, missing, tuple(status), feasible, passive_forces, passive)
+
+
+def _first_order_optimal(A, tau, low, high, a, exponent, tolerance: float = 1e-6) -> bool:
+    """The KKT conditions of min sum |a|^p, A a = tau, low <= a <= high at
+    ``a``: moments met, the gradient of the free activations in the row space
+    of A, and no bound activation that would gain by leaving its bound
+    (relative to the largest gradient)."""
+    scale = max(1.0, np.abs(tau).max())
+    if np.abs(A @ a - tau).max() > FEASIBILITY_TOLERANCE * scale:
+        return False
+    gradient = exponent * np.sign(a) * np.abs(a) ** (exponent - 1.0)
+    size = max(np.abs(gradient).max(), 1e-12)
+    at_low, at_high = a <= low + 1e-9, a >= high - 1e-9
+    free = ~(at_low | at_high)
+    multipliers, *_ = np.linalg.lstsq(A[:, free].T, gradient[free], rcond=None)
+    bound = gradient - A.T @ multipliers  # the bound multipliers
+    return bool(np.all(np.abs(bound[free]) <= tolerance * size)
+                and np.all(bound[at_low & ~at_high] >= -tolerance * size)
+                and np.all(bound[at_high & ~at_low] <= tolerance * size))
 
 
 def _least_norm_active_set(A, tau, low, high, start, iterations: int = 50) -> np.ndarray:

@@ -16,7 +16,7 @@ import numpy as np
 
 from muscleopt.constants import ROUNDOFF_ERROR
 from muscleopt.errors import ModelError, UnsupportedError
-from muscleopt.mechanics import curves
+from muscleopt.mechanics import curves, inextensible_tendon
 from muscleopt.mechanics.equilibrium import (EquilibriumResult, MuscleMechanics,
                                              equilibrate_mechanics)
 from muscleopt.mechanics.millard_curves import millard_curves
@@ -173,13 +173,20 @@ class MuscleType:
     values (checked by the .osim reader where the file gives them);
     ``element`` is the XML element of a URDF muscles document when it is not
     ``name``; ``opensim`` is False for muscleopt's own types, which .osim
-    files cannot name."""
+    files cannot name. ``inextensible_tendon`` gives the forces with a rigid
+    tendon that force sharing needs, ``(muscle, mechanics,
+    musculotendon_length, lengthening_speed) -> InextensibleTendonForces``
+    (muscleopt.mechanics.inextensible_tendon; None: not in force sharing);
+    ``minimum_control`` is the class's default min_control (Muscle's 0;
+    Thelen2003 and Millard2012 set it to their default minimum activation)."""
 
     name: str
     build: Callable[[Any], MuscleMechanics] | None
     lower_bounds: Mapping[str, float] = field(default_factory=dict)
     element: str = ""
     opensim: bool = True
+    inextensible_tendon: Callable | None = None
+    minimum_control: float = 0.0
 
     @property
     def xml_element(self) -> str:
@@ -192,15 +199,22 @@ MUSCLE_TYPE_REGISTRY: tuple[MuscleType, ...] = (
     # Thelen2003Muscle::extendFinalizeFromProperties refuses these at or below the bound.
     MuscleType("Thelen2003Muscle", _thelen, {"FmaxTendonStrain": 0.0, "FmaxMuscleStrain": 0.0,
                                              "KshapeActive": 0.0, "KshapePassive": 0.0, "Af": 0.0,
-                                             "Flen": 1.0}),
-    MuscleType("Millard2012EquilibriumMuscle", _millard),
+                                             "Flen": 1.0},
+               inextensible_tendon=inextensible_tendon.thelen, minimum_control=0.01),
+    MuscleType("Millard2012EquilibriumMuscle", _millard,
+               inextensible_tendon=inextensible_tendon.millard, minimum_control=0.01),
     MuscleType("Millard2012AccelerationMuscle", None),
-    MuscleType("RigidTendonMuscle", _rigid_tendon_muscle),
-    MuscleType("DeGrooteFregly2016Muscle", _degroote),
-    MuscleType("Schutte1993Muscle_Deprecated", partial(_deprecated, exponential_passive_default=True)),
-    MuscleType("Delp1990Muscle_Deprecated", partial(_deprecated, exponential_passive_default=False)),
+    MuscleType("RigidTendonMuscle", _rigid_tendon_muscle,
+               inextensible_tendon=inextensible_tendon.rigid_tendon_muscle),
+    MuscleType("DeGrooteFregly2016Muscle", _degroote,
+               inextensible_tendon=inextensible_tendon.degroote),
+    MuscleType("Schutte1993Muscle_Deprecated", partial(_deprecated, exponential_passive_default=True),
+               inextensible_tendon=inextensible_tendon.deprecated),
+    MuscleType("Delp1990Muscle_Deprecated", partial(_deprecated, exponential_passive_default=False),
+               inextensible_tendon=inextensible_tendon.deprecated),
     # A URDF <Muscle> names no OpenSim type: the dimensionless Hill model after Zajac (1989).
-    MuscleType("Hill", _hill, element="Muscle", opensim=False),
+    MuscleType("Hill", _hill, element="Muscle", opensim=False,
+               inextensible_tendon=inextensible_tendon.hill),
 )
 
 _BY_NAME = {t.name: t for t in MUSCLE_TYPE_REGISTRY}
