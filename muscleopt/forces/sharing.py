@@ -265,7 +265,7 @@ def share_forces(capacities: MuscleCapacities, moments: np.ndarray,
     missing = np.zeros_like(moments)
     status: list[str] = []
     feasible = np.ones(frames, dtype=bool)
-    guess = np.clip(np.zeros(muscles), low, high)
+    guess = None
     for f in range(frames):
         A, tau = matrix[f], active_moments[f]
         scale = max(1.0, np.abs(tau).max())
@@ -287,22 +287,34 @@ def share_forces(capacities: MuscleCapacities, moments: np.ndarray,
                 continue
             activations[f] = result.x
         else:
-            result = minimize(lambda a: np.sum(np.abs(a) ** exponent), guess,
-                              jac=lambda a: exponent * np.sign(a) * np.abs(a) ** (exponent - 1.0),
-                              method="SLSQP", bounds=bounds,
-                              constraints=[{"type": "eq", "fun": lambda a: A @ a - tau,
-                                            "jac": lambda a: A}],
-                              options={"ftol": 1e-15, "maxiter": 500})
-            solution = result.x
+            if guess is None:  # first frame: the least-norm activations, clipped
+                guess = np.clip(np.linalg.lstsq(A, tau, rcond=None)[0], low, high)
+            solution = None
             if exponent == 2.0:
-                solution = _least_norm_active_set(A, tau, low, high, solution)
+                # The QP's exact solution by an active-set method, warm-started
+                # at the previous frame's (SLSQP only when that fails).
+                solution = _least_norm_active_set(A, tau, low, high, guess)
+            message = "optimal"
+            if solution is None:
+                result = minimize(lambda a: np.sum(np.abs(a) ** exponent), guess,
+                                  jac=lambda a: exponent * np.sign(a)
+                                  * np.abs(a) ** (exponent - 1.0),
+                                  method="SLSQP", bounds=bounds,
+                                  constraints=[{"type": "eq", "fun": lambda a: A @ a - tau,
+                                                "jac": lambda a: A}],
+                                  options={"ftol": 1e-15, "maxiter": 500})
+                solution = result.x
+                if exponent == 2.0:
+                    solution = _least_norm_active_set(A, tau, low, high, solution)
+                    solution = result.x if solution is None else solution
+                message = "optimal" if result.success else str(result.message)
             activations[f] = solution
             # SLSQP often ends on "Positive directional derivative for
             # linesearch" at ftol 1e-15 although it is at the optimum: the
             # KKT conditions decide.
-            optimal = result.success or _first_order_optimal(A, tau, low, high, solution,
-                                                             exponent)
-            status.append("optimal" if optimal else str(result.message))
+            optimal = _first_order_optimal(A, tau, low, high, solution, exponent)
+            status.append("optimal" if optimal else
+                          (message if message != "optimal" else "not optimal"))
             guess = solution
     forces = activations * capacities.force_per_activation + passive_forces
     return ForceSharing(capacities.time, capacities.muscles, capacities.coordinates, criterion,
@@ -333,7 +345,7 @@ def _least_norm_active_set(A, tau, low, high, start, iterations: int = 50) -> np
     """min |a|^2 subject to A a = tau, low <= a <= high, exactly (KKT of the
     free muscles solved directly), from an approximate solution ``start``:
     a primal-dual active-set method whose first guess of the bound set is
-    ``start``'s."""
+    ``start``'s. None when it does not settle."""
     tolerance = 1e-9
     at_low = start <= low + tolerance
     at_high = start >= high - tolerance
@@ -353,7 +365,10 @@ def _least_norm_active_set(A, tau, low, high, start, iterations: int = 50) -> np
         violate_low = free & (a < low - tolerance)
         violate_high = free & (a > high + tolerance)
         if not (release.any() or violate_low.any() or violate_high.any()):
-            return np.clip(a, low, high)
+            a = np.clip(a, low, high)
+            # A bound set that leaves the moments unreachable is no answer.
+            scale = max(1.0, np.abs(tau).max())
+            return a if np.abs(A @ a - tau).max() <= FEASIBILITY_TOLERANCE * scale else None
         at_low = (at_low & ~release) | violate_low
         at_high = (at_high & ~release) | violate_high
-    return start
+    return None
