@@ -98,7 +98,7 @@ def test_exponent_three_equals_opensim(folder):
     capacities, moments, ours, a, f = compare(job, exponent=3.0)
     check("leg6dof9musc p = 3", capacities, moments, ours, a, f)
     squared = share_forces(capacities, moments, "activation-squared", 2.0)
-    assert np.abs(squared.activations - ours.activations).max() > 10 * ACTIVATION_TOLERANCE
+    assert np.abs(squared.activations - ours.activations).max() > 0.01  # p matters
 
 
 def test_ideal_force_generators_equal_opensim(folder):

@@ -1,0 +1,101 @@
+"""Each muscle type's force at activation 1 with a rigid tendon equals OpenSim
+4.6's Muscle.calcInextensibleTendonActiveFiberForce(s, 1), the force per unit
+activation of its StaticOptimization, at random poses and speeds of
+leg6dof9musc (pennated muscles) with its muscles converted to each type.
+The lengths and lengthening speeds given to ours are OpenSim's, so this
+checks the per-type rule alone."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from lxml import etree
+
+from conftest import opensim_or_skip, shared_model
+from muscleopt.io import read_osim
+from muscleopt.mechanics.muscles import MUSCLE_TYPE_REGISTRY, mechanics_of, muscle_type
+
+POSES = 40
+COMMON = {"appliesForce", "min_control", "max_control", "GeometryPath", "optimal_force",
+          "max_isometric_force", "optimal_fiber_length", "tendon_slack_length",
+          "pennation_angle_at_optimal", "max_contraction_velocity"}
+TYPES = [t.name for t in MUSCLE_TYPE_REGISTRY if t.opensim and t.build is not None]
+
+
+def converted(source, target, type_name):
+    """leg6dof9musc with every Thelen2003Muscle turned into ``type_name``
+    (the five classic parameters and the path kept; defaults for the rest)."""
+    tree = etree.parse(str(source))
+    for element in list(tree.iter("Thelen2003Muscle")):
+        element.tag = type_name
+        keep = COMMON - {"optimal_force"} if type_name == "DeGrooteFregly2016Muscle" else COMMON
+        for child in list(element):
+            if isinstance(child.tag, str) and child.tag not in keep:
+                element.remove(child)
+    tree.write(str(target))
+    return target
+
+
+def test_every_opensim_type_is_in_force_sharing():
+    assert set(TYPES) == {"Thelen2003Muscle", "Millard2012EquilibriumMuscle", "RigidTendonMuscle",
+                          "DeGrooteFregly2016Muscle", "Schutte1993Muscle_Deprecated",
+                          "Delp1990Muscle_Deprecated"}
+    assert all(muscle_type(t).inextensible_tendon is not None for t in TYPES)
+    assert muscle_type("Millard2012AccelerationMuscle").inextensible_tendon is None
+
+
+@pytest.mark.parametrize("type_name", TYPES)
+def test_force_per_activation_equals_opensim(type_name, tmp_path, rng):
+    opensim = opensim_or_skip()
+    path = converted(shared_model("opensim-models/leg6dof9musc.osim"),
+                     tmp_path / f"{type_name}.osim", type_name)
+    model = read_osim(path)
+    osim_model = opensim.Model(str(path))
+    state = osim_model.initSystem()
+    coordinates = osim_model.getCoordinateSet()
+    free = [n for n in ("hip_flexion_r", "knee_angle_r", "ankle_angle_r")]
+    muscles = osim_model.getMuscles()
+    names = [muscles.get(i).getName() for i in range(muscles.getSize())]
+    lengths = np.empty((POSES, len(names)))
+    speeds = np.empty_like(lengths)
+    expected = np.empty_like(lengths)
+    for pose in range(POSES):
+        for name in free:
+            coordinate = coordinates.get(name)
+            low, high = coordinate.getRangeMin(), coordinate.getRangeMax()
+            coordinate.setValue(state, float(rng.uniform(low, high)), False)
+            coordinate.setSpeedValue(state, float(rng.uniform(-12.0, 12.0)))
+        osim_model.assemble(state)
+        # The patella's speed as the coupler makes it (slope 1).
+        coordinates.get("knee_angle_pat_r").setSpeedValue(
+            state, coordinates.get("knee_angle_r").getSpeedValue(state))
+        osim_model.realizeVelocity(state)
+        for m, name in enumerate(names):
+            muscle = muscles.get(name)
+            lengths[pose, m] = muscle.getLength(state)
+            speeds[pose, m] = muscle.getLengtheningSpeed(state)
+            expected[pose, m] = muscle.calcInextensibleTendonActiveFiberForce(state, 1.0)
+    ours = np.empty_like(expected)
+    for m, name in enumerate(names):
+        muscle = model.muscles[name]
+        forces = muscle_type(type_name).inextensible_tendon(muscle, mechanics_of(muscle),
+                                                            lengths[:, m], speeds[:, m])
+        ours[:, m] = forces.active
+    scale = np.array([model.muscles[n].max_isometric_force for n in names])
+    error = np.abs(ours - expected) / scale
+    normalized_speed = np.abs(speeds) / np.array(
+        [model.muscles[n].optimal_fiber_length * model.muscles[n].max_contraction_velocity
+         for n in names])
+    print(f"{type_name}: max |F1 - F1_OpenSim| / F_iso = {error.max():.1e} over {POSES} poses x "
+          f"{len(names)} muscles, {np.count_nonzero(expected == 0)} zero, normalized speeds up "
+          f"to {normalized_speed.max():.2f}")
+    assert np.count_nonzero(expected) > 0.5 * expected.size
+    # Schutte/Delp: OpenSim's isometric iteration stops at 0.01 N.
+    deprecated = type_name.endswith("_Deprecated")
+    if type_name == "Delp1990Muscle_Deprecated":
+        # Known gap: for soleus and med_gas (pennated over 15 deg, tendons
+        # over 2.5 l_o) OpenSim 4.6's Delp1990 isometric iteration (which,
+        # unlike Schutte's, starts at l_m = l_mt - l_s) returns up to 5 F_iso,
+        # more than the fiber can carry: not a balance. Not reproduced.
+        gap = np.isin(names, ["med_gas_r", "soleus_r"])
+        error = error[:, ~gap]
+    assert error.max() < (1e-4 if deprecated else 1e-9)
