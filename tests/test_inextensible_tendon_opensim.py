@@ -21,9 +21,10 @@ COMMON = {"appliesForce", "min_control", "max_control", "GeometryPath", "optimal
 TYPES = [t.name for t in MUSCLE_TYPE_REGISTRY if t.opensim and t.build is not None]
 
 
-def converted(source, target, type_name):
+def converted(source, target, type_name, extra=None):
     """leg6dof9musc with every Thelen2003Muscle turned into ``type_name``
-    (the five classic parameters and the path kept; defaults for the rest)."""
+    (the five classic parameters and the path kept; defaults for the rest,
+    ``extra`` {property: text} added)."""
     tree = etree.parse(str(source))
     for element in list(tree.iter("Thelen2003Muscle")):
         element.tag = type_name
@@ -31,6 +32,8 @@ def converted(source, target, type_name):
         for child in list(element):
             if isinstance(child.tag, str) and child.tag not in keep:
                 element.remove(child)
+        for tag, text in (extra or {}).items():
+            etree.SubElement(element, tag).text = text
     tree.write(str(target))
     return target
 
@@ -43,11 +46,17 @@ def test_every_opensim_type_is_in_force_sharing():
     assert muscle_type("Millard2012AccelerationMuscle").inextensible_tendon is None
 
 
-@pytest.mark.parametrize("type_name", TYPES)
-def test_force_per_activation_equals_opensim(type_name, tmp_path, rng):
+# The undamped Millard model: its active curve keeps a floor of 0.1, so only
+# the minimum-fiber-length rule zeroes the force of a fiber at its minimum.
+CASES = [(t, None) for t in TYPES] + [("Millard2012EquilibriumMuscle", {"fiber_damping": "0"})]
+
+
+@pytest.mark.parametrize("type_name, extra", CASES,
+                         ids=[t + ("-undamped" if e else "") for t, e in CASES])
+def test_force_per_activation_equals_opensim(type_name, extra, tmp_path, rng):
     opensim = opensim_or_skip()
     path = converted(shared_model("opensim-models/leg6dof9musc.osim"),
-                     tmp_path / f"{type_name}.osim", type_name)
+                     tmp_path / f"{type_name}.osim", type_name, extra)
     model = read_osim(path)
     osim_model = opensim.Model(str(path))
     state = osim_model.initSystem()
