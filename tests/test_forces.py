@@ -127,3 +127,56 @@ def test_thelen_force_velocity_values():
     around = thelen_force_velocity(np.array([join - 1e-9, join + 1e-9]))
     assert around == pytest.approx([0.95 * 1.4] * 2, abs=1e-6)
     assert thelen_force_velocity(join + 1.0) > 0.95 * 1.4
+
+
+def test_passive_forces_act_with_the_activations(arm26):
+    """--passive (Kaufman et al. 1991): each muscle's passive force is a known
+    force per frame. The total, a F1 + F_passive, produces the moments; where
+    the stretched muscles' passive moments point the way the motion needs
+    (the first frames here: the elbow's extensors and BIClong stretched), the
+    activations drop; where they oppose it, they rise."""
+    capacities, moments = arm26
+    plain = share_forces(capacities, moments, "activation-squared")
+    kaufman = share_forces(capacities, moments, "activation-squared", passive=True)
+    assert kaufman.passive and kaufman.feasible.all() and set(kaufman.status) == {"optimal"}
+    assert np.all(plain.passive_forces == 0)
+    np.testing.assert_array_equal(kaufman.passive_forces, capacities.passive_force)
+    np.testing.assert_allclose(kaufman.forces, kaufman.activations
+                               * capacities.force_per_activation + capacities.passive_force,
+                               rtol=0, atol=1e-9)
+    produced = np.einsum("fmc,fm->fc", capacities.moment_arms, kaufman.forces)
+    assert np.abs(produced - moments).max() < 1e-9
+    # The passive moments are not small here: up to 2.3 N m at the shoulder.
+    assert np.abs(capacities.passive_moments()).max() > 1.0
+    passive = dict(zip(capacities.muscles, capacities.passive_force.max(0)))
+    assert passive["TRIlong"] > 50 and passive["BIClong"] > 50 and passive["TRIlat"] == 0
+    change = (kaufman.activations ** 2).sum(1) - (plain.activations ** 2).sum(1)
+    assert change[0] < -0.02 and change[-1] > 0.2
+    # The LP takes the same right-hand side.
+    linear = share_forces(capacities, moments, "activation", passive=True)
+    produced = np.einsum("fmc,fm->fc", capacities.moment_arms, linear.forces)
+    assert linear.feasible.all() and np.abs(produced - moments).max() < 1e-6
+
+
+def test_muscle_types_without_a_rigid_tendon_rule_are_refused():
+    """Millard2012AccelerationMuscle is read but not computed: refused in one
+    line naming the muscle, its type and the file."""
+    import dataclasses
+
+    from muscleopt.errors import UnsupportedError
+
+    model = read_osim(shared_model("opensim-models/arm26.osim"))
+    muscles = dict(model.muscles)
+    muscles["BRA"] = dataclasses.replace(muscles["BRA"], type="Millard2012AccelerationMuscle")
+    model = dataclasses.replace(model, muscles=muscles)
+    skeleton = build_skeleton(model)
+    trajectories = coordinate_trajectories(
+        model, read_motion(shared_model(FOLDER + "arm26_InverseKinematics.mot")), -1, 0.3, 0.31)
+    with pytest.raises(UnsupportedError) as raised:
+        muscle_capacities(skeleton, trajectories)
+    message = str(raised.value)
+    assert "BRA" in message and "Millard2012AccelerationMuscle" in message
+    assert "arm26.osim" in message and "\n" not in message
+    # The others alone are fine.
+    muscle_capacities(skeleton, trajectories, muscles=["TRIlong", "BIClong"])
+

@@ -48,11 +48,18 @@ def test_every_opensim_type_is_in_force_sharing():
 
 # The undamped Millard model: its active curve keeps a floor of 0.1, so only
 # the minimum-fiber-length rule zeroes the force of a fiber at its minimum.
-CASES = [(t, None) for t in TYPES] + [("Millard2012EquilibriumMuscle", {"fiber_damping": "0"})]
+# With a rigid tendon in OpenSim too, the passive force (Kaufman's term) is
+# OpenSim's passive elastic fiber force along the tendon, F_iso f_PE cos(alpha)
+# (its getPassiveFiberForceAlongTendon adds the damping).
+RIGID = {"ignore_tendon_compliance": "true"}
+CASES = [(t, None) for t in TYPES] + [("Millard2012EquilibriumMuscle", {"fiber_damping": "0"}),
+                                      ("Millard2012EquilibriumMuscle", RIGID),
+                                      ("DeGrooteFregly2016Muscle", RIGID)]
 
 
 @pytest.mark.parametrize("type_name, extra", CASES,
-                         ids=[t + ("-undamped" if e else "") for t, e in CASES])
+                         ids=[t + ("-rigid" if e == RIGID else "-undamped" if e else "")
+                              for t, e in CASES])
 def test_force_per_activation_equals_opensim(type_name, extra, tmp_path, rng):
     opensim = opensim_or_skip()
     path = converted(shared_model("opensim-models/leg6dof9musc.osim"),
@@ -67,6 +74,8 @@ def test_force_per_activation_equals_opensim(type_name, extra, tmp_path, rng):
     lengths = np.empty((POSES, len(names)))
     speeds = np.empty_like(lengths)
     expected = np.empty_like(lengths)
+    rigid = type_name == "RigidTendonMuscle" or extra == RIGID
+    expected_passive = np.empty_like(lengths)
     for pose in range(POSES):
         for name in free:
             coordinate = coordinates.get(name)
@@ -77,18 +86,24 @@ def test_force_per_activation_equals_opensim(type_name, extra, tmp_path, rng):
         # The patella's speed as the coupler makes it (slope 1).
         coordinates.get("knee_angle_pat_r").setSpeedValue(
             state, coordinates.get("knee_angle_r").getSpeedValue(state))
-        osim_model.realizeVelocity(state)
+        osim_model.realizeDynamics(state)
         for m, name in enumerate(names):
             muscle = muscles.get(name)
             lengths[pose, m] = muscle.getLength(state)
             speeds[pose, m] = muscle.getLengtheningSpeed(state)
             expected[pose, m] = muscle.calcInextensibleTendonActiveFiberForce(state, 1.0)
+            if rigid:
+                expected_passive[pose, m] = (muscle.getMaxIsometricForce()
+                                             * muscle.getPassiveForceMultiplier(state)
+                                             * muscle.getCosPennationAngle(state))
     ours = np.empty_like(expected)
+    ours_passive = np.empty_like(expected)
     for m, name in enumerate(names):
         muscle = model.muscles[name]
         forces = muscle_type(type_name).inextensible_tendon(muscle, mechanics_of(muscle),
                                                             lengths[:, m], speeds[:, m])
         ours[:, m] = forces.active
+        ours_passive[:, m] = forces.passive
     scale = np.array([model.muscles[n].max_isometric_force for n in names])
     error = np.abs(ours - expected) / scale
     normalized_speed = np.abs(speeds) / np.array(
@@ -108,3 +123,10 @@ def test_force_per_activation_equals_opensim(type_name, extra, tmp_path, rng):
         gap = np.isin(names, ["med_gas_r", "soleus_r"])
         error = error[:, ~gap]
     assert error.max() < (1e-4 if deprecated else 1e-9)
+    if rigid:
+        passive_error = np.abs(ours_passive - expected_passive) / scale
+        print(f"  passive: max |F_p - F_p,OpenSim| / F_iso = {passive_error.max():.1e}, "
+              f"largest {expected_passive.max() / scale[np.argmax(expected_passive.max(0))]:.2f} "
+              f"F_iso")
+        assert np.count_nonzero(expected_passive > 1e-3) > 10
+        assert passive_error.max() < 1e-9
