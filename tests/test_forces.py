@@ -180,3 +180,45 @@ def test_muscle_types_without_a_rigid_tendon_rule_are_refused():
     # The others alone are fine.
     muscle_capacities(skeleton, trajectories, muscles=["TRIlong", "BIClong"])
 
+
+
+def test_coupled_motion_and_moments_follow_a_nonlinear_coupler():
+    """leg6dof9musc with its patella coupler made nonlinear, f(q) = 0.3 q^2
+    - 0.5 q + 0.1: the dependent coordinate's speed and acceleration are the
+    time derivatives of f(q(t)) (checked by differencing in time), and the
+    knee's balance is tau_knee + f'(q) tau_patella (checked by virtual
+    work: moving the knee by dq does tau_knee dq + tau_pat df)."""
+    import dataclasses
+
+    from muscleopt.forces.sharing import coupled_motion, unconstrained_moments
+    from muscleopt.model.functions import PolynomialFunction
+
+    model = read_osim(shared_model("opensim-models/leg6dof9musc.osim"))
+    coupler = dataclasses.replace(model.couplers[0],
+                                  function=PolynomialFunction((0.3, -0.5, 0.1)))
+    model = dataclasses.replace(model, couplers=(coupler,))
+    skeleton = build_skeleton(model)
+    names = skeleton.coordinate_names
+    knee, patella = names.index("knee_angle_r"), names.index("knee_angle_pat_r")
+    time = np.linspace(0.0, 1.0, 2001)
+    values = np.tile([model.coordinates[n].default_value for n in names], (time.size, 1))
+    values[:, knee] = -1.0 + 0.6 * np.sin(3.0 * time)
+    speeds = np.zeros_like(values)
+    accelerations = np.zeros_like(values)
+    speeds[:, knee] = 1.8 * np.cos(3.0 * time)
+    accelerations[:, knee] = -5.4 * np.sin(3.0 * time)
+    q, u, a = coupled_motion(skeleton, values, speeds, accelerations)
+    f = 0.3 * values[:, knee] ** 2 - 0.5 * values[:, knee] + 0.1
+    np.testing.assert_allclose(q[:, patella], f, rtol=0, atol=1e-15)
+    step = time[1] - time[0]
+    np.testing.assert_allclose(u[1:-1, patella], (f[2:] - f[:-2]) / (2 * step), rtol=0,
+                               atol=1e-5)
+    np.testing.assert_allclose(a[1:-1, patella], (f[2:] - 2 * f[1:-1] + f[:-2]) / step ** 2,
+                               rtol=0, atol=1e-4)
+    np.testing.assert_array_equal(u[:, knee], speeds[:, knee])
+    forces = np.zeros_like(values)
+    forces[:, knee], forces[:, patella] = 2.0, 3.0
+    reduced = unconstrained_moments(skeleton, q, forces, ("hip_flexion_r", "knee_angle_r"))
+    slope = 0.6 * values[:, knee] - 0.5
+    np.testing.assert_allclose(reduced[:, 1], 2.0 + 3.0 * slope, rtol=0, atol=1e-8)
+    np.testing.assert_array_equal(reduced[:, 0], 0.0)
