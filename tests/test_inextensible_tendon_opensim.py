@@ -130,3 +130,27 @@ def test_force_per_activation_equals_opensim(type_name, extra, tmp_path, rng):
               f"F_iso")
         assert np.count_nonzero(expected_passive > 1e-3) > 10
         assert passive_error.max() < 1e-9
+
+
+@pytest.mark.parametrize("relative", ["MuscleParamOptimizer-tests/gait2392_simbody.osim",
+                                      "MuscleParamOptimizer-tests/test2_reference.osim",
+                                      "opensim-models/leg6dof9musc.osim",
+                                      "opensim-models/gait2392_millard2012muscle.osim"])
+def test_control_limits_equal_opensim(relative):
+    """The bounds of the activations: OpenSim's getMinControl/getMaxControl
+    (gait2392_simbody, a 2.x file, writes min_control 0, which OpenSim drops
+    for the Thelen default 0.01)."""
+    from muscleopt.forces.sharing import control_limits
+
+    opensim = opensim_or_skip()
+    path = shared_model(relative)
+    osim_model = opensim.Model(str(path))
+    muscles = osim_model.getMuscles()
+    names = [muscles.get(i).getName() for i in range(muscles.getSize())]
+    expected_low = np.array([muscles.get(n).getMinControl() for n in names])
+    expected_high = np.array([muscles.get(n).getMaxControl() for n in names])
+    low, high = control_limits(read_osim(path), names)
+    print(f"{path.name}: min_control {sorted(set(expected_low))}, "
+          f"max_control {sorted(set(expected_high))}")
+    np.testing.assert_array_equal(low, expected_low)
+    np.testing.assert_array_equal(high, expected_high)
