@@ -6,6 +6,9 @@ The lengths and lengthening speeds given to ours are OpenSim's, so this
 checks the per-type rule alone."""
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from lxml import etree
@@ -38,6 +41,55 @@ def converted(source, target, type_name, extra=None):
     return target
 
 
+# In a fresh process: OpenSim registers a file's <defaults> process-wide, and
+# the converted muscles rely on the class defaults (Rajagopal's and test2's
+# <defaults> change Millard's and Thelen's for the rest of a test session).
+_FORCES = """
+import sys, numpy as np, opensim
+opensim.Logger.setLevelString("Error")
+path, seed, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+rng = np.random.default_rng(seed)
+model = opensim.Model(path)
+state = model.initSystem()
+coordinates = model.getCoordinateSet()
+muscles = model.getMuscles()
+names = [muscles.get(i).getName() for i in range(muscles.getSize())]
+table = np.empty((4, POSES, len(names)))
+for pose in range(POSES):
+    for name in ("hip_flexion_r", "knee_angle_r", "ankle_angle_r"):
+        coordinate = coordinates.get(name)
+        low, high = coordinate.getRangeMin(), coordinate.getRangeMax()
+        coordinate.setValue(state, float(rng.uniform(low, high)), False)
+        coordinate.setSpeedValue(state, float(rng.uniform(-12.0, 12.0)))
+    model.assemble(state)
+    # The patella's speed as the coupler makes it (slope 1).
+    coordinates.get("knee_angle_pat_r").setSpeedValue(
+        state, coordinates.get("knee_angle_r").getSpeedValue(state))
+    model.realizeDynamics(state)
+    for m, name in enumerate(names):
+        muscle = muscles.get(name)
+        try:  # (Delp1990's getters throw)
+            passive = (muscle.getMaxIsometricForce() * muscle.getPassiveForceMultiplier(state)
+                       * muscle.getCosPennationAngle(state))
+        except RuntimeError:
+            passive = np.nan
+        table[:, pose, m] = (muscle.getLength(state), muscle.getLengtheningSpeed(state),
+                             muscle.calcInextensibleTendonActiveFiberForce(state, 1.0), passive)
+np.savez(out, names=np.array(names), table=table)
+""".replace("POSES", str(POSES))
+
+
+def opensim_forces(path, seed, folder):
+    """Muscle names, and per pose and muscle OpenSim's length, lengthening
+    speed, F1 and passive elastic force along the tendon, at random poses."""
+    out = folder / "opensim_forces.npz"
+    done = subprocess.run([sys.executable, "-c", _FORCES, str(path), str(seed), str(out)],
+                          cwd=folder, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    data = np.load(out)
+    return [str(n) for n in data["names"]], *data["table"]
+
+
 def test_every_opensim_type_is_in_force_sharing():
     assert set(TYPES) == {"Thelen2003Muscle", "Millard2012EquilibriumMuscle", "RigidTendonMuscle",
                           "DeGrooteFregly2016Muscle", "Schutte1993Muscle_Deprecated",
@@ -61,41 +113,13 @@ CASES = [(t, None) for t in TYPES] + [("Millard2012EquilibriumMuscle", {"fiber_d
                          ids=[t + ("-rigid" if e == RIGID else "-undamped" if e else "")
                               for t, e in CASES])
 def test_force_per_activation_equals_opensim(type_name, extra, tmp_path, rng):
-    opensim = opensim_or_skip()
+    opensim_or_skip()
     path = converted(shared_model("opensim-models/leg6dof9musc.osim"),
                      tmp_path / f"{type_name}.osim", type_name, extra)
     model = read_osim(path)
-    osim_model = opensim.Model(str(path))
-    state = osim_model.initSystem()
-    coordinates = osim_model.getCoordinateSet()
-    free = [n for n in ("hip_flexion_r", "knee_angle_r", "ankle_angle_r")]
-    muscles = osim_model.getMuscles()
-    names = [muscles.get(i).getName() for i in range(muscles.getSize())]
-    lengths = np.empty((POSES, len(names)))
-    speeds = np.empty_like(lengths)
-    expected = np.empty_like(lengths)
+    names, lengths, speeds, expected, expected_passive = opensim_forces(
+        path, int(rng.integers(2 ** 31)), tmp_path)
     rigid = type_name == "RigidTendonMuscle" or extra == RIGID
-    expected_passive = np.empty_like(lengths)
-    for pose in range(POSES):
-        for name in free:
-            coordinate = coordinates.get(name)
-            low, high = coordinate.getRangeMin(), coordinate.getRangeMax()
-            coordinate.setValue(state, float(rng.uniform(low, high)), False)
-            coordinate.setSpeedValue(state, float(rng.uniform(-12.0, 12.0)))
-        osim_model.assemble(state)
-        # The patella's speed as the coupler makes it (slope 1).
-        coordinates.get("knee_angle_pat_r").setSpeedValue(
-            state, coordinates.get("knee_angle_r").getSpeedValue(state))
-        osim_model.realizeDynamics(state)
-        for m, name in enumerate(names):
-            muscle = muscles.get(name)
-            lengths[pose, m] = muscle.getLength(state)
-            speeds[pose, m] = muscle.getLengtheningSpeed(state)
-            expected[pose, m] = muscle.calcInextensibleTendonActiveFiberForce(state, 1.0)
-            if rigid:
-                expected_passive[pose, m] = (muscle.getMaxIsometricForce()
-                                             * muscle.getPassiveForceMultiplier(state)
-                                             * muscle.getCosPennationAngle(state))
     ours = np.empty_like(expected)
     ours_passive = np.empty_like(expected)
     for m, name in enumerate(names):
@@ -138,17 +162,26 @@ def test_force_per_activation_equals_opensim(type_name, extra, tmp_path, rng):
                                       "opensim-models/gait2392_millard2012muscle.osim"])
 def test_control_limits_equal_opensim(relative):
     """The bounds of the activations: OpenSim's getMinControl/getMaxControl
-    (gait2392_simbody, a 2.x file, writes min_control 0, which OpenSim drops
-    for the Thelen default 0.01)."""
+    in a fresh process (gait2392_simbody, a 2.x file, writes min_control 0,
+    which OpenSim drops for the Thelen default 0.01)."""
     from muscleopt.forces.sharing import control_limits
 
-    opensim = opensim_or_skip()
+    opensim_or_skip()
     path = shared_model(relative)
-    osim_model = opensim.Model(str(path))
-    muscles = osim_model.getMuscles()
-    names = [muscles.get(i).getName() for i in range(muscles.getSize())]
-    expected_low = np.array([muscles.get(n).getMinControl() for n in names])
-    expected_high = np.array([muscles.get(n).getMaxControl() for n in names])
+    script = ("import sys, os, json, opensim\n"
+              "model = opensim.Model(sys.argv[1])\n"  # kept: collecting it crashes
+              "muscles = model.getMuscles()\n"
+              "print(json.dumps([[muscles.get(i).getName(), muscles.get(i).getMinControl(),"
+              " muscles.get(i).getMaxControl()] for i in range(muscles.getSize())]), flush=True)\n"
+              "os._exit(0)\n")
+    done = subprocess.run([sys.executable, "-c", script, str(path)], capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    import json
+    rows = json.loads(done.stdout.strip().splitlines()[-1])
+    names = [r[0] for r in rows]
+    expected_low = np.array([r[1] for r in rows])
+    expected_high = np.array([r[2] for r in rows])
     low, high = control_limits(read_osim(path), names)
     print(f"{path.name}: min_control {sorted(set(expected_low))}, "
           f"max_control {sorted(set(expected_high))}")

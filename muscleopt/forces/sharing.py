@@ -185,6 +185,25 @@ def unconstrained_moments(skeleton: Skeleton, values, generalized_forces: np.nda
     return np.einsum("fkj,fk->fj", jacobian, forces)[:, columns]
 
 
+def control_limits(model, names) -> tuple[np.ndarray, np.ndarray]:
+    """(M,) min_control and max_control of the muscles ``names`` as OpenSim
+    4.6 loads them: the file's, else the class's default (Muscle: 0 and 1;
+    Thelen2003, Millard2012: min 0.01). Muscle::updateFromXMLNode drops an
+    old .osim file's (version < 30513) min_control of 0 and max_control of 1
+    (mistakes of earlier versions), so the defaults apply there."""
+    minimum = np.empty(len(names))
+    maximum = np.empty(len(names))
+    old = model.format.startswith("osim") and model.version < 30513
+    for m, name in enumerate(names):
+        muscle = model.muscles[name]
+        default = muscle_type(muscle.type).minimum_control
+        minimum[m] = number(muscle.properties, "min_control", default)
+        if old and minimum[m] == 0.0:
+            minimum[m] = default
+        maximum[m] = number(muscle.properties, "max_control", 1.0)
+    return minimum, maximum
+
+
 def muscle_capacities(skeleton: Skeleton, trajectories: CoordinateTrajectories,
                       muscles=None, use_muscle_physiology: bool = True) -> MuscleCapacities:
     """Moment arms, lengthening speeds, force per unit activation and passive
@@ -215,22 +234,14 @@ def muscle_capacities(skeleton: Skeleton, trajectories: CoordinateTrajectories,
     lengths = musculotendon_lengths(skeleton, values, names)
     force = np.empty_like(lengthening)
     passive = np.empty_like(lengthening)
-    minimum = np.empty(len(names))
-    maximum = np.empty(len(names))
+    minimum, maximum = control_limits(model, names)
     for m, (name, registered) in enumerate(zip(names, rules)):
         muscle = model.muscles[name]
-        p = muscle.properties
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             forces = registered.inextensible_tendon(muscle, mechanics_of(muscle), lengths[name],
                                                     lengthening[:, m])
         force[:, m] = forces.active if use_muscle_physiology else muscle.max_isometric_force
         passive[:, m] = forces.passive
-        minimum[m] = number(p, "min_control", registered.minimum_control)
-        if model.version < 30513 and minimum[m] == 0.0:
-            # Muscle::updateFromXMLNode drops an old file's min_control of 0
-            # (a mistake of earlier versions): the class's default applies.
-            minimum[m] = registered.minimum_control
-        maximum[m] = number(p, "max_control", 1.0)
     columns = [about.index(c) for c in unconstrained_coordinates(skeleton)]
     return MuscleCapacities(trajectories.time, names, tuple(about[c] for c in columns),
                             arms.values[:, :, columns], force, passive, lengthening, minimum,
