@@ -127,3 +127,98 @@ def test_thelen_force_velocity_values():
     around = thelen_force_velocity(np.array([join - 1e-9, join + 1e-9]))
     assert around == pytest.approx([0.95 * 1.4] * 2, abs=1e-6)
     assert thelen_force_velocity(join + 1.0) > 0.95 * 1.4
+
+
+def test_passive_forces_act_with_the_activations(arm26):
+    """--passive (Kaufman et al. 1991): each muscle's passive force is a known
+    force per frame. The total, a F1 + F_passive, produces the moments; where
+    the stretched muscles' passive moments point the way the motion needs
+    (the first frames here: the elbow's extensors and BIClong stretched), the
+    activations drop; where they oppose it, they rise."""
+    capacities, moments = arm26
+    plain = share_forces(capacities, moments, "activation-squared")
+    kaufman = share_forces(capacities, moments, "activation-squared", passive=True)
+    assert kaufman.passive and kaufman.feasible.all() and set(kaufman.status) == {"optimal"}
+    assert np.all(plain.passive_forces == 0)
+    np.testing.assert_array_equal(kaufman.passive_forces, capacities.passive_force)
+    np.testing.assert_allclose(kaufman.forces, kaufman.activations
+                               * capacities.force_per_activation + capacities.passive_force,
+                               rtol=0, atol=1e-9)
+    produced = np.einsum("fmc,fm->fc", capacities.moment_arms, kaufman.forces)
+    assert np.abs(produced - moments).max() < 1e-9
+    # The passive moments are not small here: up to 2.3 N m at the shoulder.
+    assert np.abs(capacities.passive_moments()).max() > 1.0
+    passive = dict(zip(capacities.muscles, capacities.passive_force.max(0)))
+    assert passive["TRIlong"] > 50 and passive["BIClong"] > 50 and passive["TRIlat"] == 0
+    change = (kaufman.activations ** 2).sum(1) - (plain.activations ** 2).sum(1)
+    assert change[0] < -0.02 and change[-1] > 0.2
+    # The LP takes the same right-hand side.
+    linear = share_forces(capacities, moments, "activation", passive=True)
+    produced = np.einsum("fmc,fm->fc", capacities.moment_arms, linear.forces)
+    assert linear.feasible.all() and np.abs(produced - moments).max() < 1e-6
+
+
+def test_muscle_types_without_a_rigid_tendon_rule_are_refused():
+    """Millard2012AccelerationMuscle is read but not computed: refused in one
+    line naming the muscle, its type and the file."""
+    import dataclasses
+
+    from muscleopt.errors import UnsupportedError
+
+    model = read_osim(shared_model("opensim-models/arm26.osim"))
+    muscles = dict(model.muscles)
+    muscles["BRA"] = dataclasses.replace(muscles["BRA"], type="Millard2012AccelerationMuscle")
+    model = dataclasses.replace(model, muscles=muscles)
+    skeleton = build_skeleton(model)
+    trajectories = coordinate_trajectories(
+        model, read_motion(shared_model(FOLDER + "arm26_InverseKinematics.mot")), -1, 0.3, 0.31)
+    with pytest.raises(UnsupportedError) as raised:
+        muscle_capacities(skeleton, trajectories)
+    message = str(raised.value)
+    assert "BRA" in message and "Millard2012AccelerationMuscle" in message
+    assert "arm26.osim" in message and "\n" not in message
+    # The others alone are fine.
+    muscle_capacities(skeleton, trajectories, muscles=["TRIlong", "BIClong"])
+
+
+
+def test_coupled_motion_and_moments_follow_a_nonlinear_coupler():
+    """leg6dof9musc with its patella coupler made nonlinear, f(q) = 0.3 q^2
+    - 0.5 q + 0.1: the dependent coordinate's speed and acceleration are the
+    time derivatives of f(q(t)) (checked by differencing in time), and the
+    knee's balance is tau_knee + f'(q) tau_patella (checked by virtual
+    work: moving the knee by dq does tau_knee dq + tau_pat df)."""
+    import dataclasses
+
+    from muscleopt.forces.sharing import coupled_motion, unconstrained_moments
+    from muscleopt.model.functions import PolynomialFunction
+
+    model = read_osim(shared_model("opensim-models/leg6dof9musc.osim"))
+    coupler = dataclasses.replace(model.couplers[0],
+                                  function=PolynomialFunction((0.3, -0.5, 0.1)))
+    model = dataclasses.replace(model, couplers=(coupler,))
+    skeleton = build_skeleton(model)
+    names = skeleton.coordinate_names
+    knee, patella = names.index("knee_angle_r"), names.index("knee_angle_pat_r")
+    time = np.linspace(0.0, 1.0, 2001)
+    values = np.tile([model.coordinates[n].default_value for n in names], (time.size, 1))
+    values[:, knee] = -1.0 + 0.6 * np.sin(3.0 * time)
+    speeds = np.zeros_like(values)
+    accelerations = np.zeros_like(values)
+    speeds[:, knee] = 1.8 * np.cos(3.0 * time)
+    accelerations[:, knee] = -5.4 * np.sin(3.0 * time)
+    q, u, a = coupled_motion(skeleton, values, speeds, accelerations)
+    f = 0.3 * values[:, knee] ** 2 - 0.5 * values[:, knee] + 0.1
+    np.testing.assert_allclose(q[:, patella], f, rtol=0, atol=1e-15)
+    step = time[1] - time[0]
+    np.testing.assert_allclose(u[1:-1, patella], (f[2:] - f[:-2]) / (2 * step), rtol=0,
+                               atol=1e-5)
+    np.testing.assert_allclose(a[1:-1, patella], (f[2:] - 2 * f[1:-1] + f[:-2]) / step ** 2,
+                               rtol=0, atol=1e-4)
+    np.testing.assert_array_equal(u[:, knee], speeds[:, knee])
+    forces = np.zeros_like(values)
+    forces[:, knee], forces[:, patella] = 2.0, 3.0
+    reduced = unconstrained_moments(skeleton, q, forces, ("hip_flexion_r", "knee_angle_r"))
+    slope = 0.6 * values[:, knee] - 0.5
+    np.testing.assert_allclose(reduced[:, 1], 2.0 + 3.0 * slope, rtol=0, atol=1e-8)
+    np.testing.assert_array_equal(reduced[:, 0], 0.0)
