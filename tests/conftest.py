@@ -87,3 +87,51 @@ def run_cli(capsys, *args):
 def _private_plan_cache(tmp_path_factory, monkeypatch):
     """Each test its own cache of reference plans (never the user's)."""
     monkeypatch.setenv("MUSCLEOPT_CACHE_DIR", str(tmp_path_factory.mktemp("plan-cache")))
+
+
+# MuJoCo and MyoSuite's models (the test extra installs mujoco and myo-sim).
+def mujoco_or_skip():
+    try:
+        import mujoco
+    except ImportError:
+        pytest.skip("mujoco is not installed (pip install -e '.[test]')")
+    return mujoco
+
+
+def benchmark_script(name: str):
+    """A script of benchmarks/ (e.g. "scale_mjcf"), imported once."""
+    import importlib.util
+    import sys
+
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def myosim_model(relative: str) -> Path:
+    """A model file of the installed myo-sim package, e.g.
+    "legacy/elbow/myoelbow_2dof6muscles.xml"; skips without mujoco or myo-sim."""
+    mujoco_or_skip()
+    try:
+        models = benchmark_script("scale_mjcf").myosim_models_dir()
+    except ImportError:
+        pytest.skip("myo-sim is not installed (pip install -e '.[test]'): MyoSuite's models")
+    path = models / relative
+    if not path.exists():
+        pytest.skip(f"{path} is not in the installed myo-sim")
+    return path
+
+
+@pytest.fixture(scope="session")
+def myosuite_models(tmp_path_factory):
+    """Top-level files for MyoSuite's MyoLeg (80 muscles) and MyoArm (63), written once:
+    {"myolegs": Path, "myoarm": Path} (benchmarks/scale_mjcf.write_myosuite_top_level)."""
+    myosim_model("leg/assets/myolegs_chain.xml")
+    scale_mjcf = benchmark_script("scale_mjcf")
+    folder = tmp_path_factory.mktemp("myosuite")
+    return {name: scale_mjcf.write_myosuite_top_level(name, folder)
+            for name in scale_mjcf.MYOSUITE_MODELS}
