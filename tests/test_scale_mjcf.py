@@ -185,3 +185,69 @@ def test_lengthrange_removed_is_computed_by_mujoco(scale_mjcf, tmp_path):
     assert result.top_level.read_text() and "0 0" in (tmp_path / "myoelbow_2dof6muscles_body.xml").read_text()
     target = mujoco.MjModel.from_xml_path(str(result.top_level))
     assert np.all(target.actuator_lengthrange[:, 1] > target.actuator_lengthrange[:, 0])
+
+
+SYNTHETIC = """<mujoco model="frames">
+  <compiler angle="degree" eulerseq="zYx"/>
+  <default>
+    <default class="wrap"><geom type="cylinder" size="0.02 0.05" euler="10 20 30"/></default>
+  </default>
+  <worldbody>
+    <body name="thigh" pos="0.1 0.2 0.3" axisangle="1 1 0 40">
+      <joint name="hip" type="hinge" axis="0 0 1" pos="0.01 0.02 0.03"/>
+      <site name="origin" pos="0.03 -0.02 0.05"/>
+      <geom class="wrap" name="w1" pos="0.01 0.02 -0.1"/>
+      <geom class="wrap" name="w2" pos="0.01 0.02 -0.1" axisangle="1 2 3 50"/>
+      <frame pos="0.02 0.01 -0.2" euler="30 -40 50">
+        <site name="in_frame" pos="0.04 0.05 -0.06"/>
+        <geom name="e1" type="ellipsoid" size="0.01 0.02 0.03" pos="0.01 0 0" xyaxes="1 1 0 0 1 1"/>
+        <frame pos="0.01 0.02 0.03" zaxis="1 2 3">
+          <body name="shank" pos="0.01 -0.3 0.02" quat="0.9 0.1 0.2 0.3">
+            <joint name="knee_slide" type="slide" axis="1 0.2 0.1" pos="0 0 0"/>
+            <joint name="knee" type="hinge" axis="0 0 1"/>
+            <site name="insertion" pos="-0.02 0.1 0.03"/>
+            <geom name="b1" type="box" size="0.01 0.02 0.03" fromto="0 0 0 0.1 0.2 -0.3"/>
+            <geom name="c1" type="capsule" size="0.01" fromto="0 0.1 0 0.05 0.2 -0.3"/>
+          </body>
+        </frame>
+      </frame>
+    </body>
+  </worldbody>
+  <tendon><spatial name="t"><site site="origin"/><site site="in_frame"/><site site="insertion"/></spatial></tendon>
+  <equality><joint joint1="knee_slide" joint2="knee" polycoef="0.01 0.02 -0.003 0 0"/></equality>
+  <actuator><muscle name="m" tendon="t" lengthrange="0.3 0.5"/></actuator>
+</mujoco>
+"""
+
+
+def test_frames_and_every_orientation_form_in_degrees(scale_mjcf, tmp_path):
+    # Our own model: nested rotated frames, axisangle/euler (zYx, degrees)/xyaxes/zaxis/
+    # quat/fromto and a default-class geom: MuJoCo's compiled local positions must be the
+    # reference's times the body's factors, sizes by OpenSim's rules.
+    mujoco = mujoco_or_skip()
+    source = tmp_path / "frames.xml"
+    source.write_text(SYNTHETIC)
+    factors = {"thigh": (1.3, 0.8, 1.1), "shank": (0.7, 1.2, 0.9)}
+    result = scale_mjcf.write_scaled_mjcf(source, tmp_path / "out", factors)
+    reference = mujoco.MjModel.from_xml_path(str(source))
+    target = mujoco.MjModel.from_xml_path(str(result.top_level))
+    fromto = {"b1", "c1"}
+    expected, primitive, body_scale = expected_geometry(mujoco, reference, factors, fromto)
+    for field in ("body_pos", "site_pos", "jnt_pos"):
+        np.testing.assert_allclose(getattr(target, field), expected[field], rtol=0, atol=1e-15,
+                                   err_msg=field)
+    np.testing.assert_allclose(target.geom_pos, expected["geom_pos"], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(target.geom_size, expected["geom_size"], rtol=1e-13, atol=0)
+    assert not np.allclose(target.site_pos[1], reference.site_pos[1])
+    # the coupled slide: |S_thigh axis in the thigh's frame| (axis turned by both frames
+    # and the shank's quat), then the muscle's lengthrange by the Scale tool's ratio
+    rotation = np.empty(9)
+    mujoco.mju_quat2Mat(rotation, reference.body_quat[2])
+    axis = rotation.reshape(3, 3) @ reference.jnt_axis[1]
+    factor = np.linalg.norm(np.array(factors["thigh"]) * axis)
+    np.testing.assert_allclose(target.eq_data[0, :3], factor * np.array([0.01, 0.02, -0.003]), rtol=1e-14)
+    before = scale_mjcf.actuator_lengths(reference, scale_mjcf.coupled_qpos(reference, reference.qpos0))
+    after = scale_mjcf.actuator_lengths(target, scale_mjcf.coupled_qpos(target, target.qpos0))
+    np.testing.assert_allclose(target.actuator_lengthrange[0], np.array([0.3, 0.5]) * after[0, 0] / before[0, 0],
+                               rtol=1e-14)
+    assert 0.5 < after[0, 0] / before[0, 0] < 2 and abs(after[0, 0] / before[0, 0] - 1) > 0.01
