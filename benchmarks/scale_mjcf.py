@@ -46,6 +46,7 @@ Also writes small top-level files for MyoSuite's MyoLeg and MyoArm (installed fr
 from __future__ import annotations
 
 import argparse
+import copy
 import math
 import os
 from collections.abc import Mapping
@@ -491,12 +492,13 @@ def _absolute_directories(files: _ModelFiles):
         root.insert(len(root), compiler)  # last: it wins over the includes' compilers
 
 
-def _write(files: _ModelFiles, destination: Path, overwrite: bool) -> list[Path]:
-    for document in files.documents:
+def _write(files: _ModelFiles, destination: Path, overwrite: bool, documents=None) -> list[Path]:
+    documents = files.documents if documents is None else documents
+    for document in documents:
         for include in document.tree.iter("include"):
             include.set("file", files.included[include].output_name)
     paths = []
-    for document in files.documents:
+    for document in documents:
         path = destination / document.output_name
         if path.exists() and not overwrite:
             raise ScaleError(f"{path} exists (pass overwrite=True)")
@@ -506,6 +508,22 @@ def _write(files: _ModelFiles, destination: Path, overwrite: bool) -> list[Path]
                                         encoding=document.tree.docinfo.encoding or "utf-8"))
         paths.append(path)
     return paths
+
+
+def _inline_includes(files: _ModelFiles, document: _Document):
+    """Replace each `<include>` of the document by its file's top elements (and
+    comments), depth first: the document then stands alone."""
+    for include in list(document.tree.getroot().iter("include")):
+        included = files.included[include]
+        _inline_includes(files, included)
+        parent, position = include.getparent(), include.getparent().index(include)
+        pieces = [copy.deepcopy(child) for child in included.tree.getroot()]
+        if pieces:
+            pieces[-1].tail = include.tail
+        parent.remove(include)
+        for offset, piece in enumerate(pieces):
+            parent.insert(position + offset, piece)
+    document.edited = True
 
 
 # ------------------------------------------------------------------ lengths at qpos0
@@ -582,6 +600,10 @@ def _lengthranges(files: _ModelFiles, source_model, scaled_model, mode: str, not
         if mode == "remove":
             element.set("lengthrange", "0 0")
             continue
+        if isinstance(mode, Mapping):  # given values, e.g. MuJoCo's recomputation
+            if name in mode:
+                element.set("lengthrange", _format(mode[name]))
+            continue
         value = defaults.get(element, "lengthrange", element.get("class"), tags=ACTUATOR_TAGS)
         if value is None or not np.any(_numbers(value)):
             notes.append(f"{name}: no lengthrange in the file (MuJoCo computes it)")
@@ -595,17 +617,21 @@ def _lengthranges(files: _ModelFiles, source_model, scaled_model, mode: str, not
 # ------------------------------------------------------------------ entry point
 
 def write_scaled_mjcf(source, destination_folder, factors: Factors, *,
-                      lengthrange: str = "scale-tool", overwrite: bool = False) -> ScaledModel:
+                      lengthrange="scale-tool", flatten: bool = False,
+                      overwrite: bool = False) -> ScaledModel:
     """Write a scaled copy of the MJCF model `source` into `destination_folder`.
 
     factors: one number (every body but the world), (sx, sy, sz) (the same for every
     body), or {body name: number or (sx, sy, sz)} (bodies not named keep 1; "world"
-    scales what is attached to the world body). Returns the files written and notes of
-    what was left unscaled. The copy is compiled by MuJoCo before it is returned.
+    scales what is attached to the world body). lengthrange: "scale-tool", "keep",
+    "remove" (module docstring) or {muscle name: (low, high)} to set (others kept).
+    flatten: one file, every `<include>` replaced by its file's elements (as MuJoCo
+    reads it; muscleopt's MJCF writer edits one file). Returns the files written and
+    notes of what was left unscaled. The copy is compiled by MuJoCo before it is returned.
     """
     import mujoco
 
-    if lengthrange not in ("scale-tool", "keep", "remove"):
+    if not isinstance(lengthrange, Mapping) and lengthrange not in ("scale-tool", "keep", "remove"):
         raise ScaleError(f"lengthrange must be scale-tool, keep or remove, not {lengthrange!r}")
     source = Path(source).resolve()
     destination = Path(destination_folder)
@@ -625,6 +651,12 @@ def write_scaled_mjcf(source, destination_folder, factors: Factors, *,
             source_model = mujoco.MjModel.from_xml_path(str(source))
             ratios = _lengthranges(files, source_model, scaled_model, lengthrange, notes)
             _write(files, destination, overwrite=True)
+            mujoco.MjModel.from_xml_path(str(top_level))
+        if flatten:
+            _inline_includes(files, files.top)
+            for path in paths[1:]:
+                path.unlink()
+            paths = _write(files, destination, True, [files.top])
             mujoco.MjModel.from_xml_path(str(top_level))
     except ValueError as error:
         for path in paths:
@@ -713,6 +745,7 @@ def main(argv=None):
     parser.add_argument("--lengthrange", default="scale-tool", choices=("scale-tool", "keep", "remove"))
     parser.add_argument("--myolegs", action="store_true", help="write MyoLeg's top level into OUT")
     parser.add_argument("--myoarm", action="store_true", help="write MyoArm's top level into OUT")
+    parser.add_argument("--flatten", action="store_true", help="write one file, includes inlined")
     parser.add_argument("--force", action="store_true")
     arguments = parser.parse_args(argv)
     if arguments.myolegs or arguments.myoarm:
@@ -724,7 +757,8 @@ def main(argv=None):
     factor = arguments.factor[0] if len(arguments.factor) == 1 else tuple(arguments.factor)
     try:
         result = write_scaled_mjcf(arguments.model, arguments.out, factor,
-                                   lengthrange=arguments.lengthrange, overwrite=arguments.force)
+                                   lengthrange=arguments.lengthrange, flatten=arguments.flatten,
+                                   overwrite=arguments.force)
     except ScaleError as error:
         print(f"error: {error}", file=__import__("sys").stderr)
         return 2

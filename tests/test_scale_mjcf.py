@@ -251,3 +251,29 @@ def test_frames_and_every_orientation_form_in_degrees(scale_mjcf, tmp_path):
     np.testing.assert_allclose(target.actuator_lengthrange[0], np.array([0.3, 0.5]) * after[0, 0] / before[0, 0],
                                rtol=1e-14)
     assert 0.5 < after[0, 0] / before[0, 0] < 2 and abs(after[0, 0] / before[0, 0] - 1) > 0.01
+
+
+def test_a_flattened_copy_is_one_file_with_the_same_model(myosuite_models, scale_mjcf, tmp_path, rng):
+    mujoco = mujoco_or_skip()
+    source = myosuite_models["myolegs"]
+    several = scale_mjcf.write_scaled_mjcf(source, tmp_path / "several", 1.07)
+    flat = scale_mjcf.write_scaled_mjcf(source, tmp_path / "flat", 1.07, flatten=True)
+    assert [p.name for p in flat.files] == ["myolegs.xml"]
+    assert sorted(p.name for p in (tmp_path / "flat").iterdir()) == ["myolegs.xml"]
+    from lxml import etree
+
+    tree = etree.parse(str(flat.top_level), etree.XMLParser(recover=True))
+    assert not tree.findall(".//include") and len(tree.findall("actuator/general")) == 80
+    one = mujoco.MjModel.from_xml_path(str(several.top_level))
+    other = mujoco.MjModel.from_xml_path(str(flat.top_level))
+    poses = random_poses(mujoco, one, 10, rng, scale_mjcf)
+    np.testing.assert_array_equal(scale_mjcf.actuator_lengths(one, poses),
+                                  scale_mjcf.actuator_lengths(other, poses))
+    np.testing.assert_array_equal(one.actuator_lengthrange, other.actuator_lengthrange)
+    # given lengthranges replace the file's, muscle by muscle
+    given = scale_mjcf.write_scaled_mjcf(source, tmp_path / "given", 1.07,
+                                         lengthrange={"addbrev_r": (0.08, 0.2)})
+    model = mujoco.MjModel.from_xml_path(str(given.top_level))
+    np.testing.assert_array_equal(model.actuator_lengthrange[model.actuator("addbrev_r").id], [0.08, 0.2])
+    np.testing.assert_array_equal(model.actuator_lengthrange[1:], mujoco.MjModel.from_xml_path(
+        str(source)).actuator_lengthrange[1:])
