@@ -445,18 +445,21 @@ class _Scaler:
             if element.tag == "mesh" and element.getparent().tag == "asset":
                 name = element.get("name") or Path(element.get("file", "")).stem
                 assets[name] = element
+        unscaled = []
         for name, uses in sorted(self.meshes.items()):
             scales = np.array([u[0] for u in uses])
-            if name not in assets:
-                self.notes.append(f"mesh {name!r}: asset not found, left unscaled")
-            elif not all(u[1] for u in uses) or not np.allclose(scales, scales[0], rtol=0, atol=0):
-                self.notes.append(f"mesh {name!r}: used rotated or by bodies with different "
-                                  "factors, left unscaled")
-            elif not np.all(scales[0] == 1):
-                element = assets[name]
-                old = _numbers(self.defaults.get(element, "scale", element.get("class"))
-                               or "1 1 1")
-                self.set(element, "scale", old * scales[0])
+            if np.all(scales == 1):
+                continue  # only in unscaled bodies
+            if name not in assets or not all(u[1] for u in uses) \
+                    or not np.allclose(scales, scales[0], rtol=0, atol=0):
+                unscaled.append(name)
+                continue
+            element = assets[name]
+            old = _numbers(self.defaults.get(element, "scale", element.get("class")) or "1 1 1")
+            self.set(element, "scale", old * scales[0])
+        if unscaled:
+            self.notes.append(f"{len(unscaled)} meshes left unscaled (rotated in their body, "
+                              f"or used by bodies with different factors): {', '.join(unscaled)}")
 
 
 def _output_names(files: _ModelFiles):
