@@ -170,10 +170,12 @@ def test_progress_counts_up_to_its_total_once():
 
 
 def test_arnold_onto_lhdl_equals_the_algorithm_through_opensim():
-    """Same job through OpenSim 4.6's API: ours agrees within 1e-4 relative
-    on l_o and 0.02 mm on l_s (OpenSim stops Schutte1993 equilibria at 0.01 N,
-    so its own numbers are approximate to that order); both differ from the
-    toolbox's published output (made with OpenSim 3) by the same few
+    """Same job through OpenSim 4.6's API, at the grid's own poses (unclamped:
+    OpenSim's assembler moves a clamped coordinate set at its range limit
+    ~2e-5 rad inwards, which alone made 3.2e-5 of l_o and 12 um of l_s).
+    Measured: l_o within 2.3e-6 relative, l_s within 1.2 um (sar_r, both), the
+    rest of Schutte1993's 0.01 N stop in OpenSim's equilibria; both differ from
+    the toolbox's published output (made with OpenSim 3) by the same few
     hundredths of a percent."""
     opensim = opensim_or_skip()
     reference = shared_model("MuscleParamOptimizer-tests/test2_reference.osim")
@@ -184,8 +186,9 @@ def test_arnold_onto_lhdl_equals_the_algorithm_through_opensim():
     assert len(coordinates) == 1  # every Arnold muscle here spans the hip only
     grid = pose_grid(result.reference, coordinates.pop(), 10).given()
     names = [m.muscle for m in plain]
-    theirs = opensim_sample(opensim, reference, grid, names, equilibrate=True)
-    their_target = opensim_sample(opensim, target, grid, names, equilibrate=False)
+    theirs = opensim_sample(opensim, reference, grid, names, equilibrate=True, unclamped=True)
+    their_target = opensim_sample(opensim, target, grid, names, equilibrate=False,
+                                  unclamped=True)
     worst_lo = worst_ls = 0.0
     for muscle in plain:
         described = result.reference.muscles[muscle.muscle]
@@ -197,9 +200,10 @@ def test_arnold_onto_lhdl_equals_the_algorithm_through_opensim():
         lo = abs(muscle.optimal_fiber_length / solution[0] - 1)
         ls = abs(muscle.tendon_slack_length - solution[1])
         worst_lo, worst_ls = max(worst_lo, lo), max(worst_ls, ls)
-        assert lo < 1e-4 and ls < 2e-5, muscle.muscle
-    print(f"test2 through OpenSim 4.6: {len(plain)} muscles, l_o within {worst_lo:.1e} relative, "
-          f"l_s within {1000 * worst_ls:.4f} mm")
+        # Just above the measured 2.3e-6 and 1.19e-6 m: OpenSim's 0.01 N stop, nothing else.
+        assert lo < 3e-6 and ls < 1.5e-6, muscle.muscle
+    print(f"test2 through OpenSim 4.6: {len(plain)} muscles, l_o within {worst_lo:.2e} relative, "
+          f"l_s within {1e6 * worst_ls:.2f} um")
 
 
 def test_muscles_the_target_lacks_or_cannot_move_are_skipped_with_a_reason(tmp_path):
@@ -270,3 +274,64 @@ def test_rajagopal_onto_itself_returns_its_own_parameters():
             muscle.reference_optimal_fiber_length, abs=1e-12), muscle.muscle
         assert muscle.tendon_slack_length == pytest.approx(
             muscle.reference_tendon_slack_length, abs=1e-12), muscle.muscle
+
+
+def test_rajagopal_glmax1_residual_is_opensims_far_side_wrap(tmp_path):
+    """Rajagopal2016's glmax1_r onto a copy scaled by OpenSim's Model::scale leaves an
+    11 mm rms residual at N=10 (the next worst muscle 2.2 mm). Not the fit: in 5 of the
+    1000 poses, all at a range limit, one model's path goes round the far side of its
+    quadrant-constrained (-x) cylinder Gmax1_at_pelvis_r, 5 to 19 cm longer than the
+    straight path, and the other model's does not. OpenSim's lengths there are ours;
+    without those 5 poses the residual is 2.4 mm."""
+    import dataclasses
+
+    from opensim_scaling import opensim_scaled_copy
+    from muscleopt.io import read_osim
+    from muscleopt.mapping.fit import fit_parameters
+    from muscleopt.mapping.scale import plan_reference
+    from muscleopt.mapping.settings import ScaleSettings
+    from muscleopt.sample import sample_model
+
+    opensim = opensim_or_skip()
+    source = shared_model("opensim-models/Rajagopal2016.osim")
+    # benchmarks/convergence.py's factors for the two bodies glmax1_r's path and wrap are on
+    scaled = opensim_scaled_copy(opensim, source, {"pelvis": (1.04, 0.96, 1.09),
+                                                   "femur_r": (1.08, 1.12, 1.05)},
+                                 tmp_path / "scaled.osim")
+    name = "glmax1_r"
+    reference, target = read_osim(source), read_osim(scaled)
+    settings = ScaleSettings(muscles=(name,), n_eval=10)
+    result = scale(reference, target, settings)
+    assert result.muscles[0].fit.rmse == pytest.approx(11.03e-3, abs=0.05e-3)
+
+    sample = plan_reference(reference, settings).samples[name]
+    poses = sample.design.given()
+
+    def lengths(model, wrapped=True):
+        if not wrapped:
+            muscle = dataclasses.replace(model.muscles[name], wraps=())
+            model = dataclasses.replace(model, muscles={**model.muscles, name: muscle})
+        return sample_model(model, poses, muscles=[name], equilibrium=False).mtl.to_numpy()
+
+    ours = {"reference": lengths(reference), "target": lengths(target)}
+    far = {key: ours[key] - lengths(model, wrapped=False) > 0.05
+           for key, model in (("reference", reference), ("target", target))}
+    flips = far["reference"] ^ far["target"]
+    assert np.count_nonzero(flips) == 5
+    at_limit = np.zeros(flips.size, dtype=bool)
+    for coordinate, values in poses.items():
+        low, high = reference.coordinates[coordinate].range
+        at_limit |= np.isclose(values, low, atol=1e-12) | np.isclose(values, high, atol=1e-12)
+    assert at_limit[flips].all()
+    extra = (ours["reference"] - lengths(reference, wrapped=False))[far["reference"]]
+    assert 0.05 < extra.min() and extra.max() < 0.2
+    flipped = {coordinate: values[flips] for coordinate, values in poses.items()}
+    for key, path in (("reference", source), ("target", scaled)):
+        theirs = opensim_sample(opensim, path, flipped, [name], False, unclamped=True)[name]
+        np.testing.assert_allclose(ours[key][flips], theirs["length"], rtol=0, atol=1e-12)
+
+    keep = sample.used & ~flips
+    without = fit_parameters(sample.fiber_on_tendon[keep], sample.normalized_tendon_length[keep],
+                             ours["target"][keep], sample.tendon_length[keep],
+                             sample.musculotendon_length[keep])
+    assert without.rmse == pytest.approx(2.39e-3, abs=0.02e-3)
