@@ -724,11 +724,19 @@ def write_myosuite_top_level(name: str, folder, models_dir: Path | None = None) 
 def _write_myoarm(folder: Path) -> Path:
     import warnings
 
+    import mujoco
     import myo_sim
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # "Attaching a spec with an empty prefix ..."
-        text = myo_sim.load_spec("myoarm_r").to_xml()
+    # MuJoCo warns "Attaching a spec with an empty prefix ..." into MUJOCO_LOG.TXT in the
+    # working folder, and Python warns too: neither is ours to show
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda message: None)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            text = myo_sim.load_spec("myoarm_r").to_xml()
+    finally:
+        mujoco.set_mju_user_warning(previous)
     lines = text.split("\n")
     unnamed = [i for i, line in enumerate(lines) if line.strip() == "<default>"]
     for i in unnamed[1:]:
