@@ -121,6 +121,20 @@ def test_muscles_the_model_lacks_are_skipped_with_a_reason():
     assert row.status == "skipped" and math.isnan(row.rmse)
 
 
+def test_muscles_over_a_coordinate_the_model_locks_are_skipped_with_a_reason():
+    """A locked coordinate stays at its default in the model: its muscles'
+    lengths are not those of the reference's poses, so they are not compared."""
+    reference = read_model(LEG_REFERENCE)
+    coordinates = dict(reference.coordinates)
+    coordinates["ankle_angle_r"] = replace(coordinates["ankle_angle_r"], locked=True)
+    assessment = assess_models(reference, [replace(reference, coordinates=coordinates)],
+                               n_error=3)
+    soleus = assessment.models[0].muscle("soleus_r")
+    assert soleus.status == "skipped"
+    assert soleus.reason == "spans ankle_angle_r, which is locked in the model"
+    assert assessment.models[0].muscle("vas_lat_r").metrics.rmse < 1e-12  # itself
+
+
 def test_a_model_without_equilibria_is_skipped_saying_so():
     """The shared LHDL target carries placeholder parameters (l_s longer than
     its paths for some muscles): no equilibrium, so those muscles are skipped."""
@@ -442,3 +456,4 @@ def test_convergence_needs_exactly_one_model(capsys):
     code, _, err = run(capsys, "assess", LEG_REFERENCE, LEG_TARGET, LEG_TARGET,
                        "--convergence", "3:5")
     assert code == 2 and "exactly one MODEL" in err
+

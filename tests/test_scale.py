@@ -335,3 +335,37 @@ def test_rajagopal_glmax1_residual_is_opensims_far_side_wrap(tmp_path):
                              ours["target"][keep], sample.tendon_length[keep],
                              sample.musculotendon_length[keep])
     assert without.rmse == pytest.approx(2.39e-3, abs=0.02e-3)
+
+
+def test_muscles_over_a_coordinate_the_target_locks_or_couples_are_skipped():
+    """A coordinate the reference samples but the target locks (it stays at its
+    default) or drives by a coupler (it follows another coordinate) cannot take
+    the sampled values in the target: fitting its muscles would map the
+    reference's range onto lengths of other poses. They are skipped, saying why;
+    the other muscles get the values they get without the change."""
+    from dataclasses import replace
+
+    from muscleopt.io.models import read_model
+    from muscleopt.model.description import CoordinateCoupler, Source
+    from muscleopt.model.functions import LinearFunction
+
+    reference = read_model("sample_models/leg_reference.osim")
+    target = read_model("sample_models/leg_target.osim")
+    plain = {m.muscle: m for m in scale(reference, target, n_eval=4).muscles}
+    coordinates = dict(target.coordinates)
+    coordinates["knee_angle_r"] = replace(coordinates["knee_angle_r"], locked=True)
+    locked = replace(target, coordinates=coordinates)
+    coupler = CoordinateCoupler("ankle_follows_knee", "ankle_angle_r", ("knee_angle_r",),
+                                LinearFunction(0.1, 0.0), Source("test"))
+    coupled = replace(target, couplers=target.couplers + (coupler,))
+    for model, coordinate, words in ((locked, "knee_angle_r", "is locked in the target"),
+                                     (coupled, "ankle_angle_r", "a coupler drives in the target")):
+        result = {m.muscle: m for m in scale(reference, model, n_eval=4).muscles}
+        for name, muscle in result.items():
+            if coordinate in muscle.coordinates or coordinate in plain[name].coordinates:
+                assert muscle.status == "skipped", name
+                assert coordinate in muscle.reason and words in muscle.reason, muscle.reason
+            else:
+                assert muscle.status == "optimized", name
+                assert muscle.optimal_fiber_length == plain[name].optimal_fiber_length
+    assert result["soleus_r"].status == "skipped" and result["vas_lat_r"].status == "optimized"

@@ -34,7 +34,7 @@ import pandas as pd
 from muscleopt.errors import UserError
 from muscleopt.kinematics.skeleton import build_skeleton
 from muscleopt.mapping.sampling import design_lengths
-from muscleopt.mapping.scale import ReferencePlan, plan_reference
+from muscleopt.mapping.scale import ReferencePlan, immovable_coordinates, plan_reference
 from muscleopt.mapping.settings import ScaleSettings, resolve_settings
 from muscleopt.model.description import Model
 
@@ -232,6 +232,8 @@ def _model_fiber_lengths(plan: ReferencePlan, model: Model,
             out[name] = "spans no unlocked coordinate"
         elif missing := [c for c in span.coordinates if c not in model.coordinates]:
             out[name] = f"spans {', '.join(missing)}, which the model lacks"
+        elif fixed := immovable_coordinates(model, span.coordinates, "the model"):
+            out[name] = f"spans {fixed}"
     skeleton = None
     for coordinates, names in plan.groups.items():
         names = [n for n in names if n not in out]

@@ -236,6 +236,8 @@ def map_onto(plan: ReferencePlan, target,
         elif missing := [c for c in span.coordinates if c not in target_model.coordinates]:
             results[name] = MuscleResult(name, muscle.type, SKIPPED,
                                          f"spans {', '.join(missing)}, which the target lacks")
+        elif fixed := immovable_coordinates(target_model, span.coordinates, "the target"):
+            results[name] = MuscleResult(name, muscle.type, SKIPPED, f"spans {fixed}")
     done, evaluated = 0, 0
     total = sum(1 for names in plan.groups.values() for n in names if n not in results)
     for coordinate_names, names in plan.groups.items():
@@ -255,6 +257,21 @@ def map_onto(plan: ReferencePlan, target,
     ordered = tuple(results[name] for name in plan.muscles)
     return ScaleResult(reference_model, target_model, plan.settings, ordered,
                        time.perf_counter() - started + plan.seconds, evaluated)
+
+
+def immovable_coordinates(model: Model, coordinates: Sequence[str], where: str) -> str:
+    """Which of ``coordinates`` (present in ``model``) cannot follow a
+    sampled value there, in words ("" if all can): a locked coordinate stays
+    at its default and a coupler's dependent follows its independent, so the
+    model's lengths would not be those of the sampled poses."""
+    driven = {coupler.dependent for coupler in model.couplers}
+    locked = [c for c in coordinates if model.coordinates[c].locked]
+    coupled = [c for c in coordinates if c in driven and c not in locked]
+    said = ([f"{', '.join(locked)}, which {'is' if len(locked) == 1 else 'are'} locked in {where}"]
+            if locked else [])
+    if coupled:
+        said.append(f"{', '.join(coupled)}, which a coupler drives in {where}")
+    return "; ".join(said)
 
 
 def scale(reference, target, settings: ScaleSettings | None = None, *,
