@@ -30,17 +30,13 @@ def _settings(**values):
         raise UserError(error.say(OPTIONS.get(error.field, error.field))) from None
 
 
-def _refuse_existing(paths, force: bool) -> None:
-    """Refuse, before any work, outputs that exist (without --force) or whose
-    folder does not."""
-    for path in paths:
-        if path is None:
-            continue
-        folder = path.parent if str(path.parent) else Path(".")
-        if not folder.is_dir():
-            raise UserError(f"{path}: the folder {folder} does not exist")
-        if path.exists() and not force:
-            raise UserError(f"{path}: exists (use --force to overwrite)")
+def _refuse_outputs(outputs, inputs, force: bool) -> None:
+    """Refuse, before any work, (option, path) outputs that are an input or
+    another output, exist (without --force) or have no folder: the checks
+    every command makes (muscleopt.io.files.check_outputs)."""
+    from muscleopt.io.files import check_outputs
+
+    check_outputs(outputs, inputs, force)
 
 
 def summary_text(frame) -> str:
@@ -177,7 +173,11 @@ def assess(obj, reference, models, n_error, activation, muscle_patterns, coordin
         raise UserError(f"--tolerance must be a positive percentage, got {tolerance}")
     if report is not None and report.suffix.lower() not in (".csv", ".json"):
         raise UserError(f"{report}: --report must end in .csv or .json")
-    _refuse_existing([report, write_baseline], force)
+    inputs = [reference, *models]
+    _refuse_outputs([("--report", report), ("--write-baseline", write_baseline)], inputs, force)
+    if write_baseline is not None:  # written in the first MODEL's format
+        from muscleopt.cli import _check_model_suffix
+        _check_model_suffix(write_baseline, models[0], "--write-baseline")
     if plots_folder is not None:
         if plots_folder.exists() and not plots_folder.is_dir():
             raise UserError(f"{plots_folder}: --plots must be a folder, and this is a file")
@@ -205,7 +205,9 @@ def assess(obj, reference, models, n_error, activation, muscle_patterns, coordin
 
         plots_folder.mkdir(exist_ok=True)
         listed = figures(assessment, profile)
-        _refuse_existing([plots_folder / name for name, _ in listed], force)
+        _refuse_outputs([("--plots", plots_folder / name) for name, _ in listed]
+                        + [("--report", report), ("--write-baseline", write_baseline)],
+                        inputs, force)
         outputs.extend((plots_folder / name, png_bytes(make())) for name, make in listed)
     write_all_atomically(outputs, force=force)
 

@@ -457,3 +457,26 @@ def test_convergence_needs_exactly_one_model(capsys):
                        "--convergence", "3:5")
     assert code == 2 and "exactly one MODEL" in err
 
+
+def test_assess_never_writes_over_an_input_even_with_force(tmp_path, capsys):
+    """As every command: an output that is an input is refused before any work,
+    --force or not (it would replace the model being assessed)."""
+    target = tmp_path / "target.osim"
+    target.write_bytes(LEG_TARGET.read_bytes())
+    before = target.read_bytes()
+    code, out, err = run(capsys, "assess", LEG_REFERENCE, target, "--n-error", "2",
+                         "--write-baseline", target, "--force")
+    assert code == 2 and "would overwrite the input" in err and err.count("\n") == 1, err
+    assert target.read_bytes() == before and out == ""
+
+
+def test_assess_refuses_one_path_for_two_outputs_and_a_baseline_in_another_format(
+        tmp_path, capsys):
+    both = tmp_path / "both.csv"
+    code, _, err = run(capsys, "assess", LEG_REFERENCE, LEG_TARGET, "--n-error", "2",
+                       "--report", both, "--write-baseline", both)
+    assert code == 2 and "given as both --report and --write-baseline" in err, err
+    code, _, err = run(capsys, "assess", LEG_REFERENCE, LEG_TARGET, "--n-error", "2",
+                       "--write-baseline", tmp_path / "baseline.csv")
+    assert code == 2 and "give a name ending in .osim" in err and err.count("\n") == 1, err
+    assert list(tmp_path.iterdir()) == []
