@@ -480,3 +480,19 @@ def test_assess_refuses_one_path_for_two_outputs_and_a_baseline_in_another_forma
                        "--write-baseline", tmp_path / "baseline.csv")
     assert code == 2 and "give a name ending in .osim" in err and err.count("\n") == 1, err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_every_muscle_gets_its_own_figure_file_whatever_its_name():
+    """Muscle names that differ only in characters a file name cannot hold
+    (spaces, non-ASCII letters) or in case (one file on macOS and Windows)
+    must not share a figure file: the plots would be refused, or one lost."""
+    from types import SimpleNamespace
+
+    names = ["glut max", "glut_max", "μ1", "ν1", "Soleus", "soleus", "a/b", "a:b", "plain_r"]
+    assessment = SimpleNamespace(models=[SimpleNamespace(
+        muscles=[SimpleNamespace(muscle=name) for name in names])])
+    files = [file for file, _ in figures(assessment)][2:]
+    assert len({file.lower() for file in files}) == len(names), files
+    assert files[-1] == "fiber_length_plain_r.png" and files[0] == "fiber_length_glut_max.png"
+    assert "fiber_length_μ1.png" in files
+    assert all("/" not in file and ":" not in file and file.endswith(".png") for file in files)

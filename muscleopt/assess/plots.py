@@ -226,7 +226,24 @@ def convergence_figure(result):
 
 
 def _file_name(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9._-]+", "_", text)
+    """Letters (any script), digits, '.', '_' and '-' kept; anything else a file
+    name may not hold (on some system) becomes '_'."""
+    return re.sub(r"[^\w.-]+", "_", text)
+
+
+def _unique_file_names(names) -> list[str]:
+    """One file name per muscle: names that map to the same file name (also
+    when they differ only in case, one file on macOS and Windows) get -2, -3."""
+    taken, out = set(), []
+    for name in names:
+        stem = candidate = _file_name(name)
+        count = 1
+        while candidate.lower() in taken:
+            count += 1
+            candidate = f"{stem}-{count}"
+        taken.add(candidate.lower())
+        out.append(candidate)
+    return out
 
 
 def figures(assessment, convergence=None):
@@ -235,8 +252,9 @@ def figures(assessment, convergence=None):
     hundreds of muscles)."""
     out = [("summary.png", lambda: summary_figure(assessment)),
            ("parameter_changes.png", lambda: parameter_change_figure(assessment))]
-    for name in _muscle_order(assessment):
-        out.append((f"fiber_length_{_file_name(name)}.png",
+    names = _muscle_order(assessment)
+    for name, file_name in zip(names, _unique_file_names(names)):
+        out.append((f"fiber_length_{file_name}.png",
                     lambda name=name: fiber_length_figure(assessment, name)))
     if convergence is not None:
         out.append(("convergence.png", lambda: convergence_figure(convergence)))
