@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from typing import Iterable, Iterator, Sequence
 
 from muscleopt.errors import UserError
-from muscleopt.mapping.scale import ReferencePlan, ScaleResult, map_onto
+from muscleopt.mapping.scale import ReferencePlan, ScaleResult, map_onto, require_optimized
 
 OK, FAILED, GATE, NOT_RUN = "ok", "failed", "gate", "not_run"
 FALLBACKS = ("nnls", "tendon_fraction")
@@ -117,6 +117,7 @@ def process_target(plan: ReferencePlan, job: Job) -> TargetResult:
         if not target.muscles:
             raise UserError(f"{job.target}: the model has no muscles")
         result = map_onto(plan, target)
+        require_optimized(result)  # as scale: no unchanged copy passed off as a result
         if job.forces is not None:
             from muscleopt.mapping.force import scale_forces
             result = scale_forces(result, job.forces)

@@ -414,3 +414,25 @@ def test_assess_gates_fail_a_poor_mapping(cohort, tmp_path, capsys):
         expected = "gate" if worst[name] > limit else "ok"
         assert gated.status[name] == expected, (name, gated.message[name])
     assert "normalized fiber length rmse" in gated.message[worst.idxmax()]
+
+
+def test_a_target_nothing_could_be_optimized_in_fails_as_scale_refuses_it(tmp_path, capsys):
+    """`muscleopt scale` refuses a target none of whose muscles can be
+    optimized (it would write an unchanged copy); batch gives each target what
+    scale gives it, so that target fails, with scale's reason and no file,
+    instead of an unchanged copy reported ok."""
+    text = sample_generator("make_sample_models").model_text("medium", COHORT["medium"])
+    renamed = tmp_path / "renamed.osim"  # every muscle under another name
+    renamed.write_text(re.sub(r'(<\w+Muscle name=")', r"\1other_", text))
+    good = write_cohort(tmp_path / "good", ["short"])[0]
+    code, _, err = run(capsys, "-q", "scale", REFERENCE, renamed, "-o", tmp_path / "x.osim",
+                       "--n-eval", N_EVAL, "--no-cache")
+    assert code == 2 and "no muscle of the reference is in the target" in err, err
+    out = tmp_path / "out"
+    code, _, err = run(capsys, "-q", "batch", REFERENCE, renamed, good, "--out-dir", out,
+                       "--n-eval", N_EVAL, "--workers", "1", "--no-cache")
+    summary = pd.read_csv(out / "summary.csv").set_index("id")
+    assert code == 1, err
+    assert summary.status["renamed"] == "failed" and summary.status["short"] == "ok"
+    assert "no muscle of the reference is in the target" in summary.message["renamed"]
+    assert not (out / "renamed_opt.osim").exists() and not (out / "renamed_report.csv").exists()
