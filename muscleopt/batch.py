@@ -401,9 +401,26 @@ def jobs_from_manifest(manifest, out_dir, warn=None) -> list[Job]:
         output, report = _output_paths(out_dir, id_, muscles_file or target)
         if values.get("output"):
             output = resolve(values["output"])
+            _check_output_format(manifest, line, values["output"], muscles_file or target)
         jobs.append(Job(id_, target, output, report, muscles_file,
                         numbers.get("height"), numbers.get("mass")))
     return jobs
+
+
+def _check_output_format(manifest: str, line: int, output: str, edited: str) -> None:
+    """The optimized model is written in its input's format: refuse an
+    ``output`` whose name says another (as ``scale -o`` does). A target of an
+    unknown format is left to fail alone when it is read."""
+    from muscleopt.io.formats import format_of_file
+
+    try:
+        allowed = format_of_file(edited).suffixes
+    except UserError:
+        return
+    if os.path.splitext(output)[1].lower() not in allowed:
+        raise UserError(f"{manifest}:{line}: output {output} is the optimized model, written in "
+                        f"the format of {os.path.basename(edited)}; give a name ending in "
+                        f"{' or '.join(sorted(allowed))}")
 
 
 # -- the cohort's summary and JUnit file ----------------------------------------------------------

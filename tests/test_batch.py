@@ -191,6 +191,8 @@ def test_manifest_ids_outputs_and_unknown_columns(cohort, tmp_path, capsys):
     ("target,height\na.osim,tall\n", ":2: height must be a positive number"),
     ("target,id\na.osim,../x\n", ":2: id '../x' cannot be part of a file name"),
     ("target\n", "no targets"),
+    ("target,output\na.osim,a_opt.csv\n", ":2: output a_opt.csv is the optimized model, written "
+                                          "in the format of a.osim; give a name ending in .osim"),
 ])
 def test_bad_manifest_is_a_usage_error(tmp_path, capsys, content, expected):
     manifest = tmp_path / "cohort.csv"
