@@ -283,15 +283,17 @@ def run_cohort(plan: ReferencePlan, jobs: Sequence[Job], *, workers: int | None 
 # -- jobs from paths ------------------------------------------------------------------------------
 
 def unique_ids(stems: Iterable[str], reserved: Iterable[str] = ()) -> list[str]:
-    """Stems made unique in order, avoiding ``reserved``: a, a, b -> a, a-2, b."""
-    taken = set(reserved)
+    """Stems made unique in order, avoiding ``reserved``: a, a, b -> a, a-2, b.
+    Case is ignored (A, a -> A, a-2): on macOS and Windows the two ids would
+    name the same output files."""
+    taken = {name.casefold() for name in reserved}
     ids = []
     for stem in stems:
         candidate, count = stem, 1
-        while candidate in taken:
+        while candidate.casefold() in taken:
             count += 1
             candidate = f"{stem}-{count}"
-        taken.add(candidate)
+        taken.add(candidate.casefold())
         ids.append(candidate)
     return ids
 
@@ -383,16 +385,21 @@ def jobs_from_manifest(manifest, out_dir, warn=None) -> list[Job]:
         entries.append((line, values, numbers, id_))
     if not entries:
         raise UserError(f"{manifest}: no targets")
-    explicit: dict[str, int] = {}
+    explicit: dict[str, tuple[int, str]] = {}  # casefolded id -> (line, id): ids name files
     for line, _, _, id_ in entries:
-        if id_ and id_ in explicit:
-            raise UserError(f"{manifest}:{line}: id {id_!r} is already used on line {explicit[id_]}")
+        if id_ and id_.casefold() in explicit:
+            first_line, first = explicit[id_.casefold()]
+            case = "" if first == id_ else (f" as {first!r} (ids that differ only in case name "
+                                            "the same files on macOS and Windows)")
+            raise UserError(f"{manifest}:{line}: id {id_!r} is already used on line "
+                            f"{first_line}{case}")
         if id_:
-            explicit[id_] = line
+            explicit[id_.casefold()] = (line, id_)
     resolve = lambda path: path if os.path.isabs(path) else os.path.join(folder, path)
     # Stems fill in missing ids, made unique also against the explicit ones.
     stems = iter(unique_ids((os.path.splitext(os.path.basename(values["target"]))[0]
-                             for _, values, _, id_ in entries if not id_), reserved=explicit))
+                             for _, values, _, id_ in entries if not id_),
+                            reserved=[id_ for _, id_ in explicit.values()]))
     ids = [id_ or next(stems) for _, _, _, id_ in entries]
     jobs = []
     for (line, values, numbers, _), id_ in zip(entries, ids):

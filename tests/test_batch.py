@@ -438,3 +438,20 @@ def test_a_target_nothing_could_be_optimized_in_fails_as_scale_refuses_it(tmp_pa
     assert summary.status["renamed"] == "failed" and summary.status["short"] == "ok"
     assert "no muscle of the reference is in the target" in summary.message["renamed"]
     assert not (out / "renamed_opt.osim").exists() and not (out / "renamed_report.csv").exists()
+
+
+def test_ids_that_differ_only_in_case_do_not_share_files(tmp_path):
+    """On macOS and Windows, Sub_opt.osim and sub_opt.osim are one file: the
+    second target would silently replace the first's outputs. Stems are made
+    unique ignoring case; explicit ids that differ only in case are refused."""
+    from muscleopt.batch import jobs_from_manifest, jobs_from_targets, unique_ids
+    from muscleopt.errors import UserError
+
+    assert unique_ids(["Sub", "sub", "SUB", "other"]) == ["Sub", "sub-2", "SUB-3", "other"]
+    assert unique_ids(["s01"], reserved=["S01"]) == ["s01-2"]
+    jobs = jobs_from_targets(["a/Sub.osim", "b/sub.osim"], str(tmp_path))
+    assert len({job.output.lower() for job in jobs}) == 2
+    manifest = tmp_path / "cohort.csv"
+    manifest.write_text("target,id\na.osim,S01\nb.osim,s01\n")
+    with pytest.raises(UserError, match=r":3: id 's01' is already used on line 2"):
+        jobs_from_manifest(manifest, str(tmp_path))
