@@ -523,3 +523,35 @@ def test_no_clobber_without_hard_links(tmp_path, monkeypatch, renameat2):
         files._place_new(str(tmp_path / "late"), output)
     assert output.read_bytes() == b"first"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["late", "out.csv"]
+
+
+def test_force_replaces_files_without_hard_links(tmp_path, monkeypatch):
+    """--force keeps what it replaces until every output is in place; where
+    hard links are refused (EPERM: FAT, exFAT, some network shares) it moves
+    the old file aside instead of linking it, and still undoes on failure."""
+    import errno
+    import muscleopt.io.files as files
+    from muscleopt.errors import UserError
+
+    def no_links(source, destination):
+        raise OSError(errno.EPERM, "Operation not permitted")
+
+    monkeypatch.setattr(os, "link", no_links)
+    first, second = tmp_path / "a.osim", tmp_path / "b.csv"
+    first.write_bytes(b"old a")
+    second.write_bytes(b"old b")
+    files.write_all_atomically([(first, b"new a"), (second, b"new b")], force=True)
+    assert (first.read_bytes(), second.read_bytes()) == (b"new a", b"new b")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.osim", "b.csv"]
+    real_replace = os.replace
+
+    def fail_on_b(source, destination):
+        if str(destination).endswith("b.csv") and source.endswith(".tmp"):
+            raise OSError(errno.EIO, "Input/output error")
+        return real_replace(source, destination)
+
+    monkeypatch.setattr(os, "replace", fail_on_b)
+    with pytest.raises(UserError, match="b.csv: cannot write"):
+        files.write_all_atomically([(first, b"newer a"), (second, b"newer b")], force=True)
+    assert (first.read_bytes(), second.read_bytes()) == (b"new a", b"new b")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.osim", "b.csv"]

@@ -176,6 +176,10 @@ def _rename_noreplace(source: str, destination: str) -> None:
         raise OSError(code, os.strerror(code), destination)
 
 
+# What os.link raises where a file system has no hard links (FAT, exFAT, some shares).
+_NO_HARD_LINKS = (errno.EPERM, errno.EOPNOTSUPP, errno.ENOTSUP, errno.EMLINK, errno.ENOSYS)
+
+
 def _place_new(temporary: str, destination: Path) -> None:
     """Give the complete temporary file its final name, failing if the name exists."""
     try:
@@ -183,8 +187,7 @@ def _place_new(temporary: str, destination: Path) -> None:
     except FileExistsError:
         raise
     except OSError as error:
-        if error.errno not in (errno.EPERM, errno.EOPNOTSUPP, errno.ENOTSUP, errno.EMLINK,
-                               errno.ENOSYS):
+        if error.errno not in _NO_HARD_LINKS:
             raise
         try:
             _rename_noreplace(temporary, str(destination))  # file systems without hard links
@@ -246,7 +249,8 @@ def write_atomically(path, data: Content, *, force: bool = True) -> None:
 
 def _place_all(outputs, destinations, temporaries, force: bool) -> None:
     """Put the complete temporary files in place; if one fails, undo the ones
-    before it (a replaced file is kept as a hard link until all succeeded)."""
+    before it (a replaced file is kept, as a hard link or moved aside, until all
+    succeeded)."""
     placed: list[tuple[Path, str | None]] = []  # (destination, backup of what it replaced)
     path = None
     try:
@@ -256,7 +260,12 @@ def _place_all(outputs, destinations, temporaries, force: bool) -> None:
                 descriptor, backup = _temporary(destination.parent, ".old")
                 os.close(descriptor)
                 os.unlink(backup)
-                os.link(destination, backup)
+                try:
+                    os.link(destination, backup)
+                except OSError as error:
+                    if error.errno not in _NO_HARD_LINKS:
+                        raise
+                    os.rename(destination, backup)  # no hard links: move it aside instead
                 placed.append((destination, backup))
                 os.replace(temporary, destination)
             else:
