@@ -369,3 +369,28 @@ def test_muscles_over_a_coordinate_the_target_locks_or_couples_are_skipped():
                 assert muscle.status == "optimized", name
                 assert muscle.optimal_fiber_length == plain[name].optimal_fiber_length
     assert result["soleus_r"].status == "skipped" and result["vas_lat_r"].status == "optimized"
+
+
+def test_a_skipped_muscle_of_the_target_reports_the_values_it_keeps():
+    """A muscle skipped before its fit (here: its coordinate is locked in the
+    target) still has its reference and target values in the report: the new
+    values of a skipped muscle are the target's own, as written."""
+    from dataclasses import replace
+
+    from muscleopt.io.models import read_model
+
+    reference = read_model("sample_models/leg_reference.osim")
+    target = read_model("sample_models/leg_target.osim")
+    coordinates = dict(target.coordinates)
+    coordinates["ankle_angle_r"] = replace(coordinates["ankle_angle_r"], locked=True)
+    result = scale(reference, replace(target, coordinates=coordinates), n_eval=3,
+                   muscles=("soleus_r", "vas_lat_r"))
+    row = result.report().set_index("muscle").loc["soleus_r"]
+    own, theirs = target.muscles["soleus_r"], reference.muscles["soleus_r"]
+    assert row.status == "skipped" and "locked" in row.reason
+    assert row.target_optimal_fiber_length_before == own.optimal_fiber_length
+    assert row.optimal_fiber_length == own.optimal_fiber_length
+    assert row.tendon_slack_length == own.tendon_slack_length
+    assert row.reference_optimal_fiber_length == theirs.optimal_fiber_length
+    assert row.optimal_fiber_length_change_percent == 0.0
+    assert row.coordinates == "ankle_angle_r"

@@ -229,15 +229,24 @@ def map_onto(plan: ReferencePlan, target,
         muscle, span = reference_model.muscles[name], plan.spans[name]
         if name not in target_model.muscles:
             results[name] = MuscleResult(name, muscle.type, SKIPPED, "not in the target model")
-        elif not span.coordinates:
+            continue
+        # Skipped before any fit: the report still shows the values the muscle keeps.
+        own = target_model.muscles[name]
+        known = dict(coordinates=span.coordinates,
+                     reference_optimal_fiber_length=muscle.optimal_fiber_length,
+                     reference_tendon_slack_length=muscle.tendon_slack_length,
+                     target_optimal_fiber_length_before=own.optimal_fiber_length,
+                     target_tendon_slack_length_before=own.tendon_slack_length)
+        if not span.coordinates:
             detail = "; ".join(f"{c}: {r}" for c, r in span.skipped) or "no joint between its bodies"
-            results[name] = MuscleResult(name, muscle.type, SKIPPED,
-                                         f"spans no unlocked coordinate ({detail})")
+            results[name] = MuscleResult(name, own.type, SKIPPED,
+                                         f"spans no unlocked coordinate ({detail})", **known)
         elif missing := [c for c in span.coordinates if c not in target_model.coordinates]:
-            results[name] = MuscleResult(name, muscle.type, SKIPPED,
-                                         f"spans {', '.join(missing)}, which the target lacks")
+            results[name] = MuscleResult(name, own.type, SKIPPED,
+                                         f"spans {', '.join(missing)}, which the target lacks",
+                                         **known)
         elif fixed := immovable_coordinates(target_model, span.coordinates, "the target"):
-            results[name] = MuscleResult(name, muscle.type, SKIPPED, f"spans {fixed}")
+            results[name] = MuscleResult(name, own.type, SKIPPED, f"spans {fixed}", **known)
     done, evaluated = 0, 0
     total = sum(1 for names in plan.groups.values() for n in names if n not in results)
     for coordinate_names, names in plan.groups.items():
