@@ -119,9 +119,9 @@ def report_bytes(assessment, path: Path, convergence=None) -> bytes:
               help="Also assess OpenSim's Scale-tool rule applied to the first MODEL's geometry.")
 @click.option("--write-baseline", type=click.Path(path_type=Path), default=None,
               help="Write the first MODEL with the Scale tool's l_o and l_s.")
-@click.option("--convergence", "convergence_range", default=None, metavar="FIRST:LAST",
-              help="Scale the one MODEL (the target) at each n_eval in FIRST..LAST and "
-                   "report how its results settle.")
+@click.option("--convergence", "convergence_range", default=None, metavar="FIRST:LAST[:STEP]",
+              help="Scale the one MODEL (the target) at each n_eval in FIRST..LAST (every "
+                   "STEP-th) and report how its results settle.")
 @click.option("--tolerance", type=float, default=0.1, show_default=True,
               help="Convergence: largest change [%] that counts as settled.")
 @click.option("--plots", "plots_folder", type=click.Path(path_type=Path), default=None,

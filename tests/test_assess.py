@@ -420,6 +420,8 @@ def test_assess_and_batch_share_one_definition_of_the_mapping_gates(capsys):
     for command in ("assess", "batch"):
         code, out, _ = run(capsys, command, "--help")
         assert code == 0 and "exit 1" in " ".join(out.split())
+    code, out, _ = run(capsys, "assess", "--help")
+    assert "--convergence FIRST:LAST[:STEP]" in out  # as parse_range takes it
 
 
 def test_assess_command_convergence(tmp_path, capsys):
