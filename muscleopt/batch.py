@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import signal
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -487,10 +488,18 @@ def summary_csv(outcomes: Sequence[Outcome]) -> bytes:
     return frame.to_csv(index=False).encode()
 
 
+# Characters XML 1.0 cannot hold (ElementTree writes them as they are: the file would not parse).
+_NOT_XML = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
+
+
+def _xml_text(text: str) -> str:
+    return _NOT_XML.sub("\ufffd", str(text))
+
+
 def junit_bytes(outcomes: Sequence[Outcome], seconds: float, name: str = "muscleopt batch") -> bytes:
     """JUnit XML: one testsuite, one testcase per target; <error> when it
     could not be processed, <failure> when it breached a gate, <skipped>
-    when it was not run."""
+    when it was not run. Characters XML cannot hold become U+FFFD."""
     from xml.etree import ElementTree
 
     count = lambda status: sum(1 for o in outcomes if o.status == status)
@@ -498,17 +507,16 @@ def junit_bytes(outcomes: Sequence[Outcome], seconds: float, name: str = "muscle
                                 failures=str(count(GATE)), errors=str(count(FAILED)),
                                 skipped=str(count(NOT_RUN)), time=f"{seconds:.3f}")
     for outcome in outcomes:
+        message = _xml_text(outcome.message)
         case = ElementTree.SubElement(
-            suite, "testcase", classname="muscleopt.batch", name=outcome.job.id,
-            file=outcome.job.target,
+            suite, "testcase", classname="muscleopt.batch", name=_xml_text(outcome.job.id),
+            file=_xml_text(outcome.job.target),
             time=f"{outcome.seconds:.3f}" if math.isfinite(outcome.seconds) else "0")
         if outcome.status == FAILED:
-            ElementTree.SubElement(case, "error", message=outcome.message,
-                                   type="error").text = outcome.message
+            ElementTree.SubElement(case, "error", message=message, type="error").text = message
         elif outcome.status == GATE:
-            ElementTree.SubElement(case, "failure", message=outcome.message,
-                                   type="gate").text = outcome.message
+            ElementTree.SubElement(case, "failure", message=message, type="gate").text = message
         elif outcome.status == NOT_RUN:
-            ElementTree.SubElement(case, "skipped", message=outcome.message or "not run")
+            ElementTree.SubElement(case, "skipped", message=message or "not run")
     ElementTree.indent(suite)
     return ElementTree.tostring(suite, encoding="utf-8", xml_declaration=True) + b"\n"

@@ -455,3 +455,19 @@ def test_ids_that_differ_only_in_case_do_not_share_files(tmp_path):
     manifest.write_text("target,id\na.osim,S01\nb.osim,s01\n")
     with pytest.raises(UserError, match=r":3: id 's01' is already used on line 2"):
         jobs_from_manifest(manifest, str(tmp_path))
+
+
+def test_junit_file_stays_xml_whatever_the_messages_and_names_hold():
+    """A target's name or error message may hold characters XML 1.0 cannot
+    (a file name with an escape character, a control byte quoted from a
+    broken file): the JUnit file must still parse, or CI loses every result."""
+    from muscleopt.batch import FAILED, OK, Job, Outcome, junit_bytes
+
+    job = Job("a\x1bb", "in\x01put.osim", "o.osim", "r.csv")
+    outcomes = [Outcome(job, FAILED, "bad byte \x00 and \x0c in the file\nline two", 1.0),
+                Outcome(Job("ok", "ok.osim", "o2.osim", "r2.csv"), OK, "", 2.0)]
+    suite = ElementTree.fromstring(junit_bytes(outcomes, 3.0))
+    first, second = suite.findall("testcase")
+    assert first.get("name") == "a\ufffdb" and first.get("file") == "in\ufffdput.osim"
+    assert first.find("error").text == "bad byte \ufffd and \ufffd in the file\nline two"
+    assert second.get("name") == "ok" and suite.get("errors") == "1"
