@@ -227,9 +227,9 @@ def batch(obj, reference, targets, manifest, out_dir, n_eval, min_increment, sam
         for result in results:
             outcome = cohort.outcome_of(result, gates)
             if result.status == cohort.OK:
-                try:
+                try:  # without --force, a name another run took meanwhile is not replaced
                     write_all_atomically([(result.job.output, result.model),
-                                          (result.job.report, result.report)], force=True)
+                                          (result.job.report, result.report)], force=force)
                     outcome = replace(outcome, written=True)
                 except UserError as error:
                     outcome = cohort.Outcome(result.job, cohort.FAILED, str(error),
@@ -257,7 +257,7 @@ def batch(obj, reference, targets, manifest, out_dir, n_eval, min_increment, sam
     files = [(summary, cohort.summary_csv(ordered))]
     if junit is not None:
         files.append((junit, cohort.junit_bytes(ordered, seconds)))
-    write_all_atomically(files, force=True)
+    write_all_atomically(files, force=force)
 
     counts = {status: sum(1 for o in ordered if o.status == status)
               for status in (cohort.OK, cohort.GATE, cohort.FAILED, cohort.NOT_RUN)}

@@ -471,3 +471,33 @@ def test_junit_file_stays_xml_whatever_the_messages_and_names_hold():
     assert first.get("name") == "a\ufffdb" and first.get("file") == "in\ufffdput.osim"
     assert first.find("error").text == "bad byte \ufffd and \ufffd in the file\nline two"
     assert second.get("name") == "ok" and suite.get("errors") == "1"
+
+
+def test_a_file_another_run_writes_meanwhile_is_not_replaced_without_force(
+        cohort, tmp_path, capsys, monkeypatch):
+    """Outputs are checked before any work, but a run takes minutes: a file
+    another run puts at a target's output name in the meantime is not
+    replaced without --force (that target fails, saying so); the others are
+    written."""
+    import muscleopt.batch as batch_module
+
+    good, _ = cohort
+    out = tmp_path / "out"
+    real = batch_module.run_cohort
+
+    def with_a_rival(plan, jobs, **options):
+        for result in real(plan, jobs, **options):
+            if result.job.id == "short":
+                os.makedirs(out, exist_ok=True)
+                with open(result.job.output, "w") as stream:
+                    stream.write("the other run's")
+            yield result
+
+    monkeypatch.setattr(batch_module, "run_cohort", with_a_rival)
+    code, _, err = run(capsys, "-q", "batch", REFERENCE, *good[:2], "--out-dir", out,
+                       "--n-eval", N_EVAL, "--workers", "1", "--no-cache")
+    summary = pd.read_csv(out / "summary.csv").set_index("id")
+    assert code == 1, err
+    assert (out / "short_opt.osim").read_text() == "the other run's"
+    assert summary.status["short"] == "failed" and "exists" in summary.message["short"]
+    assert summary.status["medium"] == "ok" and (out / "medium_opt.osim").exists()
