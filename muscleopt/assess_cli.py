@@ -30,15 +30,6 @@ def _settings(**values):
         raise UserError(error.say(OPTIONS.get(error.field, error.field))) from None
 
 
-def _refuse_outputs(outputs, inputs, force: bool) -> None:
-    """Refuse, before any work, (option, path) outputs that are an input or
-    another output, exist (without --force) or have no folder: the checks
-    every command makes (muscleopt.io.files.check_outputs)."""
-    from muscleopt.io.files import check_outputs
-
-    check_outputs(outputs, inputs, force)
-
-
 def summary_text(frame) -> str:
     """The per-muscle metrics as a table, one block per model."""
     lines = []
@@ -154,8 +145,8 @@ def assess(obj, reference, models, n_error, activation, muscle_patterns, coordin
     from muscleopt.assess import assess_models, convergence, gate_failures
     from muscleopt.assess.baseline import scaletool_model_bytes
     from muscleopt.assess.convergence import parse_range
+    from muscleopt.io.files import check_outputs, write_all_atomically
     from muscleopt.io.models import read_model
-    from muscleopt.io.xml import write_all_atomically
 
     quiet = getattr(obj, "quiet", False)
 
@@ -173,8 +164,9 @@ def assess(obj, reference, models, n_error, activation, muscle_patterns, coordin
         raise UserError(f"--tolerance must be a positive percentage, got {tolerance}")
     if report is not None and report.suffix.lower() not in (".csv", ".json"):
         raise UserError(f"{report}: --report must end in .csv or .json")
+    # As every command: never over an input or another output, nor an existing file without --force.
     inputs = [reference, *models]
-    _refuse_outputs([("--report", report), ("--write-baseline", write_baseline)], inputs, force)
+    check_outputs([("--report", report), ("--write-baseline", write_baseline)], inputs, force)
     if write_baseline is not None:  # written in the first MODEL's format
         from muscleopt.cli import _check_model_suffix
         _check_model_suffix(write_baseline, models[0], "--write-baseline")
@@ -205,7 +197,7 @@ def assess(obj, reference, models, n_error, activation, muscle_patterns, coordin
 
         plots_folder.mkdir(exist_ok=True)
         listed = figures(assessment, profile)
-        _refuse_outputs([("--plots", plots_folder / name) for name, _ in listed]
+        check_outputs([("--plots", plots_folder / name) for name, _ in listed]
                         + [("--report", report), ("--write-baseline", write_baseline)],
                         inputs, force)
         outputs.extend((plots_folder / name, png_bytes(make())) for name, make in listed)
