@@ -243,6 +243,27 @@ def test_poses_without_a_target_length_are_dropped_with_a_warning(monkeypatch, b
         assert muscle.optimal_fiber_length != before[muscle.muscle].optimal_fiber_length
 
 
+def test_a_target_path_without_length_in_every_pose_is_the_reason_given(monkeypatch):
+    """When the target's path has no length in (nearly) every pose the
+    reference keeps, the muscle is skipped for that reason, not for the
+    reference's fiber-length rule (which kept plenty of poses)."""
+    original = scale_module.design_lengths
+    target_file = str(TARGET)
+
+    def without_length(skeleton, grid, names, *args, **kwargs):
+        lengths = original(skeleton, grid, names, *args, **kwargs)
+        if skeleton.model.file == target_file and "vas_lat_r" in lengths:
+            lengths["vas_lat_r"] = lengths["vas_lat_r"].copy()
+            lengths["vas_lat_r"][1:] = np.nan  # one pose left
+        return lengths
+
+    monkeypatch.setattr(scale_module, "design_lengths", without_length)
+    muscle = {m.muscle: m for m in scale(REFERENCE, TARGET, n_eval=4).muscles}["vas_lat_r"]
+    assert muscle.status == "skipped" and muscle.poses_used == 1
+    assert muscle.reason == ("only 1 of the 4 poses the reference keeps has a length of the "
+                             "target's path"), muscle.reason
+
+
 def test_poses_without_an_equilibrium_are_dropped_with_a_warning(monkeypatch, baseline):
     """The equilibrium solver finds no equilibrium (converged False) at chosen
     poses of the reference's soleus_r: they leave the fit, with a warning."""

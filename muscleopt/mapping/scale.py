@@ -343,9 +343,14 @@ def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
         used = used & np.isfinite(target_length)
     base["poses_used"] = int(np.count_nonzero(used))
     if np.count_nonzero(used) < 2:
-        return MuscleResult(status=SKIPPED, reason=f"only {np.count_nonzero(used)} poses with "
-                            f"normalized fiber length above {sample.minimum_normalized_fiber_length:.3g}",
-                            warnings=tuple(warnings), **base)
+        kept = int(np.count_nonzero(sample.used))
+        if kept >= 2:  # the reference kept enough: the target's path lost them
+            reason = (f"only {np.count_nonzero(used)} of the {kept} poses the reference keeps has "
+                      "a length of the target's path")
+        else:
+            reason = (f"only {kept} poses with normalized fiber length above "
+                      f"{sample.minimum_normalized_fiber_length:.3g}")
+        return MuscleResult(status=SKIPPED, reason=reason, warnings=tuple(warnings), **base)
     fit = fit_parameters(sample.fiber_on_tendon[used],
                          sample.normalized_tendon_length[used],
                          target_length[used],
