@@ -30,19 +30,6 @@ def _settings(**values):
         raise UserError(error.say(OPTIONS.get(error.field, error.field))) from None
 
 
-def _refuse_existing(paths, force: bool) -> None:
-    """Refuse, before any work, outputs that exist (without --force) or whose
-    folder does not."""
-    for path in paths:
-        if path is None:
-            continue
-        folder = path.parent if str(path.parent) else Path(".")
-        if not folder.is_dir():
-            raise UserError(f"{path}: the folder {folder} does not exist")
-        if path.exists() and not force:
-            raise UserError(f"{path}: exists (use --force to overwrite)")
-
-
 def summary_text(frame) -> str:
     """The per-muscle metrics as a table, one block per model."""
     lines = []
@@ -123,9 +110,9 @@ def report_bytes(assessment, path: Path, convergence=None) -> bytes:
               help="Also assess OpenSim's Scale-tool rule applied to the first MODEL's geometry.")
 @click.option("--write-baseline", type=click.Path(path_type=Path), default=None,
               help="Write the first MODEL with the Scale tool's l_o and l_s.")
-@click.option("--convergence", "convergence_range", default=None, metavar="FIRST:LAST",
-              help="Scale the one MODEL (the target) at each n_eval in FIRST..LAST and "
-                   "report how its results settle.")
+@click.option("--convergence", "convergence_range", default=None, metavar="FIRST:LAST[:STEP]",
+              help="Scale the one MODEL (the target) at each n_eval in FIRST..LAST (every "
+                   "STEP-th) and report how its results settle.")
 @click.option("--tolerance", type=float, default=0.1, show_default=True,
               help="Convergence: largest change [%] that counts as settled.")
 @click.option("--plots", "plots_folder", type=click.Path(path_type=Path), default=None,
@@ -158,8 +145,8 @@ def assess(obj, reference, models, n_error, activation, muscle_patterns, coordin
     from muscleopt.assess import assess_models, convergence, gate_failures
     from muscleopt.assess.baseline import scaletool_model_bytes
     from muscleopt.assess.convergence import parse_range
+    from muscleopt.io.files import check_outputs, write_all_atomically
     from muscleopt.io.models import read_model
-    from muscleopt.io.xml import write_all_atomically
 
     quiet = getattr(obj, "quiet", False)
 
@@ -177,7 +164,12 @@ def assess(obj, reference, models, n_error, activation, muscle_patterns, coordin
         raise UserError(f"--tolerance must be a positive percentage, got {tolerance}")
     if report is not None and report.suffix.lower() not in (".csv", ".json"):
         raise UserError(f"{report}: --report must end in .csv or .json")
-    _refuse_existing([report, write_baseline], force)
+    # As every command: never over an input or another output, nor an existing file without --force.
+    inputs = [reference, *models]
+    check_outputs([("--report", report), ("--write-baseline", write_baseline)], inputs, force)
+    if write_baseline is not None:  # written in the first MODEL's format
+        from muscleopt.cli import _check_model_suffix
+        _check_model_suffix(write_baseline, models[0], "--write-baseline")
     if plots_folder is not None:
         if plots_folder.exists() and not plots_folder.is_dir():
             raise UserError(f"{plots_folder}: --plots must be a folder, and this is a file")
@@ -205,7 +197,9 @@ def assess(obj, reference, models, n_error, activation, muscle_patterns, coordin
 
         plots_folder.mkdir(exist_ok=True)
         listed = figures(assessment, profile)
-        _refuse_existing([plots_folder / name for name, _ in listed], force)
+        check_outputs([("--plots", plots_folder / name) for name, _ in listed]
+                        + [("--report", report), ("--write-baseline", write_baseline)],
+                        inputs, force)
         outputs.extend((plots_folder / name, png_bytes(make())) for name, make in listed)
     write_all_atomically(outputs, force=force)
 
