@@ -8,15 +8,12 @@ from pathlib import Path
 
 import click
 
+from muscleopt.cli_options import EXIT_GATE, mapping_gate_options
 from muscleopt.errors import UserError
 
 # The option each ScaleSettings field is given with here.
 OPTIONS = {"n_eval": "--n-error", "activation": "--activation", "muscles": "--muscles",
            "coordinates": "--coordinates"}
-
-
-class GateFailed(UserError):
-    """Some muscles are above the limits of --max-rmse/--max-mean-error-percent."""
 
 
 def _patterns(values) -> tuple[str, ...] | None:
@@ -31,25 +28,6 @@ def _settings(**values):
         return ScaleSettings(**values)
     except SettingError as error:
         raise UserError(error.say(OPTIONS.get(error.field, error.field))) from None
-
-
-def _refuse_existing(paths, force: bool) -> None:
-    """Refuse, before any work, outputs that exist (without --force) or whose
-    folder does not."""
-    for path in paths:
-        if path is None:
-            continue
-        folder = path.parent if str(path.parent) else Path(".")
-        if not folder.is_dir():
-            raise UserError(f"{path}: the folder {folder} does not exist")
-        if path.exists() and not force:
-            raise UserError(f"{path}: exists (use --force to overwrite)")
-
-
-def _limit(name: str, value: float | None) -> float | None:
-    if value is not None and not (math.isfinite(value) and value >= 0):
-        raise UserError(f"{name} must be a non-negative number, got {value}")
-    return value
 
 
 def summary_text(frame) -> str:
@@ -132,9 +110,9 @@ def report_bytes(assessment, path: Path, convergence=None) -> bytes:
               help="Also assess OpenSim's Scale-tool rule applied to the first MODEL's geometry.")
 @click.option("--write-baseline", type=click.Path(path_type=Path), default=None,
               help="Write the first MODEL with the Scale tool's l_o and l_s.")
-@click.option("--convergence", "convergence_range", default=None, metavar="FIRST:LAST",
-              help="Scale the one MODEL (the target) at each n_eval in FIRST..LAST and "
-                   "report how its results settle.")
+@click.option("--convergence", "convergence_range", default=None, metavar="FIRST:LAST[:STEP]",
+              help="Scale the one MODEL (the target) at each n_eval in FIRST..LAST (every "
+                   "STEP-th) and report how its results settle.")
 @click.option("--tolerance", type=float, default=0.1, show_default=True,
               help="Convergence: largest change [%] that counts as settled.")
 @click.option("--plots", "plots_folder", type=click.Path(path_type=Path), default=None,
@@ -143,10 +121,7 @@ def report_bytes(assessment, path: Path, convergence=None) -> bytes:
               help="Per-muscle metrics, .csv or .json (one row per muscle and model).")
 @click.option("--format", "output_format", type=click.Choice(["text", "json"]), default="text",
               help="Metrics on stdout as a table or JSON.")
-@click.option("--max-rmse", type=float, default=None,
-              help="Fail (exit 2) when a muscle's RMSE is above this.")
-@click.option("--max-mean-error-percent", type=float, default=None,
-              help="Fail (exit 2) when a muscle's mean error is above this [%].")
+@mapping_gate_options
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
 @click.pass_obj
 def assess(obj, reference, models, n_error, activation, muscle_patterns, coordinate_patterns,
@@ -157,6 +132,10 @@ def assess(obj, reference, models, n_error, activation, muscle_patterns, coordin
     the metrics of Modenese et al. (2016): RMSE, mean/SD/max/min error [%],
     Pearson's r, and the change of l_o and l_s.
 
+    Exit status: 0 done, 1 a muscle breached --max-rmse or
+    --max-mean-error-percent (after every output was written), 2 a usage
+    error (bad model or option).
+
     \b
     Examples:
       muscleopt assess ref.osim target_opt.osim --baseline scaletool --plots figures/
@@ -166,8 +145,8 @@ def assess(obj, reference, models, n_error, activation, muscle_patterns, coordin
     from muscleopt.assess import assess_models, convergence, gate_failures
     from muscleopt.assess.baseline import scaletool_model_bytes
     from muscleopt.assess.convergence import parse_range
+    from muscleopt.io.files import check_outputs, write_all_atomically
     from muscleopt.io.models import read_model
-    from muscleopt.io.xml import write_all_atomically
 
     quiet = getattr(obj, "quiet", False)
 
@@ -178,8 +157,6 @@ def assess(obj, reference, models, n_error, activation, muscle_patterns, coordin
     settings = _settings(n_eval=n_error, activation=activation,
                          muscles=_patterns(muscle_patterns),
                          coordinates=_patterns(coordinate_patterns))
-    _limit("--max-rmse", max_rmse)
-    _limit("--max-mean-error-percent", max_mean_error_percent)
     n_evals = parse_range(convergence_range) if convergence_range is not None else None
     if n_evals is not None and len(models) != 1:
         raise UserError("--convergence takes exactly one MODEL (the target to scale)")
@@ -187,7 +164,12 @@ def assess(obj, reference, models, n_error, activation, muscle_patterns, coordin
         raise UserError(f"--tolerance must be a positive percentage, got {tolerance}")
     if report is not None and report.suffix.lower() not in (".csv", ".json"):
         raise UserError(f"{report}: --report must end in .csv or .json")
-    _refuse_existing([report, write_baseline], force)
+    # As every command: never over an input or another output, nor an existing file without --force.
+    inputs = [reference, *models]
+    check_outputs([("--report", report), ("--write-baseline", write_baseline)], inputs, force)
+    if write_baseline is not None:  # written in the first MODEL's format
+        from muscleopt.cli import _check_model_suffix
+        _check_model_suffix(write_baseline, models[0], "--write-baseline")
     if plots_folder is not None:
         if plots_folder.exists() and not plots_folder.is_dir():
             raise UserError(f"{plots_folder}: --plots must be a folder, and this is a file")
@@ -215,7 +197,9 @@ def assess(obj, reference, models, n_error, activation, muscle_patterns, coordin
 
         plots_folder.mkdir(exist_ok=True)
         listed = figures(assessment, profile)
-        _refuse_existing([plots_folder / name for name, _ in listed], force)
+        check_outputs([("--plots", plots_folder / name) for name, _ in listed]
+                        + [("--report", report), ("--write-baseline", write_baseline)],
+                        inputs, force)
         outputs.extend((plots_folder / name, png_bytes(make())) for name, make in listed)
     write_all_atomically(outputs, force=force)
 
@@ -245,5 +229,8 @@ def assess(obj, reference, models, n_error, activation, muscle_patterns, coordin
     if failures:
         for failure in failures:
             info(f"gate: {failure}")
-        raise GateFailed(f"{len(failures)} muscle metrics above the limits "
-                         f"(first: {failures[0]})")
+        # Shown even with --quiet: it is why the exit status is not 0.
+        click.echo(f"muscleopt: {len(failures)} muscle metrics above the limits "
+                   f"(first: {failures[0]})", err=True)
+        return EXIT_GATE
+    return 0

@@ -18,6 +18,10 @@ from muscleopt.errors import UserError
 @click.option("--criterion", type=click.Choice(["activation-squared", "activation"]), default=None,
               help="Sum of a^p (the setup's activation_exponent) or sum of a (an LP); default "
                    "from the setup's exponent (1: the LP).")
+@click.option("--passive", is_flag=True,
+              help="Include the muscles' passive fiber forces (Kaufman et al. 1991; OpenSim "
+                   "leaves them out): their moments are taken off what the activations must "
+                   "produce, and the forces written include them.")
 @click.option("--actuators", "actuator_files", multiple=True, type=click.Path(dir_okay=False),
               help="OpenSim ForceSet XML of CoordinateActuator, PointActuator and TorqueActuator "
                    "(residuals, reserves) added as unknowns after the setup's force_set_files; "
@@ -30,7 +34,8 @@ from muscleopt.errors import UserError
                    "instead of computing the generalized forces (the setup's external loads "
                    "are then not applied: they are in the file); frames matched by time.")
 @click.option("--force", is_flag=True, help="Overwrite existing outputs.")
-def forces(setup_file, results_dir, criterion, actuator_files, reserves, moments_file, force):
+def forces(setup_file, results_dir, criterion, passive, actuator_files, reserves, moments_file,
+           force):
     """Muscle activations and forces that produce the motion's joint moments
     (OpenSim's static optimization), written as OpenSim writes them."""
     from muscleopt.forces.setup import (read_static_optimization_setup,
@@ -51,7 +56,7 @@ def forces(setup_file, results_dir, criterion, actuator_files, reserves, moments
                folder / f"{setup.name}_StaticOptimization_force.sto"]
     check_outputs([("results", path) for path in outputs], force=force)
     sharing, table = static_optimization_outputs(setup, criterion, actuator_files, reserves,
-                                                   moments_file)
+                                                 moments_file, passive)
     for f in sharing.infeasible_frames:
         missing = ", ".join(f"{c} {m:.6g}" for c, m in zip(sharing.coordinates,
                                                            sharing.missing_moment[f]) if m)

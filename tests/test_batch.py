@@ -191,6 +191,8 @@ def test_manifest_ids_outputs_and_unknown_columns(cohort, tmp_path, capsys):
     ("target,height\na.osim,tall\n", ":2: height must be a positive number"),
     ("target,id\na.osim,../x\n", ":2: id '../x' cannot be part of a file name"),
     ("target\n", "no targets"),
+    ("target,output\na.osim,a_opt.csv\n", ":2: output a_opt.csv is the optimized model, written "
+                                          "in the format of a.osim; give a name ending in .osim"),
 ])
 def test_bad_manifest_is_a_usage_error(tmp_path, capsys, content, expected):
     manifest = tmp_path / "cohort.csv"
@@ -414,3 +416,88 @@ def test_assess_gates_fail_a_poor_mapping(cohort, tmp_path, capsys):
         expected = "gate" if worst[name] > limit else "ok"
         assert gated.status[name] == expected, (name, gated.message[name])
     assert "normalized fiber length rmse" in gated.message[worst.idxmax()]
+
+
+def test_a_target_nothing_could_be_optimized_in_fails_as_scale_refuses_it(tmp_path, capsys):
+    """`muscleopt scale` refuses a target none of whose muscles can be
+    optimized (it would write an unchanged copy); batch gives each target what
+    scale gives it, so that target fails, with scale's reason and no file,
+    instead of an unchanged copy reported ok."""
+    text = sample_generator("make_sample_models").model_text("medium", COHORT["medium"])
+    renamed = tmp_path / "renamed.osim"  # every muscle under another name
+    renamed.write_text(re.sub(r'(<\w+Muscle name=")', r"\1other_", text))
+    good = write_cohort(tmp_path / "good", ["short"])[0]
+    code, _, err = run(capsys, "-q", "scale", REFERENCE, renamed, "-o", tmp_path / "x.osim",
+                       "--n-eval", N_EVAL, "--no-cache")
+    assert code == 2 and "no muscle of the reference is in the target" in err, err
+    out = tmp_path / "out"
+    code, _, err = run(capsys, "-q", "batch", REFERENCE, renamed, good, "--out-dir", out,
+                       "--n-eval", N_EVAL, "--workers", "1", "--no-cache")
+    summary = pd.read_csv(out / "summary.csv").set_index("id")
+    assert code == 1, err
+    assert summary.status["renamed"] == "failed" and summary.status["short"] == "ok"
+    assert "no muscle of the reference is in the target" in summary.message["renamed"]
+    assert not (out / "renamed_opt.osim").exists() and not (out / "renamed_report.csv").exists()
+
+
+def test_ids_that_differ_only_in_case_do_not_share_files(tmp_path):
+    """On macOS and Windows, Sub_opt.osim and sub_opt.osim are one file: the
+    second target would silently replace the first's outputs. Stems are made
+    unique ignoring case; explicit ids that differ only in case are refused."""
+    from muscleopt.batch import jobs_from_manifest, jobs_from_targets, unique_ids
+    from muscleopt.errors import UserError
+
+    assert unique_ids(["Sub", "sub", "SUB", "other"]) == ["Sub", "sub-2", "SUB-3", "other"]
+    assert unique_ids(["s01"], reserved=["S01"]) == ["s01-2"]
+    jobs = jobs_from_targets(["a/Sub.osim", "b/sub.osim"], str(tmp_path))
+    assert len({job.output.lower() for job in jobs}) == 2
+    manifest = tmp_path / "cohort.csv"
+    manifest.write_text("target,id\na.osim,S01\nb.osim,s01\n")
+    with pytest.raises(UserError, match=r":3: id 's01' is already used on line 2"):
+        jobs_from_manifest(manifest, str(tmp_path))
+
+
+def test_junit_file_stays_xml_whatever_the_messages_and_names_hold():
+    """A target's name or error message may hold characters XML 1.0 cannot
+    (a file name with an escape character, a control byte quoted from a
+    broken file): the JUnit file must still parse, or CI loses every result."""
+    from muscleopt.batch import FAILED, OK, Job, Outcome, junit_bytes
+
+    job = Job("a\x1bb", "in\x01put.osim", "o.osim", "r.csv")
+    outcomes = [Outcome(job, FAILED, "bad byte \x00 and \x0c in the file\nline two", 1.0),
+                Outcome(Job("ok", "ok.osim", "o2.osim", "r2.csv"), OK, "", 2.0)]
+    suite = ElementTree.fromstring(junit_bytes(outcomes, 3.0))
+    first, second = suite.findall("testcase")
+    assert first.get("name") == "a\ufffdb" and first.get("file") == "in\ufffdput.osim"
+    assert first.find("error").text == "bad byte \ufffd and \ufffd in the file\nline two"
+    assert second.get("name") == "ok" and suite.get("errors") == "1"
+
+
+def test_a_file_another_run_writes_meanwhile_is_not_replaced_without_force(
+        cohort, tmp_path, capsys, monkeypatch):
+    """Outputs are checked before any work, but a run takes minutes: a file
+    another run puts at a target's output name in the meantime is not
+    replaced without --force (that target fails, saying so); the others are
+    written."""
+    import muscleopt.batch as batch_module
+
+    good, _ = cohort
+    out = tmp_path / "out"
+    real = batch_module.run_cohort
+
+    def with_a_rival(plan, jobs, **options):
+        for result in real(plan, jobs, **options):
+            if result.job.id == "short":
+                os.makedirs(out, exist_ok=True)
+                with open(result.job.output, "w") as stream:
+                    stream.write("the other run's")
+            yield result
+
+    monkeypatch.setattr(batch_module, "run_cohort", with_a_rival)
+    code, _, err = run(capsys, "-q", "batch", REFERENCE, *good[:2], "--out-dir", out,
+                       "--n-eval", N_EVAL, "--workers", "1", "--no-cache")
+    summary = pd.read_csv(out / "summary.csv").set_index("id")
+    assert code == 1, err
+    assert (out / "short_opt.osim").read_text() == "the other run's"
+    assert summary.status["short"] == "failed" and "exists" in summary.message["short"]
+    assert summary.status["medium"] == "ok" and (out / "medium_opt.osim").exists()

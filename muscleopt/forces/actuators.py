@@ -362,6 +362,7 @@ def actuator_moment_arms(dynamics, actuators, coordinates: np.ndarray, about) ->
     n_coordinates) in the skeleton's order. CoordinateActuators are the unit
     column of their coordinate; point and torque actuators J^T of their unit
     wrench (N m or N per N, or per N m)."""
+    from muscleopt.forces.sharing import unconstrained_moments
     from muscleopt.kinematics.dynamics import (body_placement, joint_wrenches,
                                                wrench_generalized_forces)
     from muscleopt.kinematics.skeleton import configurations
@@ -404,7 +405,8 @@ def actuator_moment_arms(dynamics, actuators, coordinates: np.ndarray, about) ->
                      (actuator.body_b, origin_b, zero, -torque)]
         wrenches = joint_wrenches(skeleton, q, loads)
         forces = wrench_generalized_forces(dynamics, coordinates, wrenches)
-        arms[:, a, :] = forces.values[:, [forces.coordinates.index(c) for c in about]]
+        # Through the couplers, as the muscles' moment arms and the moments.
+        arms[:, a, :] = unconstrained_moments(skeleton, coordinates, forces.values, about)
     return arms
 
 

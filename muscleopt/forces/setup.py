@@ -93,9 +93,6 @@ def read_static_optimization_setup(path) -> StaticOptimizationSetup:
     if physiology is not None and physiology.lower() not in ("true", "false"):
         raise ModelError(f"<use_muscle_physiology> {physiology!r} is not true or false", str(path),
                          line)
-    if physiology is not None and physiology.lower() == "false":
-        raise UnsupportedError("use_muscle_physiology false is not supported yet (muscles as "
-                               "ideal force generators)", str(path), line)
     results, _ = text(tool, "results_directory")
     setup = StaticOptimizationSetup(
         name=tool.get("name") or path.stem, file=path, model_file=required_file("model_file"),
@@ -104,7 +101,8 @@ def read_static_optimization_setup(path) -> StaticOptimizationSetup:
         final_time=number(tool, "final_time", math.inf),
         lowpass_cutoff=number(tool, "lowpass_cutoff_frequency_for_coordinates", -1.0),
         activation_exponent=number(analysis, "activation_exponent", 2.0),
-        use_muscle_physiology=True, results_directory=path.parent / (results or "."),
+        use_muscle_physiology=physiology is None or physiology.lower() == "true",
+        results_directory=path.parent / (results or "."),
         external_loads_file=None if loads in (None, "Unassigned") else path.parent / loads,
         force_set_files=tuple(path.parent / f for f in (force_sets or "").split()),
         replace_force_set=flag(tool, "replace_force_set", False),
@@ -120,13 +118,16 @@ def read_static_optimization_setup(path) -> StaticOptimizationSetup:
 
 
 def static_optimization(setup: StaticOptimizationSetup, criterion: str | None = None,
-                        actuator_files=(), reserves: float | None = None, moments=None):
+                        actuator_files=(), reserves: float | None = None, moments=None,
+                        passive: bool = False):
     """The ForceSharing of :func:`static_optimization_outputs`."""
-    return static_optimization_outputs(setup, criterion, actuator_files, reserves, moments)[0]
+    return static_optimization_outputs(setup, criterion, actuator_files, reserves, moments,
+                                       passive)[0]
 
 
 def static_optimization_outputs(setup: StaticOptimizationSetup, criterion: str | None = None,
-                                actuator_files=(), reserves: float | None = None, moments=None):
+                                actuator_files=(), reserves: float | None = None, moments=None,
+                                passive: bool = False):
     """(ForceSharing, (labels, values)): activations and forces of the
     setup's job, and the columns of OpenSim's force file. Criterion:
     "activation" for an exponent of 1 (the LP), else "activation-squared"
@@ -134,14 +135,15 @@ def static_optimization_outputs(setup: StaticOptimizationSetup, criterion: str |
     files appended after the setup's force_set_files; ``reserves``: the
     optimal force of a reserve CoordinateActuator on every unconstrained
     coordinate; ``moments``: an InverseDynamicsTool output to use instead of
-    computing the generalized forces (muscleopt.forces.inputs). The force
-    file's columns: muscleopt.forces.inputs.force_table."""
+    computing the generalized forces (muscleopt.forces.inputs); ``passive``:
+    include the passive fiber forces (Kaufman et al. 1991; not OpenSim's).
+    The force file's columns: muscleopt.forces.inputs.force_table."""
     from muscleopt.forces.actuators import actuator_moment_arms, with_actuators
     from muscleopt.forces.inputs import (external_force_records, force_table,
                                          moments_from_file, other_generalized_forces,
                                          static_optimization_forces)
-    from muscleopt.forces.sharing import (muscle_capacities, share_forces,
-                                          unconstrained_coordinates)
+    from muscleopt.forces.sharing import (coupled_motion, muscle_capacities, share_forces,
+                                          unconstrained_coordinates, unconstrained_moments)
     from muscleopt.io import read_osim
     from muscleopt.io.external_loads import read_external_loads
     from muscleopt.io.motion import read_motion
@@ -164,9 +166,12 @@ def static_optimization_outputs(setup: StaticOptimizationSetup, criterion: str |
     trajectories = coordinate_trajectories(model, read_motion(setup.coordinates_file),
                                            setup.lowpass_cutoff, setup.initial_time,
                                            setup.final_time, accelerations_from_speeds=True)
-    capacities = muscle_capacities(skeleton, trajectories, forces.muscles)
+    capacities = muscle_capacities(skeleton, trajectories, forces.muscles,
+                                   use_muscle_physiology=setup.use_muscle_physiology)
     order = [trajectories.coordinates.index(c) for c in skeleton.coordinate_names]
-    values = trajectories.values[:, order]
+    values, speeds, accelerations = coupled_motion(skeleton, trajectories.values[:, order],
+                                                   trajectories.speeds[:, order],
+                                                   trajectories.accelerations[:, order])
     dynamics = build_dynamics(skeleton)
     if forces.actuators:
         arms = actuator_moment_arms(dynamics, forces.actuators, values, capacities.coordinates)
@@ -177,17 +182,16 @@ def static_optimization_outputs(setup: StaticOptimizationSetup, criterion: str |
     else:
         external = (external_wrenches(dynamics, loads, trajectories.time, values)
                     if loads is not None else None)
-        generalized = inverse_dynamics(dynamics, values, trajectories.speeds[:, order],
-                                       trajectories.accelerations[:, order], external)
-        required = np.column_stack([generalized.of(c) for c in capacities.coordinates])
+        generalized = inverse_dynamics(dynamics, values, speeds, accelerations, external)
+        required = unconstrained_moments(skeleton, values, generalized.values,
+                                         capacities.coordinates)
         required -= other_generalized_forces(model, forces.others, skeleton.coordinate_names,
-                                             values, trajectories.speeds[:, order],
-                                             capacities.coordinates)
+                                             values, speeds, capacities.coordinates)
     if criterion is None:
         criterion = "activation" if setup.activation_exponent == 1.0 else "activation-squared"
-    sharing = share_forces(capacities, required, criterion, setup.activation_exponent)
+    sharing = share_forces(capacities, required, criterion, setup.activation_exponent, passive)
     external = (external_force_records(skeleton, loads, trajectories.time, values)
                 if loads is not None else ((), np.zeros((trajectories.time.size, 0))))
-    table = force_table(model, sharing, forces, skeleton.coordinate_names, values,
-                        trajectories.speeds[:, order], external)
+    table = force_table(model, sharing, forces, skeleton.coordinate_names, values, speeds,
+                        external)
     return sharing, table

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from typing import Callable, Mapping
 
 from muscleopt.errors import ModelError
-from muscleopt.io.xml import display_tag, parse_xml_bytes
+from muscleopt.io.xml import display_tag, parse_xml_bytes, text_nodes
 
 _WHITESPACE = b" \t\r\n"  # XML's white space (production S)
 _NAME = rb"[^\s/>=<!?\"']+"
@@ -173,10 +173,10 @@ def _core(data: bytes, start: int, end: int) -> tuple[int, int]:
 def _text_edits(data: bytes, spans: list[Span], index: int, value: bytes, name: str):
     """Replacements [(start, end, bytes)] that make element ``index``'s text
     ``value``. Surrounding white space, comments and processing instructions
-    stay. The value goes where the old value was; it moves to the front only
-    when a comment came first (lxml, hence muscleopt's reader, reads only the
-    text before the first comment). Other character data is removed, so that
-    the element holds one text node, which is what OpenSim requires."""
+    stay. The value goes where the old value was, also after a comment (where
+    OpenSim and muscleopt's reader find it: ``xml.value_text``), else at the
+    front. Other character data is removed, so that the element holds one
+    text node, which is what OpenSim requires."""
     span = spans[index]
     if span.self_closing:
         slash = data.rindex(b"/", span.start, span.end)
@@ -195,19 +195,15 @@ def _text_edits(data: bytes, spans: list[Span], index: int, value: bytes, name: 
             continue
         if core[1] > core[0] or piece.kind == "cdata":
             data_pieces.append((piece, *core))
-    first_markup = next((p.start for p in pieces if p.kind in ("comment", "pi")), None)
-    edits = []
-    if data_pieces and (first_markup is None or data_pieces[0][0].start < first_markup):
+    if data_pieces:
         _, start, end = data_pieces[0]
-        edits.append((start, end, value))
-        rest = data_pieces[1:]
+        edits = [(start, end, value)]
     else:
         front = span.content_start
         if pieces and pieces[0].kind == "text":
             front = _core(data, pieces[0].start, pieces[0].end)[0]
-        edits.append((front, front, value))
-        rest = data_pieces
-    for piece, start, end in rest:
+        edits = [(front, front, value)]
+    for piece, start, end in data_pieces[1:]:
         if piece.kind == "cdata":
             edits.append((piece.start, piece.end, b""))
         else:
@@ -256,12 +252,14 @@ def _first_child(element, tag: str):
 
 def child_value(element, tag: str) -> float | None:
     """The number in ``element``'s first ``<tag>`` child, as muscleopt's
-    readers read it; None when absent or not a number."""
+    readers (and OpenSim) read it; None when absent, not a number, or not
+    one text node."""
     child = _first_child(element, tag)
-    if child is None or child.text is None:
+    pieces = None if child is None else text_nodes(child)
+    if not pieces or len(pieces) > 1:
         return None
     try:
-        return float(child.text)
+        return float(pieces[0])
     except ValueError:
         return None
 
@@ -331,3 +329,73 @@ def _apply(data: bytes, replacements, name: str) -> bytes:
         position = end
     out.append(data[position:])
     return b"".join(out)
+
+
+_ATTRIBUTE_PARTS = re.compile(rb"\s+(" + _NAME + rb")\s*=\s*(\"[^\"<]*\"|'[^'<]*')")
+
+
+def _attributes(data: bytes, span: Span):
+    """(name, value start, value end) of each attribute of the start tag, in
+    order (the offsets are of the value inside its quotes)."""
+    position = span.start + 1 + len(span.tag.encode())
+    while True:
+        match = _ATTRIBUTE_PARTS.match(data, position, span.content_start)
+        if match is None:
+            return
+        yield match.group(1).decode("utf-8", "replace"), match.start(2) + 1, match.end(2) - 1
+        position = match.end()
+
+
+def _attribute_edit(data: bytes, span: Span, attribute: str, value: bytes, name: str):
+    """A replacement that makes ``attribute`` of element ``span``'s start tag
+    ``value``: its value replaced in place (its quotes kept), or, when
+    absent, `` attribute="value"`` added after the last attribute."""
+    tag_end = span.content_start  # just after the start tag's '>'
+    for found, start, end in _attributes(data, span):
+        if found == attribute:
+            return (start, end, value)
+    # After the last attribute (or the tag name): before white space and '/>' or '>'.
+    end = tag_end - (2 if span.self_closing else 1)
+    while end > span.start and data[end - 1] in _WHITESPACE:
+        end -= 1
+    return (end, end, b" " + attribute.encode() + b'="' + value + b'"')
+
+
+def write_attribute_values(data: bytes, name: str, owners: Callable[[object], Mapping[str, object]],
+                           values: Mapping[str, Mapping[str, str]], what: str = "muscles") -> bytes:
+    """``data`` with, for each key of ``values``, the attributes {name: text}
+    of the element ``owners(root)[key]`` set: an existing attribute's value
+    is replaced between its quotes, an absent one (its value came from a
+    default, or the program's) is added at the end of the start tag. Every
+    other byte is kept; the result is parsed again and every written value
+    read back. ``owners`` as for ``write_child_values``."""
+    tree = parse_xml_bytes(data, name)
+    found = owners(tree.getroot())
+    if not found:
+        raise ModelError(f"the model has no {what} to write into", name)
+    missing = sorted(set(values) - set(found))
+    if missing:
+        raise ModelError(f"{what} not found to write: {', '.join(missing)}", name)
+    if not any(values.values()):
+        return data
+    spans = scan(data, name)
+    elements = [e for e in tree.getroot().iter() if isinstance(e.tag, str)]
+    if len(elements) != len(spans) or any(
+            _local(element.tag) != _local(span.tag) for element, span in zip(elements, spans)):
+        raise ModelError("cannot locate the elements to edit (the file's structure is not "
+                         "what the XML parser reads)", name)
+    position = {element: i for i, element in enumerate(elements)}
+    replacements = []
+    for key, attributes in values.items():
+        span = spans[position[found[key]]]
+        for attribute, text in attributes.items():
+            if any(c in text for c in "<&"):
+                raise ModelError(f"cannot write {attribute}={text!r} of {key}", name)
+            replacements.append(_attribute_edit(data, span, attribute, text.encode(), name))
+    edited = _apply(data, replacements, name)
+    check = owners(parse_xml_bytes(edited, name).getroot())
+    for key, attributes in values.items():
+        for attribute, text in attributes.items():
+            if key not in check or check[key].get(attribute) != text:
+                raise ModelError(f"writing {attribute} of {key} failed", name)
+    return edited
