@@ -2,7 +2,10 @@
 in, OpenSim's two files out (issue 13, item 5)."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
+import pytest
 
 from conftest import run_cli, shared_model
 from muscleopt.io import read_osim
@@ -96,3 +99,39 @@ def test_forces_command_passive_and_ideal_force_generators(capsys, tmp_path):
     model = read_osim(shared_model("opensim-models/arm26.osim"))
     strength = np.array([model.muscles[m].max_isometric_force for m in forces.labels])
     np.testing.assert_allclose(forces.values, activations.values * strength, rtol=1e-14)
+
+
+def test_setup_values_after_comments_are_read_as_opensim_reads_them(tmp_path):
+    """OpenSim takes a value element's one text node wherever it sits among
+    comments; so do the AnalyzeTool setup and the ExternalLoads readers."""
+    import shutil
+
+    from muscleopt.errors import ModelError
+    from muscleopt.forces.setup import read_static_optimization_setup
+    from muscleopt.io.external_loads import read_external_loads
+
+    source = shared_model(FOLDER + "arm26_p1_Setup_StaticOptimization.xml")
+    for name in ("arm26.osim", "arm26_InverseKinematics.mot"):
+        if (source.parent / name).is_file():
+            shutil.copy(source.parent / name, tmp_path / name)
+    text = source.read_text()
+    text = text.replace("<initial_time>       0.250000000 </initial_time>",
+                        "<initial_time><!-- s --> 0.3 </initial_time>")
+    text = text.replace("<activation_exponent> 1 </activation_exponent>",
+                        "<activation_exponent><!-- p -->3</activation_exponent>")
+    (tmp_path / "setup.xml").write_text(text)
+    setup = read_static_optimization_setup(tmp_path / "setup.xml")
+    assert setup.initial_time == 0.3 and setup.activation_exponent == 3.0
+    (tmp_path / "split.xml").write_text(text.replace("<!-- p -->3", "1<!-- p -->3"))
+    with pytest.raises(ModelError, match="split by a comment"):
+        read_static_optimization_setup(tmp_path / "split.xml")
+    # An ExternalLoads file whose datafile follows a comment.
+    (tmp_path / "grf.mot").write_text(
+        "grf\nversion=1\nnRows=2\nnColumns=4\ninDegrees=no\nendheader\n"
+        "time\tF_vx\tF_vy\tF_vz\n0\t1\t2\t3\n1\t1\t2\t3\n")
+    (tmp_path / "loads.xml").write_text(
+        '<?xml version="1.0"?><OpenSimDocument Version="40000"><ExternalLoads name="l">'
+        '<objects/><datafile><!-- the forces -->grf.mot</datafile></ExternalLoads>'
+        '</OpenSimDocument>')
+    loads = read_external_loads(tmp_path / "loads.xml")
+    assert Path(loads.data.file).name == "grf.mot" and loads.data.values.shape == (2, 3)

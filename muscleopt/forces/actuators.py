@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from muscleopt.errors import ModelError, UnsupportedError
-from muscleopt.io.xml import display_tag, parse_xml
+from muscleopt.io.xml import child_value, display_tag, parse_xml
 from muscleopt.mechanics.muscles import MUSCLE_TYPE_REGISTRY
 
 ACTUATOR_TYPES = ("CoordinateActuator", "PointActuator", "TorqueActuator")
@@ -166,10 +166,7 @@ def is_actuator(entry) -> bool:
 
 
 def _text(node, tag):
-    found = node.find(tag)
-    if found is None or found.text is None or not found.text.strip():
-        return None
-    return found.text.strip()
+    return child_value(node, tag)
 
 
 def _number(node, tag, default, file):

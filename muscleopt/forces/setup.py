@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from muscleopt.errors import ModelError, UnsupportedError
-from muscleopt.io.xml import parse_xml
+from muscleopt.io.xml import child_value, parse_xml
 
 
 @dataclass(frozen=True)
@@ -57,8 +57,8 @@ def read_static_optimization_setup(path) -> StaticOptimizationSetup:
 
     def text(element, tag):
         found = element.find(tag)
-        value = None if found is None or found.text is None else found.text.strip()
-        return value or None, (found if found is not None else element).sourceline
+        return child_value(element, tag, str(path)), (found if found is not None
+                                                       else element).sourceline
 
     def number(element, tag, default):
         value, line = text(element, tag)

@@ -25,7 +25,7 @@ from scipy.interpolate import make_interp_spline
 
 from muscleopt.errors import UserError
 from muscleopt.io.motion import Motion, read_motion
-from muscleopt.io.xml import parse_xml
+from muscleopt.io.xml import child_value, parse_xml
 
 
 @dataclass(frozen=True)
@@ -73,8 +73,7 @@ def read_external_loads(path, working_directory=None) -> ExternalLoads:
         raise UserError(f"{path}: no <ExternalLoads> element")
 
     def text(element, tag):
-        node = element.find(tag)
-        return node.text.strip() if node is not None and node.text and node.text.strip() else None
+        return child_value(element, tag, str(path))
 
     datafile = text(holder, "datafile")
     if datafile is None:

@@ -103,6 +103,13 @@ def value_text(element, file: str | None = None) -> str | None:
     return pieces[0].strip() if pieces else None
 
 
+def child_value(element, tag: str, file: str | None = None) -> str | None:
+    """The value (as :func:`value_text`) of ``element``'s first child
+    ``tag``; None when there is no such child or it is empty."""
+    found = element.find(tag)
+    return None if found is None else (value_text(found, file) or None)
+
+
 def display_tag(tag) -> str:
     """An element's name as the file spells it (``Outer::Inner``)."""
     return tag.replace(NAME_COLON, ":") if isinstance(tag, str) else str(tag)
