@@ -18,8 +18,11 @@ from muscleopt.errors import UserError
 @click.option("--criterion", type=click.Choice(["activation-squared", "activation"]), default=None,
               help="Sum of a^p (the setup's activation_exponent) or sum of a (an LP); default "
                    "from the setup's exponent (1: the LP).")
+@click.option("--plots", "plots_folder", type=click.Path(path_type=Path), default=None,
+              help="Also write activations.png and forces.png over time into this folder "
+                   "(made if missing; its parent must exist).")
 @click.option("--force", is_flag=True, help="Overwrite existing outputs.")
-def forces(setup_file, results_dir, criterion, force):
+def forces(setup_file, results_dir, criterion, plots_folder, force):
     """Muscle activations and forces that produce the motion's joint moments
     (OpenSim's static optimization), written as OpenSim writes them."""
     from muscleopt.forces.setup import read_static_optimization_setup, static_optimization
@@ -34,14 +37,32 @@ def forces(setup_file, results_dir, criterion, force):
         raise UserError(f"{folder}: the results folder does not exist")
     outputs = [folder / f"{setup.name}_StaticOptimization_activation.sto",
                folder / f"{setup.name}_StaticOptimization_force.sto"]
-    check_outputs([("results", path) for path in outputs], force=force)
+    checked = [("results", path) for path in outputs]
+    if plots_folder is not None:
+        from muscleopt.forces.plots import FILE_NAMES
+
+        if plots_folder.exists() and not plots_folder.is_dir():
+            raise UserError(f"{plots_folder}: --plots must be a folder, and this is a file")
+        if not (plots_folder.parent if str(plots_folder.parent) else Path(".")).is_dir():
+            raise UserError(f"{plots_folder}: the folder {plots_folder.parent} does not exist")
+        if plots_folder.is_dir():
+            checked.extend(("--plots", plots_folder / name) for name in FILE_NAMES)
+    check_outputs(checked, force=force)
     sharing = static_optimization(setup, criterion)
     for f in sharing.infeasible_frames:
         missing = ", ".join(f"{c} {m:.6g}" for c, m in zip(sharing.coordinates,
                                                            sharing.missing_moment[f]) if m)
         click.echo(f"warning: t = {sharing.time[f]:.6f} s: the muscles cannot produce the "
                    f"moments; missing {missing}", err=True)
-    write_all_atomically([(outputs[0], activation_bytes(sharing)),
-                          (outputs[1], force_bytes(sharing))], force=force)
+    contents = [(outputs[0], activation_bytes(sharing)), (outputs[1], force_bytes(sharing))]
+    written = f"{outputs[0]} and {outputs[1]}"
+    if plots_folder is not None:
+        from muscleopt.assess.plots import png_bytes
+        from muscleopt.forces.plots import figures
+
+        contents.extend((plots_folder / name, png_bytes(make())) for name, make in figures(sharing))
+        plots_folder.mkdir(exist_ok=True)  # only now: a refused or failed run leaves no folder
+        written += f", and {len(contents) - 2} figures in {plots_folder}"
+    write_all_atomically(contents, force=force)
     click.echo(f"{len(sharing.time)} frames, {len(sharing.infeasible_frames)} infeasible; "
-               f"wrote {outputs[0]} and {outputs[1]}")
+               f"wrote {written}")

@@ -73,7 +73,8 @@ class ForceSharing:
     ``moments`` (F, C) required and the ``missing_moment`` (F, C) the bounded
     muscles could not produce (0 where feasible); ``status`` (F,) is the
     solver's word per frame ("optimal", or HiGHS's status message);
-    ``feasible`` (F,) bool."""
+    ``feasible`` (F,) bool; ``moment_arms`` (F, M, C) of the muscles about
+    ``coordinates`` (m)."""
 
     time: np.ndarray
     muscles: tuple[str, ...]
@@ -86,6 +87,7 @@ class ForceSharing:
     missing_moment: np.ndarray
     status: tuple[str, ...]
     feasible: np.ndarray
+    moment_arms: np.ndarray | None = None
 
     @property
     def infeasible_frames(self) -> np.ndarray:
@@ -223,7 +225,7 @@ def share_forces(capacities: MuscleCapacities, moments: np.ndarray,
     forces = activations * capacities.force_per_activation
     return ForceSharing(capacities.time, capacities.muscles, capacities.coordinates, criterion,
                         1.0 if criterion == "activation" else exponent, activations, forces,
-                        moments, missing, tuple(status), feasible)
+                        moments, missing, tuple(status), feasible, capacities.moment_arms)
 
 
 def _least_norm_active_set(A, tau, low, high, start, iterations: int = 50) -> np.ndarray:
