@@ -49,9 +49,10 @@ def forces(setup_file, results_dir, criterion, plots_folder, force):
             checked.extend(("--plots", plots_folder / name) for name in FILE_NAMES)
     check_outputs(checked, force=force)
     sharing = static_optimization(setup, criterion)
+    shown = sharing.missing_mask()
     for f in sharing.infeasible_frames:
-        missing = ", ".join(f"{c} {m:.6g}" for c, m in zip(sharing.coordinates,
-                                                           sharing.missing_moment[f]) if m)
+        missing = ", ".join(f"{c} {m:.6g}" for c, m, s in zip(
+            sharing.coordinates, sharing.missing_moment[f], shown[f]) if s)
         click.echo(f"warning: t = {sharing.time[f]:.6f} s: the muscles cannot produce the "
                    f"moments; missing {missing}", err=True)
     contents = [(outputs[0], activation_bytes(sharing)), (outputs[1], force_bytes(sharing))]

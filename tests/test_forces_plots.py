@@ -33,6 +33,7 @@ def synthetic_sharing(muscles: int = 24, frames: int = 9, infeasible=(3, 4, 8)) 
     feasible[list(infeasible)] = False
     missing = np.zeros((frames, 3))
     missing[~feasible, 1] = [4.0, -2.5, 7.0][:len(infeasible)]
+    missing[~feasible, 2] = 3e-14  # a bounded least-squares round-off, not a missing moment
     return ForceSharing(time, tuple(f"muscle{m:02d}" for m in range(muscles)),
                         ("hip_flexion", "knee_angle", "ankle_angle"), "activation-squared", 2.0,
                         activations, forces, np.zeros((frames, 3)), missing,
@@ -81,7 +82,7 @@ def test_activation_figure_draws_the_activations_and_marks_infeasible_frames():
                 (sharing.time[8] - step / 2, sharing.time[8] + step / 2)]
     np.testing.assert_allclose(bands, expected, atol=1e-12)
     # The missing moment, at the infeasible frames only, for the one coordinate missing it.
-    (line,) = missing_panel.get_lines()[:1]
+    (line,) = [line for line in missing_panel.get_lines() if line.get_gid()]
     assert line.get_gid() == "missing:knee_angle"
     values = line.get_ydata()
     np.testing.assert_array_equal(values[~sharing.feasible], [4.0, -2.5, 7.0])
@@ -193,3 +194,49 @@ def test_forces_command_refuses_bad_plot_folders(capsys, tmp_path, case):
                            "--plots", target)
     assert code == 2 and message in err and err.count("\n") == 1, err
     assert list(tmp_path.glob("*.sto")) == [] and not (tmp_path / "missing").exists()
+
+
+def test_weak_muscles_warn_and_shade_the_frames_they_cannot_balance(capsys, tmp_path):
+    """arm26 with every muscle 8 times weaker: the frames it cannot balance
+    are warned about (naming only the coordinates that miss a moment) and
+    shaded in both figures."""
+    import re
+
+    model = shared_model("opensim-models/arm26.osim")
+    motion = shared_model(FOLDER + "arm26_InverseKinematics.mot")
+    weak = re.sub(r"<max_isometric_force>\s*([0-9.eE+-]+)\s*</max_isometric_force>",
+                  lambda m: f"<max_isometric_force>{float(m.group(1)) / 8!r}"
+                            "</max_isometric_force>", model.read_text())
+    (tmp_path / "weak.osim").write_text(weak)
+    setup = tmp_path / "weak_Setup.xml"
+    setup.write_text(
+        "<OpenSimDocument Version='40000'><AnalyzeTool name='weak'>"
+        "<model_file>weak.osim</model_file>"
+        f"<coordinates_file>{motion}</coordinates_file>"
+        "<initial_time>0.25</initial_time><final_time>0.75</final_time>"
+        "<lowpass_cutoff_frequency_for_coordinates>6</lowpass_cutoff_frequency_for_coordinates>"
+        "<AnalysisSet><objects><StaticOptimization name='StaticOptimization'>"
+        "<activation_exponent>2</activation_exponent></StaticOptimization></objects>"
+        "</AnalysisSet></AnalyzeTool></OpenSimDocument>\n")
+    plots = tmp_path / "figures"
+    code, out, err = run_cli(capsys, "forces", "--setup", setup, "--results-dir", tmp_path,
+                             "--plots", plots)
+    assert code == 0, err
+    from muscleopt.forces.setup import read_static_optimization_setup, static_optimization
+
+    sharing = static_optimization(read_static_optimization_setup(setup))
+    count = len(sharing.infeasible_frames)
+    assert 0 < count < len(sharing.time)
+    assert f"61 frames, {count} infeasible" in out
+    warnings = [line for line in err.splitlines() if line.startswith("warning: t = ")]
+    assert len(warnings) == count
+    mask = sharing.missing_mask()
+    for line, f in zip(warnings, sharing.infeasible_frames):
+        named = [part.split()[0] for part in line.split("missing ", 1)[1].split(", ")]
+        assert named == [c for c, shown in zip(sharing.coordinates, mask[f]) if shown]
+        for c, value in zip(sharing.coordinates, sharing.missing_moment[f]):
+            if c in named:
+                assert f"{c} {value:.6g}" in line
+    for figure in (activation_figure(sharing), force_figure(sharing)):
+        bands = [p for p in figure.axes[0].patches if p.get_gid() == "infeasible"]
+        assert bands and f"{count} infeasible" in figure.get_suptitle()

@@ -128,7 +128,8 @@ def _missing_moment_panel(axes, sharing, spans) -> None:
     the infeasible frames (markers: only those frames have one)."""
     infeasible = ~np.asarray(sharing.feasible)
     missing = np.asarray(sharing.missing_moment)
-    shown = [c for c in range(missing.shape[1]) if np.any(missing[infeasible, c] != 0)]
+    significant = sharing.missing_mask()
+    shown = [c for c in range(missing.shape[1]) if significant[:, c].any()]
     for k, c in enumerate(shown):
         values = np.where(infeasible, missing[:, c], np.nan)
         axes.plot(sharing.time, values, marker="o", markersize=3, linewidth=0.8,

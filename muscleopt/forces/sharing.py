@@ -93,6 +93,14 @@ class ForceSharing:
     def infeasible_frames(self) -> np.ndarray:
         return np.flatnonzero(~self.feasible)
 
+    def missing_mask(self) -> np.ndarray:
+        """(F, C) bool: where a frame misses a moment beyond the feasibility
+        tolerance (the bounded least-squares round-off elsewhere is not a
+        missing moment)."""
+        scale = np.maximum(1.0, np.abs(self.moments).max(axis=1, initial=0.0))[:, None]
+        return ~self.feasible[:, None] & (np.abs(self.missing_moment)
+                                           > FEASIBILITY_TOLERANCE * scale)
+
 
 def thelen_force_velocity(normalized_velocity, activation=1.0, af: float = 0.25,
                           flen: float = 1.4, threshold: float = 0.95) -> np.ndarray:
