@@ -46,6 +46,7 @@ FAST_TESTS = (
     "tests/test_sample_models.py",
     "tests/test_ordering.py",
     "tests/test_scale.py",  # without ../shared: only its sample-model tests run
+    "tests/test_forces_plots.py",  # without ../shared: its synthetic results only
 )
 
 
@@ -150,6 +151,17 @@ MUTATIONS = (
     Mutation("urdf_not_written", "muscleopt/io/formats.py",
              "    return write_urdf_parameters(model, values)",
              "    return Path(model.file).read_bytes()"),
+    Mutation("force_plot_lines_shifted", "muscleopt/forces/plots.py",
+             "axes.plot(sharing.time, values[:, index[name]], gid=name",
+             "axes.plot(sharing.time, values[:, index[name] - 1], gid=name"),
+    Mutation("force_plot_groups_by_lever_only", "muscleopt/forces/plots.py",
+             "weight = np.where(moment.max(axis=1, keepdims=True) > 0, moment, lever)",
+             "weight = -lever"),
+    Mutation("force_plot_infeasible_band_on_the_frame", "muscleopt/forces/plots.py",
+             "return [(edges[s], edges[e]) for s, e in zip(starts, ends)]",
+             "return [(time[s], time[e - 1]) for s, e in zip(starts, ends)]"),
+    Mutation("force_missing_moment_round_off_shown", "muscleopt/forces/sharing.py",
+             "> FEASIBILITY_TOLERANCE * scale)", "> 0 * scale)"),
 )
 
 
