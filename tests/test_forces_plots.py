@@ -38,7 +38,7 @@ def synthetic_sharing(muscles: int = 24, frames: int = 9, infeasible=(3, 4, 8)) 
                         ("hip_flexion", "knee_angle", "ankle_angle"), "activation-squared", 2.0,
                         activations, forces, np.zeros((frames, 3)), missing,
                         tuple("infeasible" if not f else "optimal" for f in feasible), feasible,
-                        arms)
+                        moment_arms=arms)
 
 
 def muscle_lines(axes):

@@ -233,7 +233,8 @@ def share_forces(capacities: MuscleCapacities, moments: np.ndarray,
     forces = activations * capacities.force_per_activation
     return ForceSharing(capacities.time, capacities.muscles, capacities.coordinates, criterion,
                         1.0 if criterion == "activation" else exponent, activations, forces,
-                        moments, missing, tuple(status), feasible, capacities.moment_arms)
+                        moments, missing, tuple(status), feasible,
+                        moment_arms=capacities.moment_arms)
 
 
 def _least_norm_active_set(A, tau, low, high, start, iterations: int = 50) -> np.ndarray:
