@@ -18,11 +18,15 @@ from muscleopt.errors import UserError
 @click.option("--criterion", type=click.Choice(["activation-squared", "activation"]), default=None,
               help="Sum of a^p (the setup's activation_exponent) or sum of a (an LP); default "
                    "from the setup's exponent (1: the LP).")
+@click.option("--passive", is_flag=True,
+              help="Include the muscles' passive fiber forces (Kaufman et al. 1991; OpenSim "
+                   "leaves them out): their moments are taken off what the activations must "
+                   "produce, and the forces written include them.")
 @click.option("--plots", "plots_folder", type=click.Path(path_type=Path), default=None,
               help="Also write activations.png and forces.png over time into this folder "
                    "(made if missing; its parent must exist).")
 @click.option("--force", is_flag=True, help="Overwrite existing outputs.")
-def forces(setup_file, results_dir, criterion, plots_folder, force):
+def forces(setup_file, results_dir, criterion, passive, plots_folder, force):
     """Muscle activations and forces that produce the motion's joint moments
     (OpenSim's static optimization), written as OpenSim writes them."""
     from muscleopt.forces.setup import read_static_optimization_setup, static_optimization
@@ -48,7 +52,7 @@ def forces(setup_file, results_dir, criterion, plots_folder, force):
         if plots_folder.is_dir():
             checked.extend(("--plots", plots_folder / name) for name in FILE_NAMES)
     check_outputs(checked, force=force)
-    sharing = static_optimization(setup, criterion)
+    sharing = static_optimization(setup, criterion, passive)
     shown = sharing.missing_mask()
     for f in sharing.infeasible_frames:
         missing = ", ".join(f"{c} {m:.6g}" for c, m, s in zip(
