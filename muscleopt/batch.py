@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import signal
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -22,7 +23,7 @@ from dataclasses import dataclass, field
 from typing import Iterable, Iterator, Sequence
 
 from muscleopt.errors import UserError
-from muscleopt.mapping.scale import ReferencePlan, ScaleResult, map_onto
+from muscleopt.mapping.scale import ReferencePlan, ScaleResult, map_onto, require_optimized
 
 OK, FAILED, GATE, NOT_RUN = "ok", "failed", "gate", "not_run"
 FALLBACKS = ("nnls", "tendon_fraction")
@@ -117,6 +118,7 @@ def process_target(plan: ReferencePlan, job: Job) -> TargetResult:
         if not target.muscles:
             raise UserError(f"{job.target}: the model has no muscles")
         result = map_onto(plan, target)
+        require_optimized(result)  # as scale: no unchanged copy passed off as a result
         if job.forces is not None:
             from muscleopt.mapping.force import scale_forces
             result = scale_forces(result, job.forces)
@@ -282,15 +284,17 @@ def run_cohort(plan: ReferencePlan, jobs: Sequence[Job], *, workers: int | None 
 # -- jobs from paths ------------------------------------------------------------------------------
 
 def unique_ids(stems: Iterable[str], reserved: Iterable[str] = ()) -> list[str]:
-    """Stems made unique in order, avoiding ``reserved``: a, a, b -> a, a-2, b."""
-    taken = set(reserved)
+    """Stems made unique in order, avoiding ``reserved``: a, a, b -> a, a-2, b.
+    Case is ignored (A, a -> A, a-2): on macOS and Windows the two ids would
+    name the same output files."""
+    taken = {name.casefold() for name in reserved}
     ids = []
     for stem in stems:
         candidate, count = stem, 1
-        while candidate in taken:
+        while candidate.casefold() in taken:
             count += 1
             candidate = f"{stem}-{count}"
-        taken.add(candidate)
+        taken.add(candidate.casefold())
         ids.append(candidate)
     return ids
 
@@ -382,16 +386,21 @@ def jobs_from_manifest(manifest, out_dir, warn=None) -> list[Job]:
         entries.append((line, values, numbers, id_))
     if not entries:
         raise UserError(f"{manifest}: no targets")
-    explicit: dict[str, int] = {}
+    explicit: dict[str, tuple[int, str]] = {}  # casefolded id -> (line, id): ids name files
     for line, _, _, id_ in entries:
-        if id_ and id_ in explicit:
-            raise UserError(f"{manifest}:{line}: id {id_!r} is already used on line {explicit[id_]}")
+        if id_ and id_.casefold() in explicit:
+            first_line, first = explicit[id_.casefold()]
+            case = "" if first == id_ else (f" as {first!r} (ids that differ only in case name "
+                                            "the same files on macOS and Windows)")
+            raise UserError(f"{manifest}:{line}: id {id_!r} is already used on line "
+                            f"{first_line}{case}")
         if id_:
-            explicit[id_] = line
+            explicit[id_.casefold()] = (line, id_)
     resolve = lambda path: path if os.path.isabs(path) else os.path.join(folder, path)
     # Stems fill in missing ids, made unique also against the explicit ones.
     stems = iter(unique_ids((os.path.splitext(os.path.basename(values["target"]))[0]
-                             for _, values, _, id_ in entries if not id_), reserved=explicit))
+                             for _, values, _, id_ in entries if not id_),
+                            reserved=[id_ for _, id_ in explicit.values()]))
     ids = [id_ or next(stems) for _, _, _, id_ in entries]
     jobs = []
     for (line, values, numbers, _), id_ in zip(entries, ids):
@@ -400,9 +409,26 @@ def jobs_from_manifest(manifest, out_dir, warn=None) -> list[Job]:
         output, report = _output_paths(out_dir, id_, muscles_file or target)
         if values.get("output"):
             output = resolve(values["output"])
+            _check_output_format(manifest, line, values["output"], muscles_file or target)
         jobs.append(Job(id_, target, output, report, muscles_file,
                         numbers.get("height"), numbers.get("mass")))
     return jobs
+
+
+def _check_output_format(manifest: str, line: int, output: str, edited: str) -> None:
+    """The optimized model is written in its input's format: refuse an
+    ``output`` whose name says another (as ``scale -o`` does). A target of an
+    unknown format is left to fail alone when it is read."""
+    from muscleopt.io.formats import format_of_file
+
+    try:
+        allowed = format_of_file(edited).suffixes
+    except UserError:
+        return
+    if os.path.splitext(output)[1].lower() not in allowed:
+        raise UserError(f"{manifest}:{line}: output {output} is the optimized model, written in "
+                        f"the format of {os.path.basename(edited)}; give a name ending in "
+                        f"{' or '.join(sorted(allowed))}")
 
 
 # -- the cohort's summary and JUnit file ----------------------------------------------------------
@@ -462,10 +488,18 @@ def summary_csv(outcomes: Sequence[Outcome]) -> bytes:
     return frame.to_csv(index=False).encode()
 
 
+# Characters XML 1.0 cannot hold (ElementTree writes them as they are: the file would not parse).
+_NOT_XML = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
+
+
+def _xml_text(text: str) -> str:
+    return _NOT_XML.sub("\ufffd", str(text))
+
+
 def junit_bytes(outcomes: Sequence[Outcome], seconds: float, name: str = "muscleopt batch") -> bytes:
     """JUnit XML: one testsuite, one testcase per target; <error> when it
     could not be processed, <failure> when it breached a gate, <skipped>
-    when it was not run."""
+    when it was not run. Characters XML cannot hold become U+FFFD."""
     from xml.etree import ElementTree
 
     count = lambda status: sum(1 for o in outcomes if o.status == status)
@@ -473,17 +507,16 @@ def junit_bytes(outcomes: Sequence[Outcome], seconds: float, name: str = "muscle
                                 failures=str(count(GATE)), errors=str(count(FAILED)),
                                 skipped=str(count(NOT_RUN)), time=f"{seconds:.3f}")
     for outcome in outcomes:
+        message = _xml_text(outcome.message)
         case = ElementTree.SubElement(
-            suite, "testcase", classname="muscleopt.batch", name=outcome.job.id,
-            file=outcome.job.target,
+            suite, "testcase", classname="muscleopt.batch", name=_xml_text(outcome.job.id),
+            file=_xml_text(outcome.job.target),
             time=f"{outcome.seconds:.3f}" if math.isfinite(outcome.seconds) else "0")
         if outcome.status == FAILED:
-            ElementTree.SubElement(case, "error", message=outcome.message,
-                                   type="error").text = outcome.message
+            ElementTree.SubElement(case, "error", message=message, type="error").text = message
         elif outcome.status == GATE:
-            ElementTree.SubElement(case, "failure", message=outcome.message,
-                                   type="gate").text = outcome.message
+            ElementTree.SubElement(case, "failure", message=message, type="gate").text = message
         elif outcome.status == NOT_RUN:
-            ElementTree.SubElement(case, "skipped", message=outcome.message or "not run")
+            ElementTree.SubElement(case, "skipped", message=message or "not run")
     ElementTree.indent(suite)
     return ElementTree.tostring(suite, encoding="utf-8", xml_declaration=True) + b"\n"

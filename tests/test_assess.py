@@ -121,6 +121,20 @@ def test_muscles_the_model_lacks_are_skipped_with_a_reason():
     assert row.status == "skipped" and math.isnan(row.rmse)
 
 
+def test_muscles_over_a_coordinate_the_model_locks_are_skipped_with_a_reason():
+    """A locked coordinate stays at its default in the model: its muscles'
+    lengths are not those of the reference's poses, so they are not compared."""
+    reference = read_model(LEG_REFERENCE)
+    coordinates = dict(reference.coordinates)
+    coordinates["ankle_angle_r"] = replace(coordinates["ankle_angle_r"], locked=True)
+    assessment = assess_models(reference, [replace(reference, coordinates=coordinates)],
+                               n_error=3)
+    soleus = assessment.models[0].muscle("soleus_r")
+    assert soleus.status == "skipped"
+    assert soleus.reason == "spans ankle_angle_r, which is locked in the model"
+    assert assessment.models[0].muscle("vas_lat_r").metrics.rmse < 1e-12  # itself
+
+
 def test_a_model_without_equilibria_is_skipped_saying_so():
     """The shared LHDL target carries placeholder parameters (l_s longer than
     its paths for some muscles): no equilibrium, so those muscles are skipped."""
@@ -406,6 +420,8 @@ def test_assess_and_batch_share_one_definition_of_the_mapping_gates(capsys):
     for command in ("assess", "batch"):
         code, out, _ = run(capsys, command, "--help")
         assert code == 0 and "exit 1" in " ".join(out.split())
+    code, out, _ = run(capsys, "assess", "--help")
+    assert "--convergence FIRST:LAST[:STEP]" in out  # as parse_range takes it
 
 
 def test_assess_command_convergence(tmp_path, capsys):
@@ -442,3 +458,43 @@ def test_convergence_needs_exactly_one_model(capsys):
     code, _, err = run(capsys, "assess", LEG_REFERENCE, LEG_TARGET, LEG_TARGET,
                        "--convergence", "3:5")
     assert code == 2 and "exactly one MODEL" in err
+
+
+def test_assess_never_writes_over_an_input_even_with_force(tmp_path, capsys):
+    """As every command: an output that is an input is refused before any work,
+    --force or not (it would replace the model being assessed)."""
+    target = tmp_path / "target.osim"
+    target.write_bytes(LEG_TARGET.read_bytes())
+    before = target.read_bytes()
+    code, out, err = run(capsys, "assess", LEG_REFERENCE, target, "--n-error", "2",
+                         "--write-baseline", target, "--force")
+    assert code == 2 and "would overwrite the input" in err and err.count("\n") == 1, err
+    assert target.read_bytes() == before and out == ""
+
+
+def test_assess_refuses_one_path_for_two_outputs_and_a_baseline_in_another_format(
+        tmp_path, capsys):
+    both = tmp_path / "both.csv"
+    code, _, err = run(capsys, "assess", LEG_REFERENCE, LEG_TARGET, "--n-error", "2",
+                       "--report", both, "--write-baseline", both)
+    assert code == 2 and "given as both --report and --write-baseline" in err, err
+    code, _, err = run(capsys, "assess", LEG_REFERENCE, LEG_TARGET, "--n-error", "2",
+                       "--write-baseline", tmp_path / "baseline.csv")
+    assert code == 2 and "give a name ending in .osim" in err and err.count("\n") == 1, err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_every_muscle_gets_its_own_figure_file_whatever_its_name():
+    """Muscle names that differ only in characters a file name cannot hold
+    (spaces, non-ASCII letters) or in case (one file on macOS and Windows)
+    must not share a figure file: the plots would be refused, or one lost."""
+    from types import SimpleNamespace
+
+    names = ["glut max", "glut_max", "μ1", "ν1", "Soleus", "soleus", "a/b", "a:b", "plain_r"]
+    assessment = SimpleNamespace(models=[SimpleNamespace(
+        muscles=[SimpleNamespace(muscle=name) for name in names])])
+    files = [file for file, _ in figures(assessment)][2:]
+    assert len({file.lower() for file in files}) == len(names), files
+    assert files[-1] == "fiber_length_plain_r.png" and files[0] == "fiber_length_glut_max.png"
+    assert "fiber_length_μ1.png" in files
+    assert all("/" not in file and ":" not in file and file.endswith(".png") for file in files)

@@ -335,3 +335,62 @@ def test_rajagopal_glmax1_residual_is_opensims_far_side_wrap(tmp_path):
                              ours["target"][keep], sample.tendon_length[keep],
                              sample.musculotendon_length[keep])
     assert without.rmse == pytest.approx(2.39e-3, abs=0.02e-3)
+
+
+def test_muscles_over_a_coordinate_the_target_locks_or_couples_are_skipped():
+    """A coordinate the reference samples but the target locks (it stays at its
+    default) or drives by a coupler (it follows another coordinate) cannot take
+    the sampled values in the target: fitting its muscles would map the
+    reference's range onto lengths of other poses. They are skipped, saying why;
+    the other muscles get the values they get without the change."""
+    from dataclasses import replace
+
+    from muscleopt.io.models import read_model
+    from muscleopt.model.description import CoordinateCoupler, Source
+    from muscleopt.model.functions import LinearFunction
+
+    reference = read_model("sample_models/leg_reference.osim")
+    target = read_model("sample_models/leg_target.osim")
+    plain = {m.muscle: m for m in scale(reference, target, n_eval=4).muscles}
+    coordinates = dict(target.coordinates)
+    coordinates["knee_angle_r"] = replace(coordinates["knee_angle_r"], locked=True)
+    locked = replace(target, coordinates=coordinates)
+    coupler = CoordinateCoupler("ankle_follows_knee", "ankle_angle_r", ("knee_angle_r",),
+                                LinearFunction(0.1, 0.0), Source("test"))
+    coupled = replace(target, couplers=target.couplers + (coupler,))
+    for model, coordinate, words in ((locked, "knee_angle_r", "is locked in the target"),
+                                     (coupled, "ankle_angle_r", "a coupler drives in the target")):
+        result = {m.muscle: m for m in scale(reference, model, n_eval=4).muscles}
+        for name, muscle in result.items():
+            if coordinate in muscle.coordinates or coordinate in plain[name].coordinates:
+                assert muscle.status == "skipped", name
+                assert coordinate in muscle.reason and words in muscle.reason, muscle.reason
+            else:
+                assert muscle.status == "optimized", name
+                assert muscle.optimal_fiber_length == plain[name].optimal_fiber_length
+    assert result["soleus_r"].status == "skipped" and result["vas_lat_r"].status == "optimized"
+
+
+def test_a_skipped_muscle_of_the_target_reports_the_values_it_keeps():
+    """A muscle skipped before its fit (here: its coordinate is locked in the
+    target) still has its reference and target values in the report: the new
+    values of a skipped muscle are the target's own, as written."""
+    from dataclasses import replace
+
+    from muscleopt.io.models import read_model
+
+    reference = read_model("sample_models/leg_reference.osim")
+    target = read_model("sample_models/leg_target.osim")
+    coordinates = dict(target.coordinates)
+    coordinates["ankle_angle_r"] = replace(coordinates["ankle_angle_r"], locked=True)
+    result = scale(reference, replace(target, coordinates=coordinates), n_eval=3,
+                   muscles=("soleus_r", "vas_lat_r"))
+    row = result.report().set_index("muscle").loc["soleus_r"]
+    own, theirs = target.muscles["soleus_r"], reference.muscles["soleus_r"]
+    assert row.status == "skipped" and "locked" in row.reason
+    assert row.target_optimal_fiber_length_before == own.optimal_fiber_length
+    assert row.optimal_fiber_length == own.optimal_fiber_length
+    assert row.tendon_slack_length == own.tendon_slack_length
+    assert row.reference_optimal_fiber_length == theirs.optimal_fiber_length
+    assert row.optimal_fiber_length_change_percent == 0.0
+    assert row.coordinates == "ankle_angle_r"

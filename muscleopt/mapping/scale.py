@@ -230,13 +230,24 @@ def map_onto(plan: ReferencePlan, target,
         muscle, span = reference_model.muscles[name], plan.spans[name]
         if name not in target_model.muscles:
             results[name] = MuscleResult(name, muscle.type, SKIPPED, "not in the target model")
-        elif not span.coordinates:
+            continue
+        # Skipped before any fit: the report still shows the values the muscle keeps.
+        own = target_model.muscles[name]
+        known = dict(coordinates=span.coordinates,
+                     reference_optimal_fiber_length=muscle.optimal_fiber_length,
+                     reference_tendon_slack_length=muscle.tendon_slack_length,
+                     target_optimal_fiber_length_before=own.optimal_fiber_length,
+                     target_tendon_slack_length_before=own.tendon_slack_length)
+        if not span.coordinates:
             detail = "; ".join(f"{c}: {r}" for c, r in span.skipped) or "no joint between its bodies"
-            results[name] = MuscleResult(name, muscle.type, SKIPPED,
-                                         f"spans no unlocked coordinate ({detail})")
+            results[name] = MuscleResult(name, own.type, SKIPPED,
+                                         f"spans no unlocked coordinate ({detail})", **known)
         elif missing := [c for c in span.coordinates if c not in target_model.coordinates]:
-            results[name] = MuscleResult(name, muscle.type, SKIPPED,
-                                         f"spans {', '.join(missing)}, which the target lacks")
+            results[name] = MuscleResult(name, own.type, SKIPPED,
+                                         f"spans {', '.join(missing)}, which the target lacks",
+                                         **known)
+        elif fixed := immovable_coordinates(target_model, span.coordinates, "the target"):
+            results[name] = MuscleResult(name, own.type, SKIPPED, f"spans {fixed}", **known)
     done, evaluated = 0, 0
     total = sum(1 for names in plan.groups.values() for n in names if n not in results)
     for coordinate_names, names in plan.groups.items():
@@ -256,6 +267,21 @@ def map_onto(plan: ReferencePlan, target,
     ordered = tuple(results[name] for name in plan.muscles)
     return ScaleResult(reference_model, target_model, plan.settings, ordered,
                        time.perf_counter() - started + plan.seconds, evaluated)
+
+
+def immovable_coordinates(model: Model, coordinates: Sequence[str], where: str) -> str:
+    """Which of ``coordinates`` (present in ``model``) cannot follow a
+    sampled value there, in words ("" if all can): a locked coordinate stays
+    at its default and a coupler's dependent follows its independent, so the
+    model's lengths would not be those of the sampled poses."""
+    driven = {coupler.dependent for coupler in model.couplers}
+    locked = [c for c in coordinates if model.coordinates[c].locked]
+    coupled = [c for c in coordinates if c in driven and c not in locked]
+    said = ([f"{', '.join(locked)}, which {'is' if len(locked) == 1 else 'are'} locked in {where}"]
+            if locked else [])
+    if coupled:
+        said.append(f"{', '.join(coupled)}, which a coupler drives in {where}")
+    return "; ".join(said)
 
 
 def scale(reference, target, settings: ScaleSettings | None = None, *,
@@ -322,9 +348,14 @@ def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
     base["poses_used"] = int(np.count_nonzero(used))
     signed = signed_tendon_length(muscle.type)
     if np.count_nonzero(used) < 2:
-        return MuscleResult(status=SKIPPED, reason=f"only {np.count_nonzero(used)} poses with "
-                            f"normalized fiber length above {sample.minimum_normalized_fiber_length:.3g}",
-                            warnings=tuple(warnings), **base)
+        kept = int(np.count_nonzero(sample.used))
+        if kept >= 2:  # the reference kept enough: the target's path lost them
+            reason = (f"only {np.count_nonzero(used)} of the {kept} poses the reference keeps has "
+                      "a length of the target's path")
+        else:
+            reason = (f"only {kept} poses with normalized fiber length above "
+                      f"{sample.minimum_normalized_fiber_length:.3g}")
+        return MuscleResult(status=SKIPPED, reason=reason, warnings=tuple(warnings), **base)
     fit = fit_parameters(sample.fiber_on_tendon[used],
                          sample.normalized_tendon_length[used],
                          target_length[used],
