@@ -47,6 +47,7 @@ FAST_TESTS = (
     "tests/test_ordering.py",
     "tests/test_scale.py",  # without ../shared: only its sample-model tests run
     "tests/test_mjcf.py",  # its own small model; myo-sim's models when installed
+    "tests/test_forces_plots.py",  # without ../shared: its synthetic results only
 )
 
 
@@ -174,6 +175,17 @@ MUTATIONS = (
     Mutation("mjcf_moment_arms_without_couplers", "muscleopt/paths/moment_arms.py",
              "musculotendon_lengths(skeleton, apply_couplers(skeleton, np.concatenate([plus, minus])),",
              "musculotendon_lengths(skeleton, np.concatenate([plus, minus]),"),
+    Mutation("force_plot_lines_shifted", "muscleopt/forces/plots.py",
+             "axes.plot(sharing.time, values[:, index[name]], gid=name",
+             "axes.plot(sharing.time, values[:, index[name] - 1], gid=name"),
+    Mutation("force_plot_groups_by_lever_only", "muscleopt/forces/plots.py",
+             "weight = np.where(moment.max(axis=1, keepdims=True) > 0, moment, lever)",
+             "weight = -lever"),
+    Mutation("force_plot_infeasible_band_on_the_frame", "muscleopt/forces/plots.py",
+             "return [(edges[s], edges[e]) for s, e in zip(starts, ends)]",
+             "return [(time[s], time[e - 1]) for s, e in zip(starts, ends)]"),
+    Mutation("force_missing_moment_round_off_shown", "muscleopt/forces/sharing.py",
+             "> FEASIBILITY_TOLERANCE * scale)", "> 0 * scale)"),
 )
 
 

@@ -94,7 +94,8 @@ class ForceSharing:
     muscles could not produce (0 where feasible); ``passive_forces`` (F, M)
     the passive part of ``forces`` (zero without ``passive``); ``status``
     (F,) is the solver's word per frame ("optimal", or HiGHS's status
-    message); ``feasible`` (F,) bool."""
+    message); ``feasible`` (F,) bool; ``moment_arms`` (F, M, C) of the
+    muscles about ``coordinates`` (m)."""
 
     time: np.ndarray
     muscles: tuple[str, ...]
@@ -109,10 +110,19 @@ class ForceSharing:
     feasible: np.ndarray
     passive_forces: np.ndarray | None = None
     passive: bool = False
+    moment_arms: np.ndarray | None = None
 
     @property
     def infeasible_frames(self) -> np.ndarray:
         return np.flatnonzero(~self.feasible)
+
+    def missing_mask(self) -> np.ndarray:
+        """(F, C) bool: where a frame misses a moment beyond the feasibility
+        tolerance (the bounded least-squares round-off elsewhere is not a
+        missing moment)."""
+        scale = np.maximum(1.0, np.abs(self.moments).max(axis=1, initial=0.0))[:, None]
+        return ~self.feasible[:, None] & (np.abs(self.missing_moment)
+                                           > FEASIBILITY_TOLERANCE * scale)
 
 
 def unconstrained_coordinates(skeleton: Skeleton) -> tuple[str, ...]:
@@ -330,7 +340,8 @@ def share_forces(capacities: MuscleCapacities, moments: np.ndarray,
     forces = activations * capacities.force_per_activation + passive_forces
     return ForceSharing(capacities.time, capacities.muscles, capacities.coordinates, criterion,
                         1.0 if criterion == "activation" else exponent, activations, forces,
-                        moments, missing, tuple(status), feasible, passive_forces, passive)
+                        moments, missing, tuple(status), feasible, passive_forces, passive,
+                        moment_arms=capacities.moment_arms)
 
 
 def _first_order_optimal(A, tau, low, high, a, exponent, tolerance: float = 1e-6) -> bool:
