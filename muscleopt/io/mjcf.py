@@ -48,13 +48,12 @@ INSTALL_HINT = "pip install 'muscleopt[mujoco]'"
 UNLIMITED_HINGE_RANGE = (-math.pi, math.pi)
 
 
-def import_mujoco(path) -> Any:
+def import_mujoco(path, needs: str = "reading MuJoCo (MJCF) models needs") -> Any:
     """The ``mujoco`` module, or one line saying how to install it."""
     try:
         import mujoco
     except ImportError:
-        raise UserError(f"{path}: reading MuJoCo (MJCF) models needs the mujoco package "
-                        f"({INSTALL_HINT})") from None
+        raise UserError(f"{path}: {needs} the mujoco package ({INSTALL_HINT})") from None
     return mujoco
 
 

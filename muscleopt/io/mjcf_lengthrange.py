@@ -23,16 +23,9 @@ import numpy as np
 
 from muscleopt.errors import ModelError, UserError
 
-INSTALL_HINT = "pip install 'muscleopt[mujoco]'"
-
-
 def _mujoco(what) -> Any:
-    try:
-        import mujoco
-    except ImportError:
-        raise UserError(f"{what}: MuJoCo's length ranges need the mujoco package "
-                        f"({INSTALL_HINT})") from None
-    return mujoco
+    from muscleopt.io.mjcf import import_mujoco
+    return import_mujoco(what, "MuJoCo's length ranges need")
 
 
 def muscle_actuators(model) -> np.ndarray:

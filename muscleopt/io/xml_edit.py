@@ -264,6 +264,29 @@ def child_value(element, tag: str) -> float | None:
         return None
 
 
+def _locate(data: bytes, name: str, owners, values: Mapping, what: str):
+    """The owners found in ``data``, its element spans and each element's
+    index among them (the byte offsets the edits are made at); None when
+    ``values`` asks for no edit. Refuses owners that are absent, and a file
+    whose elements the scanner and lxml do not see alike."""
+    tree = parse_xml_bytes(data, name)
+    found = owners(tree.getroot())
+    if not found:
+        raise ModelError(f"the model has no {what} to write into", name)
+    missing = sorted(set(values) - set(found))
+    if missing:
+        raise ModelError(f"{what} not found to write: {', '.join(missing)}", name)
+    if not any(values.values()):
+        return None
+    spans = scan(data, name)
+    elements = [e for e in tree.getroot().iter() if isinstance(e.tag, str)]
+    if len(elements) != len(spans) or any(
+            _local(element.tag) != _local(span.tag) for element, span in zip(elements, spans)):
+        raise ModelError("cannot locate the elements to edit (the file's structure is not "
+                         "what the XML parser reads)", name)
+    return found, spans, {element: i for i, element in enumerate(elements)}
+
+
 def write_child_values(data: bytes, name: str, owners: Callable[[object], Mapping[str, object]],
                        values: Mapping[str, Mapping[str, float]], what: str = "muscles") -> bytes:
     """``data`` with, for each key of ``values``, the text of the child
@@ -274,22 +297,10 @@ def write_child_values(data: bytes, name: str, owners: Callable[[object], Mappin
     ``owners`` finds the owner elements (e.g. muscles by name) in an lxml
     root; it is applied to the original and to the edited document, whose
     values are then read back."""
-    tree = parse_xml_bytes(data, name)
-    found = owners(tree.getroot())
-    if not found:
-        raise ModelError(f"the model has no {what} to write into", name)
-    missing = sorted(set(values) - set(found))
-    if missing:
-        raise ModelError(f"{what} not found to write: {', '.join(missing)}", name)
-    if not any(values.values()):
+    located = _locate(data, name, owners, values, what)
+    if located is None:
         return data
-    spans = scan(data, name)
-    elements = [e for e in tree.getroot().iter() if isinstance(e.tag, str)]
-    if len(elements) != len(spans) or any(
-            _local(element.tag) != _local(span.tag) for element, span in zip(elements, spans)):
-        raise ModelError("cannot locate the elements to edit (the file's structure is not "
-                         "what the XML parser reads)", name)
-    position = {element: i for i, element in enumerate(elements)}
+    found, spans, position = located
     replacements = []
     for key, tags in values.items():
         owner = found[key]
@@ -369,22 +380,10 @@ def write_attribute_values(data: bytes, name: str, owners: Callable[[object], Ma
     default, or the program's) is added at the end of the start tag. Every
     other byte is kept; the result is parsed again and every written value
     read back. ``owners`` as for ``write_child_values``."""
-    tree = parse_xml_bytes(data, name)
-    found = owners(tree.getroot())
-    if not found:
-        raise ModelError(f"the model has no {what} to write into", name)
-    missing = sorted(set(values) - set(found))
-    if missing:
-        raise ModelError(f"{what} not found to write: {', '.join(missing)}", name)
-    if not any(values.values()):
+    located = _locate(data, name, owners, values, what)
+    if located is None:
         return data
-    spans = scan(data, name)
-    elements = [e for e in tree.getroot().iter() if isinstance(e.tag, str)]
-    if len(elements) != len(spans) or any(
-            _local(element.tag) != _local(span.tag) for element, span in zip(elements, spans)):
-        raise ModelError("cannot locate the elements to edit (the file's structure is not "
-                         "what the XML parser reads)", name)
-    position = {element: i for i, element in enumerate(elements)}
+    found, spans, position = located
     replacements = []
     for key, attributes in values.items():
         span = spans[position[found[key]]]
