@@ -57,6 +57,45 @@ def test_many_muscles_are_grouped_by_the_coordinate_they_act_about():
     assert muscle_groups(few) == {"all muscles": few.muscles}
 
 
+def test_actuators_get_a_panel_of_their_own():
+    """Reserves and residuals are controls of any sign and size: they are
+    drawn apart from the muscles, on their own axis."""
+    from dataclasses import replace
+
+    for muscles in (6, 24):
+        sharing = synthetic_sharing(muscles=muscles)
+        reserves = tuple(sharing.muscles[-2:])
+        sharing = replace(sharing, actuators=reserves)
+        sharing.activations[:, -2:] = [[-125.0, 30.0]]
+        groups = muscle_groups(sharing)
+        assert list(groups)[-1] == "actuators" and groups["actuators"] == reserves
+        assert all(reserves[0] not in members for title, members in groups.items()
+                   if title != "actuators")
+        figure = activation_figure(sharing)
+        panel = next(a for a in figure.axes if a.get_title(loc="left") == "actuators")
+        assert panel.get_ylabel() == "control [-]"
+        assert set(muscle_lines(panel)) == set(reserves)
+        assert panel.get_ylim()[0] < -125.0
+        muscle_panel = figure.axes[0]
+        assert muscle_panel.get_ylabel() == "activation [-]"
+        assert muscle_panel.get_ylim()[0] == 0.0  # the muscles' axis is not stretched
+        force_panel = next(a for a in force_figure(sharing).axes
+                           if a.get_title(loc="left") == "actuators")
+        assert force_panel.get_ylabel() == "force [N] or torque [N m]"
+
+
+def test_reserves_are_plotted_as_actuators(capsys, tmp_path):
+    setup = shared_model(FOLDER + "arm26_Setup_StaticOptimization.xml")
+    code, out, err = run_cli(capsys, "forces", "--setup", setup, "--results-dir", tmp_path,
+                             "--reserves", "10")
+    assert code == 0, err
+    from muscleopt.forces.setup import read_static_optimization_setup, static_optimization
+
+    sharing = static_optimization(read_static_optimization_setup(setup), reserves=10.0)
+    assert sharing.actuators == ("r_shoulder_elev_reserve", "r_elbow_flex_reserve")
+    assert list(muscle_groups(sharing)) == ["all muscles", "actuators"]
+
+
 def test_activation_figure_draws_the_activations_and_marks_infeasible_frames():
     sharing = synthetic_sharing()
     figure = activation_figure(sharing)

@@ -26,6 +26,7 @@ LINE_COLOURS = ["#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00"
 LINE_STYLES = ["-", "--", ":", "-."]
 INFEASIBLE_COLOUR = "#D55E00"
 OTHER_GROUP = "other"
+ACTUATOR_GROUP = "actuators"
 FILE_NAMES = ("activations.png", "forces.png")
 
 
@@ -34,11 +35,14 @@ def muscle_groups(sharing, limit: int = MAX_LINES_PER_PANEL) -> dict[str, tuple[
     most ``limit``; otherwise grouped by the coordinate each muscle produces
     the largest mean |moment| about over the motion (|moment arm x force|;
     |moment arm| where the force is 0 throughout), in the order of
-    ``sharing.coordinates``. Names without moment arms (actuators) and
-    muscles with none go to "other"."""
-    names = tuple(sharing.muscles)
+    ``sharing.coordinates``; muscles with no moment arm go to "other".
+    Actuators (``sharing.actuators``: controls, not activations, of any
+    sign and size) get a last panel of their own."""
+    actuators = tuple(getattr(sharing, "actuators", ()))
+    names = tuple(n for n in sharing.muscles if n not in actuators)
+    own = {ACTUATOR_GROUP: actuators} if actuators else {}
     if len(names) <= limit:
-        return {"all muscles": names}
+        return {"all muscles": names, **own}
     arms = getattr(sharing, "moment_arms", None)
     with_arms = 0 if arms is None else arms.shape[1]
     home: dict[str, str] = {}
@@ -47,11 +51,12 @@ def muscle_groups(sharing, limit: int = MAX_LINES_PER_PANEL) -> dict[str, tuple[
         moment = np.mean(np.abs(arms) * forces, axis=0)  # (M, C)
         lever = np.mean(np.abs(arms), axis=0)
         weight = np.where(moment.max(axis=1, keepdims=True) > 0, moment, lever)
-        for m in range(with_arms):
-            if weight[m].max() > 0:
-                home[names[m]] = sharing.coordinates[int(np.argmax(weight[m]))]
+        for m, name in enumerate(sharing.muscles[:with_arms]):
+            if name not in actuators and weight[m].max() > 0:
+                home[name] = sharing.coordinates[int(np.argmax(weight[m]))]
     groups = {c: tuple(n for n in names if home.get(n) == c) for c in sharing.coordinates}
     groups[OTHER_GROUP] = tuple(n for n in names if n not in home)
+    groups.update(own)
     return {title: members for title, members in groups.items() if members}
 
 
@@ -83,7 +88,8 @@ def _criterion_text(sharing) -> str:
 
 
 def _over_time(sharing, values: np.ndarray, quantity: str, unit: str, groups=None,
-               y_floor: float | None = None, y_ceiling: float | None = None):
+               y_floor: float | None = None, y_ceiling: float | None = None,
+               actuator_label: str = "control [-]"):
     import matplotlib
     from matplotlib.figure import Figure
 
@@ -102,9 +108,12 @@ def _over_time(sharing, values: np.ndarray, quantity: str, unit: str, groups=Non
                           linestyle=LINE_STYLES[(k // len(LINE_COLOURS)) % len(LINE_STYLES)],
                           linewidth=1.2)
             _shade(axes, spans, label=True)
-            axes.set_ylabel(f"{quantity} [{unit}]")
+            actuator_panel = title == ACTUATOR_GROUP and members == tuple(
+                getattr(sharing, "actuators", ()))
+            axes.set_ylabel(actuator_label if actuator_panel else f"{quantity} [{unit}]")
             shown = values[:, [index[name] for name in members]]
-            if y_floor is not None and np.nanmin(shown, initial=0.0) >= y_floor:
+            if not actuator_panel and y_floor is not None and \
+                    np.nanmin(shown, initial=0.0) >= y_floor:
                 # Activations from 0 to at least 1, forces from 0: comparable
                 # panels (not when an actuator's control goes negative).
                 low, high = axes.get_ylim()
@@ -153,7 +162,8 @@ def activation_figure(sharing, groups=None):
 
 def force_figure(sharing, groups=None):
     """Muscle forces (N) over time, as ``activation_figure``."""
-    return _over_time(sharing, np.asarray(sharing.forces), "force", "N", groups, y_floor=0.0)
+    return _over_time(sharing, np.asarray(sharing.forces), "force", "N", groups, y_floor=0.0,
+                      actuator_label="force [N] or torque [N m]")
 
 
 def figures(sharing, groups=None):

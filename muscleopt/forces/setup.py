@@ -14,7 +14,7 @@ Units: seconds, hertz.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -190,6 +190,8 @@ def static_optimization_outputs(setup: StaticOptimizationSetup, criterion: str |
     if criterion is None:
         criterion = "activation" if setup.activation_exponent == 1.0 else "activation-squared"
     sharing = share_forces(capacities, required, criterion, setup.activation_exponent, passive)
+    if forces.actuators:
+        sharing = replace(sharing, actuators=tuple(a.name for a in forces.actuators))
     external = (external_force_records(skeleton, loads, trajectories.time, values)
                 if loads is not None else ((), np.zeros((trajectories.time.size, 0))))
     table = force_table(model, sharing, forces, skeleton.coordinate_names, values, speeds,

@@ -95,7 +95,9 @@ class ForceSharing:
     the passive part of ``forces`` (zero without ``passive``); ``status``
     (F,) is the solver's word per frame ("optimal", or HiGHS's status
     message); ``feasible`` (F,) bool; ``moment_arms`` (F, M, C) of the
-    muscles about ``coordinates`` (m)."""
+    muscles about ``coordinates`` (m); ``actuators``: the names of
+    ``muscles`` that are actuators (their "activations" are controls, their
+    forces control · optimal force)."""
 
     time: np.ndarray
     muscles: tuple[str, ...]
@@ -111,6 +113,7 @@ class ForceSharing:
     passive_forces: np.ndarray | None = None
     passive: bool = False
     moment_arms: np.ndarray | None = None
+    actuators: tuple[str, ...] = ()  # the names among ``muscles`` that are actuators
 
     @property
     def infeasible_frames(self) -> np.ndarray:
