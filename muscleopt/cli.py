@@ -255,6 +255,18 @@ def run_scale(obj, reference, target, settings, *, output, report, force, output
     halves = lambda offset: lambda done, total: progress(offset * total + done, 2 * total)
     try:
         target_model = read_model(target, muscles_file)
+        # An MJCF target whose muscles live in included files is written as several
+        # files: the copies are checked as the other outputs, before the fit.
+        from muscleopt.io.mjcf import included_files
+        from muscleopt.io.writers import included_outputs
+        copies = included_outputs(target_model, output)
+        if copies:
+            check_outputs([(output_option, output), ("--report", report),
+                           ("--write-setup", write_setup)]
+                          + [(f"{output_option} (copy of {Path(original).name})", copy)
+                             for original, copy in copies.items()],
+                          [reference, target, *included_files(target), muscles_file,
+                           reference_muscles_file, setup, *copies], force)
         # The reference's plan comes from the cache when an entry exists.
         plan = cached_plan(reference, settings, muscles_file=reference_muscles_file,
                            cache_dir=cache_dir, progress=halves(0),
@@ -267,7 +279,7 @@ def run_scale(obj, reference, target, settings, *, output, report, force, output
     if forces is not None:
         from muscleopt.mapping.force import scale_forces
         result = scale_forces(result, forces)
-    outputs = [(output, result.model_bytes())]
+    outputs = list(result.model_files(output))
     if report is not None:
         outputs.append((report, report_bytes(result, str(report))))
     if write_setup is not None:

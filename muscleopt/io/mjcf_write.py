@@ -6,27 +6,39 @@ attribute's value is replaced in place, or added to the element when the
 value came from a default class or MuJoCo computed it
 (muscleopt.io.xml_edit.write_attribute_values).
 
-Only the model's own file is edited. A muscle whose actuator is defined in an
-``<include>``d file is refused with one line: the output would have to be
-several files, with the includes redirected. Units: metres, newtons.
+A muscle whose actuator is defined in an ``<include>``d file (every MyoSuite
+model) is written by ``write_mjcf_files``: the output is the top-level file
+with only the ``file=`` of the ``<include>`` holding the actuators redirected
+(its file name, not its folder) to a copy of the included file with its
+lengthrange (and force) attributes edited, written next to the original as
+``<output stem>_<included name>``; an included file that includes the edited
+one is copied too, with only that ``file=`` redirected. MuJoCo resolves an
+include against the top-level file's folder first (then the including
+file's), and meshdir against the top-level file's folder; so the output must
+be in the target's folder, and each copy sits where its original is: every
+path that is not redirected then resolves as before. ``write_mjcf_parameters`` (one
+file, no output name) still refuses them in one line. Units: metres, newtons.
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Mapping
 
-from muscleopt.errors import ModelError
+from muscleopt.errors import ModelError, UserError
 from muscleopt.io.files import read_regular
 from muscleopt.io.xml_edit import format_value, write_attribute_values
 from muscleopt.model.description import Model
 
 ACTUATOR_ELEMENTS = ("muscle", "general")
+# The root element of an included file: MyoSuite's are <mujocoinclude>.
+INCLUDED_ROOTS = ("mujoco", "mujocoinclude")
 
 
-def _actuators_of(path: str):
+def _actuators_of(path: str, roots: tuple[str, ...] = ("mujoco",)):
     def actuators(root) -> dict[str, object]:
         """The named <muscle> and <general> elements of the file's <actuator> sections."""
-        if not isinstance(root.tag, str) or root.tag != "mujoco":
+        if not isinstance(root.tag, str) or root.tag not in roots:
             raise ModelError(f"not an MJCF model (root element is <{root.tag}>, expected "
                              "<mujoco>)", path, root.sourceline)
         found = {}
@@ -47,7 +59,8 @@ def lengthrange_text(muscle, optimal_length: float, tendon_length: float) -> str
 
 
 def mjcf_attribute_values(model: Model, values: Mapping[str, Mapping[str, float]],
-                          elements: Mapping[str, object]) -> dict[str, dict[str, str]]:
+                          elements: Mapping[str, object],
+                          file: str | None = None) -> dict[str, dict[str, str]]:
     """{actuator: {attribute: text}} for the new values of each muscle."""
     out = {}
     for name, new in values.items():
@@ -61,7 +74,7 @@ def mjcf_attribute_values(model: Model, values: Mapping[str, Mapping[str, float]
             element = elements.get(name)
             if element is not None and element.tag != "muscle":
                 raise ModelError("a <general> muscle's force is in gainprm and biasprm: force "
-                                 "scaling writes <muscle> elements only", model.file,
+                                 "scaling writes <muscle> elements only", file or model.file,
                                  element.sourceline, f"<general name={name!r}>")
             attributes["force"] = format_value(new["max_isometric_force"])
         out[name] = attributes
@@ -86,3 +99,152 @@ def write_mjcf_parameters(model: Model, values: Mapping[str, Mapping[str, float]
                          "(mujoco.MjSpec.from_file(...).to_xml())", path)
     return write_attribute_values(data, path, _actuators_of(path),
                                   mjcf_attribute_values(model, values, elements))
+
+
+# -- muscles in included files ------------------------------------------------------------
+
+def _includes(path: Path, top_folder: Path) -> list[tuple[int, Path | None]]:
+    """(index among the file's <include> elements, the file it names) of each
+    <include> of ``path``, resolved as MuJoCo does: against the top-level
+    file's folder first, then the including file's (None if neither has it)."""
+    from muscleopt.io.xml import parse_xml_bytes
+
+    root = parse_xml_bytes(read_regular(path), str(path)).getroot()
+    found = []
+    for index, node in enumerate(root.iter("include")):
+        name = node.get("file")
+        candidates = [] if not name else [top_folder / name, path.parent / name]
+        resolved = next((c for c in candidates if c.is_file()), None)
+        # abspath, not realpath: a copy goes where the include's value points (beside a symlink).
+        found.append((index, None if resolved is None else Path(os.path.abspath(resolved))))
+    return found
+
+
+def _include_tree(top: Path):
+    """The files of the model, each with its includes, in document order
+    (MuJoCo includes a file once)."""
+    tree: dict[Path, list[tuple[int, Path | None]]] = {}
+
+    def walk(path: Path) -> None:
+        if path in tree:
+            return
+        tree[path] = _includes(path, top.parent)
+        for _, child in tree[path]:
+            if child is not None:
+                walk(child)
+
+    walk(top)
+    return tree
+
+
+def _owners(top: Path, tree, names) -> dict[str, Path]:
+    """The file whose <actuator> section defines each named actuator (the
+    first in document order, as MuJoCo reads them)."""
+    owner: dict[str, Path] = {}
+    seen: set[Path] = set()
+
+    def walk(path: Path) -> None:
+        from muscleopt.io.xml import parse_xml_bytes
+        if path in seen:
+            return
+        seen.add(path)
+        root = parse_xml_bytes(read_regular(path), str(path)).getroot()
+        for name in _actuators_of(str(path), INCLUDED_ROOTS)(root):
+            owner.setdefault(name, path)
+        for _, child in tree[path]:
+            if child is not None:
+                walk(child)
+
+    walk(top)
+    return {name: owner[name] for name in names if name in owner}
+
+
+def _copy_name(output: Path, included: Path) -> Path:
+    """Next to the original, so that every relative path in it resolves as before."""
+    return included.with_name(f"{Path(output).stem}_{included.name}")
+
+
+def _copied(model: Model):
+    """(top-level file, include tree, owner of each muscle's actuator, the
+    included files that must be copied: those holding a muscle's actuator and
+    the files that include them)."""
+    top = Path(os.path.abspath(model.file))
+    tree = _include_tree(top)
+    owner = _owners(top, tree, model.muscles)
+    parents: dict[Path, set[Path]] = {}
+    for path, children in tree.items():
+        for _, child in children:
+            if child is not None:
+                parents.setdefault(child, set()).add(path)
+    copied: list[Path] = []
+    pending = [path for path in dict.fromkeys(owner.values()) if path != top]
+    while pending:
+        path = pending.pop(0)
+        if path not in copied:
+            copied.append(path)
+            pending.extend(p for p in sorted(parents.get(path, ())) if p != top)
+    return top, tree, owner, [path for path in tree if path in copied]
+
+
+def mjcf_included_outputs(model: Model, output) -> dict[Path, Path]:
+    """{included file: its copy} for the files ``write_mjcf_files`` writes
+    besides ``output`` (empty when the model's muscles are all in its own
+    file). Refuses, in one line, an output outside the target's folder."""
+    top, tree, _, copied = _copied(model)
+    if not copied:
+        return {}
+    output = Path(output)
+    folder = Path(os.path.realpath(output.parent if str(output.parent) else "."))
+    if folder != Path(os.path.realpath(top.parent)):
+        raise UserError(f"{output}: write the output next to the target ({top.parent}): "
+                        f"muscle actuators live in the included file {copied[-1].name}, "
+                        "and the output's includes and meshdir resolve from its folder")
+    return {path: _copy_name(output, path) for path in copied}
+
+
+def _renamed(value: str, name: str) -> str:
+    """An include's ``file=`` value naming ``name`` in the same folder."""
+    folder = max(value.rfind("/"), value.rfind("\\"))
+    return value[:folder + 1] + name
+
+
+def write_mjcf_files(model: Model, values: Mapping[str, Mapping[str, float]],
+                     output) -> list[tuple[Path, bytes]]:
+    """(path, bytes) of each file of the output: ``output`` first (the
+    target's top-level file), then the copies of included files, each with
+    only its muscles' attributes and the ``file=`` of its redirected includes
+    changed."""
+    from muscleopt.io.xml import parse_xml_bytes
+
+    copies = mjcf_included_outputs(model, output)
+    if not copies:
+        return [(Path(output), write_mjcf_parameters(model, values))]
+    top, tree, owner, _ = _copied(model)
+    elsewhere = [name for name in values if name not in owner]
+    if elsewhere:
+        raise ModelError(f"muscle {elsewhere[0]!r}: no <muscle> or <general> actuator of this "
+                         "name in the model's files", model.file)
+    files = []
+    for path in [top, *copies]:
+        data = read_regular(path)
+        find_actuators = _actuators_of(str(path), INCLUDED_ROOTS)
+        redirected = {index: copies[child] for index, child in tree[path] if child in copies}
+        root = parse_xml_bytes(data, str(path)).getroot()
+        given = [node.get("file") for node in root.iter("include")]
+
+        def owners(root, find_actuators=find_actuators, redirected=redirected):
+            found = dict(find_actuators(root))
+            for index, node in enumerate(root.iter("include")):
+                if index in redirected:
+                    found[f"<include> {index}"] = node
+            return found
+
+        elements = find_actuators(root)
+        mine = {name: new for name, new in values.items() if owner[name] == path}
+        edits = mjcf_attribute_values(model, mine, elements, str(path))
+        # Only the name changes: the copy is next to the original, found the same way.
+        edits.update({f"<include> {index}": {"file": _renamed(given[index], copy.name)}
+                      for index, copy in redirected.items()})
+        written = write_attribute_values(data, str(path), owners, edits)
+        files.append((Path(output) if path == top else copies[path], written))
+    return files

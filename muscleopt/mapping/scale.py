@@ -115,6 +115,14 @@ class ScaleResult:
         from muscleopt.io.writers import write_parameters
         return write_parameters(self.target, self.parameters())
 
+    def model_files(self, output) -> list:
+        """(path, bytes) of each file of the optimized model written as
+        ``output``: that file, and for an MJCF target whose muscles live in
+        included files, the edited copies of those files
+        (muscleopt.io.writers.write_parameter_files)."""
+        from muscleopt.io.writers import write_parameter_files
+        return write_parameter_files(self.target, self.parameters(), output)
+
 
 def _load(model) -> Model:
     if isinstance(model, Model):
