@@ -150,3 +150,26 @@ def test_myosuite_elbow_scales_onto_itself_with_its_muscles_included(tmp_path, c
     assert LENGTHRANGE.sub(b"", copy.read_bytes()) == LENGTHRANGE.sub(b"", original.read_bytes())
     assert copy.read_bytes() != original.read_bytes()
     assert_lengthranges_are_the_fit(output, scale(target, target, n_eval=3))
+
+
+def test_includes_resolve_from_the_top_level_folder_first_as_in_mujoco(tmp_path, capsys):
+    """parts/body.xml includes "muscles.xml": MuJoCo takes the one beside the
+    top-level file over the one beside parts/body.xml (checked with MuJoCo
+    3.x), so that one is copied, and the redirect finds its copy the same way."""
+    from muscleopt.mapping.scale import scale
+
+    top, decoy = two_files(tmp_path)
+    included = tmp_path / "muscles.xml"
+    included.write_bytes(decoy.read_bytes())
+    decoy.write_text(decoy.read_text().replace('lengthrange="0.28 0.42"', 'lengthrange="0.2 0.5"'))
+    (tmp_path / "parts" / "body.xml").write_text('<mujoco><include file="muscles.xml"/></mujoco>')
+    top.write_text(top.read_text().replace("parts/muscles.xml", "parts/body.xml"))
+    loaded = mujoco.MjModel.from_xml_path(str(top))
+    assert loaded.actuator_lengthrange[loaded.actuator("flexor").id][0] == pytest.approx(0.28)
+    before = snapshot(tmp_path)
+    output = tmp_path / "out.xml"
+    code, _, err = run_cli(capsys, "scale", top, top, "-o", output, "--n-eval", "3", "-q")
+    assert code == 0, err
+    assert set(snapshot(tmp_path)) - set(before) == {"out.xml", "parts/out_body.xml",
+                                                     "out_muscles.xml"}
+    assert_lengthranges_are_the_fit(output, scale(top, top, n_eval=3))
