@@ -173,3 +173,37 @@ def test_includes_resolve_from_the_top_level_folder_first_as_in_mujoco(tmp_path,
     assert set(snapshot(tmp_path)) - set(before) == {"out.xml", "parts/out_body.xml",
                                                      "out_muscles.xml"}
     assert_lengthranges_are_the_fit(output, scale(top, top, n_eval=3))
+
+
+def test_a_copy_of_a_file_outside_the_targets_folder_goes_next_to_the_output(tmp_path, capsys):
+    """An absolute include (e.g. into an installed package): the copy is
+    written next to the output, never into the other folder."""
+    from muscleopt.mapping.scale import scale
+
+    (tmp_path / "model").mkdir()
+    top, included = two_files(tmp_path / "model")
+    shared = tmp_path / "package"
+    shared.mkdir()
+    included = included.rename(shared / "muscles.xml")
+    top.write_text(top.read_text().replace('"parts/muscles.xml"', f'"{included}"'))
+    before = snapshot(tmp_path)
+    output = top.with_name("out.xml")
+    code, _, err = run_cli(capsys, "scale", top, top, "-o", output, "--n-eval", "3", "-q")
+    assert code == 0, err
+    after = snapshot(tmp_path)
+    assert set(after) - set(before) == {"model/out.xml", "model/out_muscles.xml"}
+    assert output.read_bytes() == top.read_bytes().replace(str(included).encode(),
+                                                           b"out_muscles.xml")
+    assert LENGTHRANGE.sub(b"", after["model/out_muscles.xml"]) == \
+        LENGTHRANGE.sub(b"", included.read_bytes())
+    assert_lengthranges_are_the_fit(output, scale(top, top, n_eval=3))
+    # Its own include, found beside it only, would be lost in the copy: refused in one line.
+    (shared / "more.xml").write_text("<mujoco><worldbody/></mujoco>")
+    included.write_text(included.read_text().replace("<!-- the muscles -->",
+                                                     '<include file="more.xml"/>'))
+    before = snapshot(tmp_path)
+    code, _, err = run_cli(capsys, "scale", top, top, "-o", top.with_name("again.xml"),
+                           "--n-eval", "3")
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and "more.xml relative to its own folder" in err
+    assert snapshot(tmp_path) == before

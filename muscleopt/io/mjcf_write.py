@@ -16,7 +16,10 @@ one is copied too, with only that ``file=`` redirected. MuJoCo resolves an
 include against the top-level file's folder first (then the including
 file's), and meshdir against the top-level file's folder; so the output must
 be in the target's folder, and each copy sits where its original is: every
-path that is not redirected then resolves as before. ``write_mjcf_parameters`` (one
+path that is not redirected then resolves as before. An included file outside
+the target's folder (an absolute or ../ include, e.g. into an installed
+package) is copied next to the output instead, and refused in one line if it
+includes a file found only beside it. ``write_mjcf_parameters`` (one
 file, no output name) still refuses them in one line. Units: metres, newtons.
 """
 from __future__ import annotations
@@ -159,9 +162,18 @@ def _owners(top: Path, tree, names) -> dict[str, Path]:
     return {name: owner[name] for name in names if name in owner}
 
 
-def _copy_name(output: Path, included: Path) -> Path:
-    """Next to the original, so that every relative path in it resolves as before."""
-    return included.with_name(f"{Path(output).stem}_{included.name}")
+def _copy_name(output: Path, included: Path, top_folder: Path) -> Path:
+    """Next to the original when it is in the target's folder or below, so
+    that every relative path in it resolves as before; else (an absolute or
+    ../ include, e.g. into an installed package) next to the output."""
+    name = f"{Path(output).stem}_{included.name}"
+    if top_folder in included.parents:
+        return included.with_name(name)
+    return Path(output).with_name(name)
+
+
+def _outside(copy: Path, original: Path) -> bool:
+    return copy.parent != original.parent
 
 
 def _copied(model: Model):
@@ -199,7 +211,24 @@ def mjcf_included_outputs(model: Model, output) -> dict[Path, Path]:
         raise UserError(f"{output}: write the output next to the target ({top.parent}): "
                         f"muscle actuators live in the included file {copied[-1].name}, "
                         "and the output's includes and meshdir resolve from its folder")
-    return {path: _copy_name(output, path) for path in copied}
+    copies = {path: _copy_name(output, path, top.parent) for path in copied}
+    for path, copy in copies.items():
+        if not _outside(copy, path):
+            continue
+        for index, child in tree[path]:
+            if child is not None and child not in copies and \
+                    not (top.parent / _given_includes(path)[index]).is_file():
+                raise UserError(f"{path}: includes {child.name} relative to its own folder, "
+                                f"which its copy {copy} (outside that folder) could not find: "
+                                "flatten the model (mujoco.MjSpec.from_file(...).to_xml())")
+    return copies
+
+
+def _given_includes(path: Path) -> list[str]:
+    """The ``file=`` values of a file's <include> elements."""
+    from muscleopt.io.xml import parse_xml_bytes
+    root = parse_xml_bytes(read_regular(path), str(path)).getroot()
+    return [node.get("file") for node in root.iter("include")]
 
 
 def _renamed(value: str, name: str) -> str:
@@ -228,7 +257,8 @@ def write_mjcf_files(model: Model, values: Mapping[str, Mapping[str, float]],
     for path in [top, *copies]:
         data = read_regular(path)
         find_actuators = _actuators_of(str(path), INCLUDED_ROOTS)
-        redirected = {index: copies[child] for index, child in tree[path] if child in copies}
+        redirected = {index: (child, copies[child]) for index, child in tree[path]
+                      if child in copies}
         root = parse_xml_bytes(data, str(path)).getroot()
         given = [node.get("file") for node in root.iter("include")]
 
@@ -242,9 +272,11 @@ def write_mjcf_files(model: Model, values: Mapping[str, Mapping[str, float]],
         elements = find_actuators(root)
         mine = {name: new for name, new in values.items() if owner[name] == path}
         edits = mjcf_attribute_values(model, mine, elements, str(path))
-        # Only the name changes: the copy is next to the original, found the same way.
-        edits.update({f"<include> {index}": {"file": _renamed(given[index], copy.name)}
-                      for index, copy in redirected.items()})
+        # A copy beside its original: only the name changes, found the same way. A copy
+        # beside the output: its name, found from the top-level folder (the output's).
+        edits.update({f"<include> {index}": {"file": copy.name if _outside(copy, original)
+                                             else _renamed(given[index], copy.name)}
+                      for index, (original, copy) in redirected.items()})
         written = write_attribute_values(data, str(path), owners, edits)
         files.append((Path(output) if path == top else copies[path], written))
     return files
