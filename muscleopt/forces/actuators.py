@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from muscleopt.errors import ModelError, UnsupportedError
-from muscleopt.io.xml import child_value, display_tag, parse_xml
+from muscleopt.io.xml import child_value, display_tag, document_element, parse_xml
 from muscleopt.mechanics.muscles import MUSCLE_TYPE_REGISTRY
 
 ACTUATOR_TYPES = ("CoordinateActuator", "PointActuator", "TorqueActuator")
@@ -311,7 +311,7 @@ def read_force_set_file(path, ground: str = "ground") -> ForceSetEntries:
     --actuators)."""
     path = Path(path)
     root = parse_xml(path).getroot()
-    holder = root if root.tag == "ForceSet" else root.find("ForceSet")
+    holder = document_element(root, "ForceSet")
     if holder is None:
         raise ModelError("no <ForceSet> element (an actuators file is an OpenSim ForceSet)",
                          str(path), root.sourceline)

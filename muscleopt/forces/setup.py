@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from muscleopt.errors import ModelError, UnsupportedError
-from muscleopt.io.xml import child_value, parse_xml
+from muscleopt.io.xml import child_value, document_element, parse_xml
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,7 @@ class StaticOptimizationSetup:
 def read_static_optimization_setup(path) -> StaticOptimizationSetup:
     path = Path(path)
     root = parse_xml(path).getroot()
-    tool = root if root.tag == "AnalyzeTool" else root.find("AnalyzeTool")
+    tool = document_element(root, "AnalyzeTool")
     if tool is None:
         raise ModelError("no <AnalyzeTool> (a static optimization setup is an AnalyzeTool's)",
                          str(path), root.sourceline)

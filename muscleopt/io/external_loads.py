@@ -25,7 +25,7 @@ from scipy.interpolate import make_interp_spline
 
 from muscleopt.errors import UserError
 from muscleopt.io.motion import Motion, read_motion
-from muscleopt.io.xml import child_value, parse_xml
+from muscleopt.io.xml import child_value, document_element, parse_xml
 
 
 @dataclass(frozen=True)
@@ -68,7 +68,7 @@ def read_external_loads(path, working_directory=None) -> ExternalLoads:
     (the tool's setup folder); the loads file's folder otherwise."""
     path = Path(path)
     root = parse_xml(path).getroot()
-    holder = root if root.tag == "ExternalLoads" else root.find("ExternalLoads")
+    holder = document_element(root, "ExternalLoads")
     if holder is None:
         raise UserError(f"{path}: no <ExternalLoads> element")
 

@@ -103,6 +103,12 @@ def value_text(element, file: str | None = None) -> str | None:
     return pieces[0].strip() if pieces else None
 
 
+def document_element(root, tag: str):
+    """The element ``tag`` of an OpenSim document: the root itself, or the
+    root's child (``<OpenSimDocument><tag>``); None when neither."""
+    return root if root.tag == tag else root.find(tag)
+
+
 def child_value(element, tag: str, file: str | None = None) -> str | None:
     """The value (as :func:`value_text`) of ``element``'s first child
     ``tag``; None when there is no such child or it is empty."""
