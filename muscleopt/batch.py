@@ -287,16 +287,8 @@ def unique_ids(stems: Iterable[str], reserved: Iterable[str] = ()) -> list[str]:
     """Stems made unique in order, avoiding ``reserved``: a, a, b -> a, a-2, b.
     Case is ignored (A, a -> A, a-2): on macOS and Windows the two ids would
     name the same output files."""
-    taken = {name.casefold() for name in reserved}
-    ids = []
-    for stem in stems:
-        candidate, count = stem, 1
-        while candidate.casefold() in taken:
-            count += 1
-            candidate = f"{stem}-{count}"
-        taken.add(candidate.casefold())
-        ids.append(candidate)
-    return ids
+    from muscleopt.io.files import unique_stems
+    return unique_stems(stems, reserved)
 
 
 _GLOB_CHARACTERS = set("*?[")

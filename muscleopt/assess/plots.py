@@ -234,16 +234,8 @@ def _file_name(text: str) -> str:
 def _unique_file_names(names) -> list[str]:
     """One file name per muscle: names that map to the same file name (also
     when they differ only in case, one file on macOS and Windows) get -2, -3."""
-    taken, out = set(), []
-    for name in names:
-        stem = candidate = _file_name(name)
-        count = 1
-        while candidate.lower() in taken:
-            count += 1
-            candidate = f"{stem}-{count}"
-        taken.add(candidate.lower())
-        out.append(candidate)
-    return out
+    from muscleopt.io.files import unique_stems
+    return unique_stems(_file_name(name) for name in names)
 
 
 def figures(assessment, convergence=None):

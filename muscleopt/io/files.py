@@ -294,3 +294,19 @@ def _undo(placed) -> None:
                 os.unlink(destination)
         except OSError:
             pass
+
+
+def unique_stems(stems, reserved=()) -> list[str]:
+    """File stems made unique in order, avoiding ``reserved``: a, a, b -> a,
+    a-2, b. Case is ignored (A, a -> A, a-2): on macOS and Windows the two
+    would name the same file."""
+    taken = {name.casefold() for name in reserved}
+    unique = []
+    for stem in stems:
+        candidate, count = stem, 1
+        while candidate.casefold() in taken:
+            count += 1
+            candidate = f"{stem}-{count}"
+        taken.add(candidate.casefold())
+        unique.append(candidate)
+    return unique
