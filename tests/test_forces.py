@@ -222,3 +222,68 @@ def test_coupled_motion_and_moments_follow_a_nonlinear_coupler():
     slope = 0.6 * values[:, knee] - 0.5
     np.testing.assert_allclose(reduced[:, 1], 2.0 + 3.0 * slope, rtol=0, atol=1e-8)
     np.testing.assert_array_equal(reduced[:, 0], 0.0)
+
+
+def _brute_force_least_norm(A, tau, low, high):
+    """min |a|^2, A a = tau, low <= a <= high by trying every bound set
+    (each activation at its lower bound, free or at its upper bound): the
+    reference for a handful of muscles."""
+    import itertools
+
+    best, best_value = None, np.inf
+    for sets in itertools.product((0, 1, 2), repeat=A.shape[1]):
+        sets = np.array(sets)
+        a = np.where(sets == 0, low, np.where(sets == 2, high, 0.0))
+        free = sets == 1
+        rhs = tau - A[:, ~free] @ a[~free]
+        if free.any():
+            a[free] = np.linalg.lstsq(A[:, free], rhs, rcond=None)[0]
+        if (np.abs(A @ a - tau).max() < 1e-9 and np.all(a >= low - 1e-12)
+                and np.all(a <= high + 1e-12) and a @ a < best_value):
+            best, best_value = a, a @ a
+    return best
+
+
+def test_batched_least_norm_activations_are_the_qp_optimum():
+    """The all-frames active-set solve against trying every bound set, on
+    random 2-coordinate, 5-muscle frames with some activations at bounds;
+    from a given start too; unreachable frames are not solved."""
+    from muscleopt.forces.sharing import least_norm_activations
+
+    rng = np.random.default_rng(3)
+    frames = 60
+    matrix = rng.normal(size=(frames, 2, 5)) * rng.uniform(1, 50, size=(frames, 1, 5))
+    low, high = np.full(5, 0.01), np.ones(5)
+    # Moments of random activations, some at or beyond the bounds' reach.
+    moments = np.einsum("fcm,fm->fc", matrix, rng.uniform(0, 1.2, size=(frames, 5)))
+    moments[7] = 1e5  # unreachable
+    activations, solved = least_norm_activations(matrix, moments, low, high)
+    assert not solved[7]
+    checked = at_bound = 0
+    for f in range(frames):
+        reference = _brute_force_least_norm(matrix[f], moments[f], low, high)
+        if reference is None:
+            assert not solved[f], f
+            continue
+        assert solved[f], f
+        np.testing.assert_allclose(activations[f], reference, rtol=0, atol=1e-9)
+        checked += 1
+        at_bound += np.any((reference <= low + 1e-9) | (reference >= high - 1e-9))
+    assert checked > 40 and at_bound > 20  # the bounds were really in play
+    again, settled = least_norm_activations(matrix, moments, low, high,
+                                            np.roll(activations, 1, axis=0))
+    assert np.array_equal(settled, solved)
+    np.testing.assert_allclose(again[solved], activations[solved], rtol=0, atol=1e-9)
+
+
+def test_activation_squared_solves_every_arm26_frame_at_once(arm26, monkeypatch):
+    """p = 2 on the arm26 motion needs no per-frame (scipy) solve."""
+    import muscleopt.forces.sharing as sharing
+
+    def per_frame(*args, **kwargs):
+        raise AssertionError("a frame fell back to the per-frame solve")
+
+    monkeypatch.setattr(sharing, "_share_per_frame", per_frame)
+    capacities, moments = arm26
+    result = sharing.share_forces(capacities, moments, "activation-squared")
+    assert result.feasible.all() and set(result.status) == {"optimal"}

@@ -43,7 +43,6 @@ from muscleopt.kinematics.skeleton import Skeleton
 from muscleopt.mechanics.inextensible_tendon import thelen_force_velocity  # noqa: F401 (API)
 from muscleopt.mechanics.muscles import MUSCLE_TYPE_REGISTRY, mechanics_of, muscle_type
 from muscleopt.mechanics.properties import number
-from muscleopt.paths.length import musculotendon_lengths
 from muscleopt.paths.moment_arms import apply_couplers, independent_coordinates, moment_arms
 
 CRITERIA = ("activation-squared", "activation")
@@ -244,7 +243,7 @@ def muscle_capacities(skeleton: Skeleton, trajectories: CoordinateTrajectories,
     # coordinates (couplers are inside r).
     independent_speeds = speeds[:, [skeleton.coordinate_names.index(c) for c in about]]
     lengthening = -np.einsum("fmc,fc->fm", arms.values, independent_speeds)
-    lengths = musculotendon_lengths(skeleton, values, names)
+    lengths = dict(zip(names, arms.lengths.T))  # the moment arms' paths give them
     force = np.empty_like(lengthening)
     passive = np.empty_like(lengthening)
     minimum, maximum = control_limits(model, names)
@@ -267,14 +266,13 @@ def share_forces(capacities: MuscleCapacities, moments: np.ndarray,
     """Activations and forces at every frame. ``moments`` (F, C): the
     inverse-dynamics moments of ``capacities.coordinates``. ``criterion``
     "activation-squared" minimizes sum a^exponent (a QP for 2, solved exactly
-    by an active-set refinement of SLSQP's answer), "activation" sum a (an
+    for all frames at once by an active-set method; SLSQP for a frame where
+    that does not settle and for other exponents), "activation" sum a (an
     LP, HiGHS). A frame the muscles cannot balance is solved in the
     bounded least-squares sense and reported with its missing moment.
     ``passive`` (Kaufman et al. 1991): each muscle's passive force acts too,
     a known force per frame whose moments leave the active part less to
     produce; OpenSim never includes it."""
-    from scipy.optimize import linprog, lsq_linear, minimize  # slow import, kept off start-up
-
     if criterion not in CRITERIA:
         raise ValueError(f"criterion {criterion!r}: one of {', '.join(CRITERIA)}")
     matrix = capacities.moment_matrix()
@@ -284,14 +282,45 @@ def share_forces(capacities: MuscleCapacities, moments: np.ndarray,
     active_moments = moments - capacities.passive_moments() if passive else moments
     frames, muscles = capacities.force_per_activation.shape
     low, high = capacities.minimum_activation, capacities.maximum_activation
-    bounds = list(zip(low, high))
     activations = np.empty((frames, muscles))
     missing = np.zeros_like(moments)
-    status: list[str] = []
+    status = ["optimal"] * frames
     feasible = np.ones(frames, dtype=bool)
+    solved = np.zeros(frames, dtype=bool)
+    if criterion == "activation-squared" and exponent == 2.0:
+        activations, solved = least_norm_activations(matrix, active_moments, low, high)
+        if not solved.all() and solved.any():
+            # A second try from the nearest earlier settled frame's bound set.
+            earlier = np.maximum.accumulate(np.where(solved, np.arange(frames), 0))
+            retry = np.flatnonzero(~solved)
+            again, settled = least_norm_activations(matrix[retry], active_moments[retry],
+                                                    low, high, activations[earlier[retry]])
+            activations[retry[settled]] = again[settled]
+            solved[retry[settled]] = True
+    if not solved.all():
+        _share_per_frame(matrix, active_moments, low, high, criterion, exponent,
+                         np.flatnonzero(~solved), activations, missing, status, feasible)
+    forces = activations * capacities.force_per_activation + passive_forces
+    return ForceSharing(capacities.time, capacities.muscles, capacities.coordinates, criterion,
+                        1.0 if criterion == "activation" else exponent, activations, forces,
+                        moments, missing, tuple(status), feasible, passive_forces, passive,
+                        moment_arms=capacities.moment_arms)
+
+
+def _share_per_frame(matrix, moments, low, high, criterion, exponent, frames, activations,
+                     missing, status, feasible) -> None:
+    """The frames the batched QP left (every frame of the LP and of p != 2),
+    one at a time, written into ``activations``, ``missing``, ``status`` and
+    ``feasible``: a bounded least squares decides whether the moments are
+    reachable, then HiGHS or SLSQP (warm-started at the previous frame's
+    answer, refined to the exact QP optimum when p = 2)."""
+    from scipy.optimize import linprog, lsq_linear, minimize  # slow import, kept off start-up
+
+    muscles = matrix.shape[2]
+    bounds = list(zip(low, high))
     guess = None
-    for f in range(frames):
-        A, tau = matrix[f], active_moments[f]
+    for f in frames:
+        A, tau = matrix[f], moments[f]
         scale = max(1.0, np.abs(tau).max())
         reachable = lsq_linear(A, tau, bounds=(low, high), method="bvls", tol=1e-14)
         gap = tau - A @ reachable.x
@@ -299,52 +328,40 @@ def share_forces(capacities: MuscleCapacities, moments: np.ndarray,
             feasible[f] = False
             missing[f] = gap
             activations[f] = reachable.x
-            status.append("infeasible")
+            status[f] = "infeasible"
             continue
         if criterion == "activation":
             result = linprog(np.ones(muscles), A_eq=A, b_eq=tau, bounds=bounds, method="highs")
-            status.append(result.message if result.status else "optimal")
+            status[f] = result.message if result.status else "optimal"
             if result.status != 0:
                 feasible[f] = False
                 activations[f] = reachable.x
                 missing[f] = gap
                 continue
             activations[f] = result.x
-        else:
-            if guess is None:  # first frame: the least-norm activations, clipped
-                guess = np.clip(np.linalg.lstsq(A, tau, rcond=None)[0], low, high)
-            solution = None
-            if exponent == 2.0:
-                # The QP's exact solution by an active-set method, warm-started
-                # at the previous frame's (SLSQP only when that fails).
-                solution = _least_norm_active_set(A, tau, low, high, guess)
-            message = "optimal"
-            if solution is None:
-                result = minimize(lambda a: np.sum(np.abs(a) ** exponent), guess,
-                                  jac=lambda a: exponent * np.sign(a)
-                                  * np.abs(a) ** (exponent - 1.0),
-                                  method="SLSQP", bounds=bounds,
-                                  constraints=[{"type": "eq", "fun": lambda a: A @ a - tau,
-                                                "jac": lambda a: A}],
-                                  options={"ftol": 1e-15, "maxiter": 500})
-                solution = result.x
-                if exponent == 2.0:
-                    solution = _least_norm_active_set(A, tau, low, high, solution)
-                    solution = result.x if solution is None else solution
-                message = "optimal" if result.success else str(result.message)
-            activations[f] = solution
-            # SLSQP often ends on "Positive directional derivative for
-            # linesearch" at ftol 1e-15 although it is at the optimum: the
-            # KKT conditions decide.
-            optimal = _first_order_optimal(A, tau, low, high, solution, exponent)
-            status.append("optimal" if optimal else
-                          (message if message != "optimal" else "not optimal"))
-            guess = solution
-    forces = activations * capacities.force_per_activation + passive_forces
-    return ForceSharing(capacities.time, capacities.muscles, capacities.coordinates, criterion,
-                        1.0 if criterion == "activation" else exponent, activations, forces,
-                        moments, missing, tuple(status), feasible, passive_forces, passive,
-                        moment_arms=capacities.moment_arms)
+            continue
+        if guess is None:  # the least-norm activations, clipped
+            guess = np.clip(np.linalg.lstsq(A, tau, rcond=None)[0], low, high)
+        result = minimize(lambda a: np.sum(np.abs(a) ** exponent), guess,
+                          jac=lambda a: exponent * np.sign(a) * np.abs(a) ** (exponent - 1.0),
+                          method="SLSQP", bounds=bounds,
+                          constraints=[{"type": "eq", "fun": lambda a: A @ a - tau,
+                                        "jac": lambda a: A}],
+                          options={"ftol": 1e-15, "maxiter": 500})
+        solution = result.x
+        if exponent == 2.0:
+            exact, settled = least_norm_activations(A[None], tau[None], low, high,
+                                                    solution[None])
+            solution = exact[0] if settled[0] else solution
+        message = "optimal" if result.success else str(result.message)
+        activations[f] = solution
+        # SLSQP often ends on "Positive directional derivative for
+        # linesearch" at ftol 1e-15 although it is at the optimum: the
+        # KKT conditions decide.
+        optimal = _first_order_optimal(A, tau, low, high, solution, exponent)
+        status[f] = ("optimal" if optimal else
+                     (message if message != "optimal" else "not optimal"))
+        guess = solution
 
 
 def _first_order_optimal(A, tau, low, high, a, exponent, tolerance: float = 1e-6) -> bool:
@@ -366,34 +383,80 @@ def _first_order_optimal(A, tau, low, high, a, exponent, tolerance: float = 1e-6
                 and np.all(bound[at_high & ~at_low] <= tolerance * size))
 
 
-def _least_norm_active_set(A, tau, low, high, start, iterations: int = 50) -> np.ndarray:
-    """min |a|^2 subject to A a = tau, low <= a <= high, exactly (KKT of the
-    free muscles solved directly), from an approximate solution ``start``:
-    a primal-dual active-set method whose first guess of the bound set is
-    ``start``'s. None when it does not settle."""
+def least_norm_activations(matrix: np.ndarray, moments: np.ndarray, low: np.ndarray,
+                           high: np.ndarray, start: np.ndarray | None = None,
+                           iterations: int = 50) -> tuple[np.ndarray, np.ndarray]:
+    """min |a|^2 subject to A a = tau, low <= a <= high, exactly, for every
+    frame at once: ``matrix`` (F, C, M), ``moments`` (F, C), bounds (M,).
+    A primal-dual active-set method: on the free activations the KKT system
+    is solved directly (a_free = A_f^T lambda, A_f A_f^T lambda = rhs, the
+    least-norm answer), then bounds the answer breaks are fixed and fixed
+    ones whose multiplier has the wrong sign released, until no frame
+    changes. The first bound set is ``start``'s (F, M), else that of the
+    unbounded least-norm activations (a start that leaves the moments
+    unreachable gets one restart from there). Returns (activations (F, M), solved
+    (F,) bool): solved where the set settled with the moments met; elsewhere
+    (an unreachable frame, or a set that cycles) the activations are not an
+    answer."""
+    matrix = np.asarray(matrix, dtype=float)
+    moments = np.asarray(moments, dtype=float)
+    frames, _, muscles = matrix.shape
     tolerance = 1e-9
-    at_low = start <= low + tolerance
-    at_high = start >= high - tolerance
+    scale = np.maximum(1.0, np.abs(moments).max(axis=1, initial=0.0))
+
+    def unbounded_sets(rows):
+        """The bounds the unbounded least-norm activations break."""
+        unbounded = np.einsum("fcm,fc->fm", matrix[rows],
+                              _least_norm_multipliers(matrix[rows], moments[rows]))
+        return unbounded < low, unbounded > high
+
+    if start is None:
+        at_low, at_high = unbounded_sets(slice(None))
+        restarted = np.ones(frames, dtype=bool)
+    else:
+        at_low, at_high = start <= low + tolerance, start >= high - tolerance
+        restarted = np.zeros(frames, dtype=bool)
+    activations = np.zeros((frames, muscles))
+    solved = np.zeros(frames, dtype=bool)
+    pending = np.arange(frames)
     for _ in range(iterations):
-        fixed = at_low | at_high
-        a = np.where(at_low, low, np.where(at_high, high, 0.0))
-        free = ~fixed
-        Af = A[:, free]
-        rhs = tau - A[:, fixed] @ a[fixed]
-        # a_free = Af^T lambda with Af Af^T lambda = rhs (least norm).
-        multipliers, *_ = np.linalg.lstsq(Af @ Af.T, rhs, rcond=None)
-        a[free] = Af.T @ multipliers
-        # Bound multipliers of the fixed ones: gradient 2a - A^T lambda' ...
-        # with objective |a|^2/2, stationarity a = A^T lambda + mu.
-        mu = a - A.T @ multipliers
-        release = (at_low & (mu < -tolerance)) | (at_high & (mu > tolerance))
+        if pending.size == 0:
+            break
+        A, low_set, high_set = matrix[pending], at_low[pending], at_high[pending]
+        free = ~(low_set | high_set)
+        fixed = np.where(low_set, low, np.where(high_set, high, 0.0))
+        rhs = moments[pending] - np.einsum("fcm,fm->fc", A, fixed)
+        multipliers = _least_norm_multipliers(A * free[:, None, :], rhs)
+        reaction = np.einsum("fcm,fc->fm", A, multipliers)  # A^T lambda
+        a = np.where(free, reaction, fixed)
+        # Stationarity a = A^T lambda + mu: mu >= 0 at a lower bound, <= 0 at
+        # an upper one, else that bound is released.
+        mu = a - reaction
+        release = (low_set & (mu < -tolerance)) | (high_set & (mu > tolerance))
         violate_low = free & (a < low - tolerance)
         violate_high = free & (a > high + tolerance)
-        if not (release.any() or violate_low.any() or violate_high.any()):
-            a = np.clip(a, low, high)
-            # A bound set that leaves the moments unreachable is no answer.
-            scale = max(1.0, np.abs(tau).max())
-            return a if np.abs(A @ a - tau).max() <= FEASIBILITY_TOLERANCE * scale else None
-        at_low = (at_low & ~release) | violate_low
-        at_high = (at_high & ~release) | violate_high
-    return None
+        at_low[pending] = (low_set & ~release) | violate_low
+        at_high[pending] = (high_set & ~release) | violate_high
+        done = ~(release | violate_low | violate_high).any(axis=1)
+        # A bound set that leaves the moments unreachable is no answer: from a
+        # start whose fixed activations cannot balance the frame, the
+        # multipliers say nothing; try once more from the unbounded answer.
+        gap = np.abs(np.einsum("fcm,fm->fc", A, a) - moments[pending]).max(axis=1, initial=0.0)
+        retry = done & (gap > FEASIBILITY_TOLERANCE * scale[pending]) & ~restarted[pending]
+        if retry.any():
+            rows = pending[retry]
+            at_low[rows], at_high[rows] = unbounded_sets(rows)
+            restarted[rows] = True
+            done &= ~retry
+        met = done & (gap <= FEASIBILITY_TOLERANCE * scale[pending])
+        activations[pending[met]] = np.clip(a[met], low, high)
+        solved[pending[met]] = True
+        pending = pending[~done]
+    return activations, solved
+
+
+def _least_norm_multipliers(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """(F, C): lambda with (A A^T) lambda = rhs per frame, in the least-squares
+    sense where A A^T is singular (a coordinate no free activation reaches)."""
+    gram = matrix @ np.swapaxes(matrix, 1, 2)
+    return np.einsum("fij,fj->fi", np.linalg.pinv(gram, hermitian=True), rhs)
