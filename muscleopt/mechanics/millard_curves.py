@@ -10,6 +10,7 @@ normalized tendon length (l_t / l_s), normalized fiber velocity
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any, Mapping
 
 import numpy as np
@@ -17,8 +18,12 @@ import numpy as np
 from muscleopt.mechanics.bezier import SmoothSegmentedCurve, corner_control_points, scale_curviness
 
 _ROOT_EPS = np.sqrt(np.finfo(float).eps)
+# The curves are immutable and most muscles of a model share their properties:
+# each distinct curve is built once (a Bezier fit costs ~1 ms).
+_built_once = lru_cache(maxsize=1024)
 
 
+@_built_once
 def fiber_active_force_length_curve(min_norm_active_fiber_length=0.47 - 0.0259,
                                     transition_norm_fiber_length=0.73,
                                     max_norm_active_fiber_length=1.8123,
@@ -63,6 +68,7 @@ def fiber_active_force_length_curve(min_norm_active_fiber_length=0.47 - 0.0259,
                                 x0, x3, ylow, ylow, 0.0, 0.0)
 
 
+@_built_once
 def fiber_force_length_curve(strain_at_zero_force=0.0, strain_at_one_norm_force=0.7,
                              stiffness_at_low_force=None, stiffness_at_one_norm_force=None,
                              curviness=None) -> SmoothSegmentedCurve:
@@ -100,6 +106,7 @@ def fiber_force_length_curve(strain_at_zero_force=0.0, strain_at_one_norm_force=
                                 x_zero, x_iso, y_zero, y_iso, 0.0, k_iso)
 
 
+@_built_once
 def tendon_force_length_curve(strain_at_one_norm_force=0.049, stiffness_at_one_norm_force=None,
                               norm_force_at_toe_end=None, curviness=None) -> SmoothSegmentedCurve:
     """TendonForceLengthCurve (normalized tendon force vs normalized tendon
@@ -140,6 +147,7 @@ def tendon_force_length_curve(strain_at_one_norm_force=0.049, stiffness_at_one_n
                                 x0, x_toe, y0, y_toe, dydx0, k_iso)
 
 
+@_built_once
 def fiber_force_velocity_curve(concentric_slope_at_vmax=0.0, concentric_slope_near_vmax=0.25,
                                isometric_slope=5.0, eccentric_slope_at_vmax=0.0,
                                eccentric_slope_near_vmax=0.15,
