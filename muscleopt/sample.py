@@ -54,15 +54,17 @@ def sample_chunks(model: Model, poses, activation: float = 1.0, muscles=None,
         size = min(chunk, count - start)
         block = {c: values[start:start + size] for c, values in given.items()}
         coordinates = coordinate_values(skeleton, block, size)
-        lengths = musculotendon_lengths(skeleton, coordinates, names)
+        arms = compute_moment_arms(skeleton, coordinates, names, about) if about else None
+        # The moment arms' paths give the lengths too.
+        lengths = (dict(zip(names, arms.lengths.T)) if arms is not None
+                   else musculotendon_lengths(skeleton, coordinates, names))
         # (poses, muscles) arrays, raveled pose-major.
         table = {"pose": np.repeat(np.arange(start, start + size), len(names)),
                  "muscle": np.tile(labels, size),
                  "mtl": np.column_stack([lengths[n] for n in names]).ravel()}
-        if about:
-            arms = compute_moment_arms(skeleton, coordinates, names, about).values  # (P, M, C)
+        if arms is not None:
             for c, coordinate in enumerate(about):
-                table[f"moment_arm_{coordinate}"] = arms[:, :, c].ravel()
+                table[f"moment_arm_{coordinate}"] = arms.values[:, :, c].ravel()  # (P, M, C)
         if equilibrium:
             from muscleopt.mechanics import equilibrate
             states = [equilibrate(model.muscles[n], lengths[n], activation) for n in names]

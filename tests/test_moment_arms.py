@@ -9,6 +9,7 @@ from conftest import opensim_or_skip, shared_model
 from muscleopt.cli import entry
 from muscleopt.io import read_osim
 from muscleopt.kinematics.skeleton import build_skeleton, coordinate_values
+from muscleopt.paths.length import musculotendon_lengths
 from muscleopt.paths.moment_arms import independent_coordinates, moment_arms
 
 GAIT = "opensim-models/gait10dof18musc.osim"
@@ -68,3 +69,24 @@ def test_moment_arms_reject_dependent_coordinates():
     assert dependent not in independent_coordinates(skeleton)
     with pytest.raises(ValueError, match="dependent"):
         moment_arms(skeleton, coordinate_values(skeleton), about=[dependent])
+
+
+@pytest.mark.parametrize("name", ["arm26.osim", "leg6dof9musc.osim"])
+def test_moment_arms_carry_the_musculotendon_lengths_of_their_poses(name):
+    """The lengths MomentArms reports (from the paths the moment arms are
+    taken along) are musculotendon_lengths' at the same poses, bit for bit,
+    wrapping and couplers included, and for muscles about no given
+    coordinate too."""
+    model = read_osim(shared_model("opensim-models/" + name))
+    skeleton = build_skeleton(model)
+    rng = np.random.default_rng(7)
+    independent = independent_coordinates(skeleton)
+    given = {c: rng.uniform(*model.coordinates[c].range, 40) for c in independent}
+    coordinates = coordinate_values(skeleton, given, 40)
+    names = tuple(model.muscles)
+    lengths = musculotendon_lengths(skeleton, coordinates, names)
+    for about in (None, independent[-1:]):
+        arms = moment_arms(skeleton, coordinates, names, about)
+        assert arms.lengths.shape == (40, len(names))
+        for m, name in enumerate(names):
+            np.testing.assert_array_equal(arms.lengths[:, m], lengths[name])

@@ -40,7 +40,7 @@ import numpy as np
 from muscleopt.kinematics.skeleton import Skeleton, body_placements, configurations
 from muscleopt.mapping.coordinates import path_coordinates
 from muscleopt.mapping.sampling import CHUNK
-from muscleopt.paths.length import path_points, wrap_frame
+from muscleopt.paths.length import path_points, straight_path_length, wrap_frame
 from muscleopt.paths.wrapping.path import compute_wrapped_path
 
 STEP = 1e-5
@@ -48,11 +48,14 @@ STEP = 1e-5
 
 @dataclass(frozen=True)
 class MomentArms:
-    """Moment arms of ``muscles`` about ``coordinates``: ``values`` (P, M, C)."""
+    """Moment arms of ``muscles`` about ``coordinates``: ``values`` (P, M, C);
+    ``lengths`` (P, M) the musculotendon lengths at the same poses (the path
+    is computed there anyway)."""
 
     muscles: tuple[str, ...]
     coordinates: tuple[str, ...]
     values: np.ndarray
+    lengths: np.ndarray
 
     def of(self, muscle: str) -> dict[str, np.ndarray]:
         """{coordinate: (P,)} of one muscle."""
@@ -115,17 +118,23 @@ def moment_arms(skeleton: Skeleton, coordinates: np.ndarray,
             raise ValueError(f"{name} is a dependent coordinate: moment arms are about independent ones")
     coordinates = np.asarray(coordinates, dtype=float)
     if model.length_engine is not None:  # lengths from another engine (MJCF: MuJoCo)
+        from muscleopt.paths.length import musculotendon_lengths
+
+        lengths = musculotendon_lengths(skeleton, coordinates, names)
         return MomentArms(names, about, _engine_moment_arms(skeleton, coordinates, names, about,
-                                                            step))
+                                                            step),
+                          np.column_stack([lengths[m] for m in names]).reshape(-1, len(names)))
     spans = {m: structural_coordinates(skeleton, m) for m in names}
     used = [c for c in about if any(c in spans[m] for m in names)]
     # Chunks of poses bound the (2 x coordinates x poses) kinematics arrays.
     chunk = max(1, CHUNK // max(1, 2 * len(used)))
-    values = np.concatenate([_block(skeleton, coordinates[start:start + chunk], names, about,
-                                    used, spans, step)
-                             for start in range(0, coordinates.shape[0], chunk)]
-                            or [np.zeros((0, len(names), len(about)))])
-    return MomentArms(names, about, values)
+    blocks = [_block(skeleton, coordinates[start:start + chunk], names, about, used, spans, step)
+              for start in range(0, coordinates.shape[0], chunk)]
+    if not blocks:
+        return MomentArms(names, about, np.zeros((0, len(names), len(about))),
+                          np.zeros((0, len(names))))
+    return MomentArms(names, about, np.concatenate([b[0] for b in blocks]),
+                      np.concatenate([b[1] for b in blocks]))
 
 
 def _engine_moment_arms(skeleton: Skeleton, coordinates: np.ndarray, names, about,
@@ -151,8 +160,9 @@ def _engine_moment_arms(skeleton: Skeleton, coordinates: np.ndarray, names, abou
 
 def _muscle_path(skeleton: Skeleton, muscle, coordinates, placements):
     """The muscle's final path at each pose: element sequence (P, E), final
-    world positions (P, E, 3), OpenSim's ground locations (P, E, 3) and the
-    body of each element (E,); E = path points + 2 per active wrap."""
+    world positions (P, E, 3), OpenSim's ground locations (P, E, 3), the
+    body of each element (E,) and the path's length (P,); E = path points +
+    2 per active wrap. The length is musculotendon_lengths' (same calls)."""
     model = skeleton.model
     points, active = path_points(skeleton, muscle, coordinates, placements)
     bodies = [p.frame.body for p in muscle.path]
@@ -161,12 +171,12 @@ def _muscle_path(skeleton: Skeleton, muscle, coordinates, placements):
     if not wraps:
         order = np.argsort(~active, axis=1, kind="stable")
         sequence = np.where(np.take_along_axis(active, order, axis=1), order, -1)
-        return sequence, points, points, bodies
+        return sequence, points, points, bodies, straight_path_length(points, active)
     frames = [wrap_frame(wrap, placements) for wrap, _ in wraps]
     path = compute_wrapped_path(points, active, wraps, frames)
     for wrap, _ in wraps:
         bodies += [wrap.body, wrap.body]
-    return path.sequence, path.positions, path.ground_positions, bodies
+    return path.sequence, path.positions, path.ground_positions, bodies, path.length
 
 
 def _block(skeleton, coordinates, names, about, used, spans, step) -> np.ndarray:
@@ -177,13 +187,12 @@ def _block(skeleton, coordinates, names, about, used, spans, step) -> np.ndarray
     The point velocities dp/dq_j are central differences of the points held
     fixed in their bodies (tangent points in the wrap object's body; moving
     path points move with their coordinate); the directions use OpenSim's
-    ground locations."""
+    ground locations. Returns (moment arms (P, M, C), lengths (P, M))."""
     model = skeleton.model
     count = coordinates.shape[0]
     index = {name: i for i, name in enumerate(skeleton.coordinate_names)}
     values = np.zeros((count, len(names), len(about)))
-    if not used:
-        return values
+    lengths = np.empty((count, len(names)))
     # Rows: block 0 is the pose itself; block 1 + 2k is coordinate used[k] + step,
     # block 2 + 2k is - step.
     blocks = [coordinates]
@@ -201,12 +210,12 @@ def _block(skeleton, coordinates, names, about, used, spans, step) -> np.ndarray
     here = {body: (rotation[:count], translation[:count])
             for body, (rotation, translation) in placements.items()}
     for m, muscle_name in enumerate(names):
+        muscle = model.muscles[muscle_name]
+        sequence, positions, ground, element_body, lengths[:, m] = _muscle_path(
+            skeleton, muscle, coordinates, here)
         mine = [k for k, c in enumerate(used) if c in spans[muscle_name]]
         if not mine:
             continue
-        muscle = model.muscles[muscle_name]
-        sequence, positions, ground, element_body = _muscle_path(skeleton, muscle, coordinates,
-                                                                 here)
         rows = np.concatenate([np.arange(count) + (1 + 2 * k + s) * count
                                for k in mine for s in (0, 1)])
         sub = {body: (placements[body][0][rows], placements[body][1][rows])
@@ -242,7 +251,7 @@ def _block(skeleton, coordinates, names, about, used, spans, step) -> np.ndarray
         arm = np.einsum("psi,npsi->np", direction, relative)
         for j, k in enumerate(mine):
             values[:, m, about.index(used[k])] = arm[j]
-    return values
+    return values, lengths
 
 
 def _moving_point_velocity(skeleton, point, coordinates, perturbed, here, step, n):
