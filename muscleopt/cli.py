@@ -8,11 +8,17 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
 
-import click
+# The work is many small arrays: BLAS threads gain nothing and OpenBLAS
+# starting them costs ~0.2 s of CPU per process. Set before numpy loads; a
+# user's own setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import click  # noqa: E402  (after the thread setting, as everything below)
 
 from muscleopt import __version__
 from muscleopt.batch_cli import cache_options, cache_folder

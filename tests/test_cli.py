@@ -159,3 +159,22 @@ def test_python_dash_m_runs_the_command_line():
     done = subprocess.run([sys.executable, "-m", "muscleopt", "--version"], capture_output=True,
                           text=True, timeout=60)
     assert done.returncode == 0 and "muscleopt" in done.stdout, done.stderr
+
+
+@pytest.mark.parametrize("given, expected", [(None, "1"), ("3", "3")])
+def test_the_command_line_runs_blas_on_one_thread_unless_told(given, expected):
+    """numpy loads after the command line sets OPENBLAS_NUM_THREADS (its
+    threads only cost start-up CPU for this work); a user's value stays."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    if given is not None:
+        env["OPENBLAS_NUM_THREADS"] = given
+    script = ("import sys, os, muscleopt.cli; assert 'numpy' not in sys.modules or "
+              "os.environ['OPENBLAS_NUM_THREADS'] == sys.argv[1]; import numpy; "
+              "print(os.environ['OPENBLAS_NUM_THREADS'])")
+    done = subprocess.run([sys.executable, "-c", script, expected], capture_output=True,
+                          text=True, timeout=60, env=env)
+    assert done.returncode == 0 and done.stdout.strip() == expected, done.stderr
