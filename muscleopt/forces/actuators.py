@@ -362,13 +362,13 @@ def actuator_moment_arms(dynamics, actuators, coordinates: np.ndarray, about) ->
     from muscleopt.forces.sharing import unconstrained_moments
     from muscleopt.kinematics.dynamics import (body_placement, joint_wrenches,
                                                wrench_generalized_forces)
-    from muscleopt.kinematics.skeleton import configurations
+    from muscleopt.kinematics.skeleton import configurations, joint_placements
 
     skeleton = dynamics.skeleton
     count = coordinates.shape[0]
     arms = np.zeros((count, len(actuators), len(about)))
     column = {c: i for i, c in enumerate(about)}
-    q = None
+    q = placements = None
     for a, actuator in enumerate(actuators):
         if isinstance(actuator, CoordinateActuator):
             if actuator.coordinate not in column:
@@ -379,9 +379,10 @@ def actuator_moment_arms(dynamics, actuators, coordinates: np.ndarray, about) ->
             continue
         if q is None:
             q = configurations(skeleton, coordinates)
+            placements = joint_placements(skeleton, q)  # once for all actuators
         zero = np.zeros((count, 3))
         if isinstance(actuator, PointActuator):
-            rotation, origin = body_placement(skeleton, q, actuator.body)
+            rotation, origin = body_placement(skeleton, q, actuator.body, placements)
             direction = np.asarray(actuator.direction, float)
             direction = direction / np.linalg.norm(direction)
             force = (np.broadcast_to(direction, (count, 3)) if actuator.force_is_global
@@ -392,16 +393,16 @@ def actuator_moment_arms(dynamics, actuators, coordinates: np.ndarray, about) ->
                      else rotation @ point + origin)
             loads = [(actuator.body, point, force, zero)]
         else:
-            rotation, origin = body_placement(skeleton, q, actuator.body_a)
+            rotation, origin = body_placement(skeleton, q, actuator.body_a, placements)
             axis = np.asarray(actuator.axis, float)
             axis = axis / np.linalg.norm(axis)
             torque = (np.broadcast_to(axis, (count, 3)) if actuator.torque_is_global
                       else rotation @ axis)
-            _, origin_b = body_placement(skeleton, q, actuator.body_b)
+            _, origin_b = body_placement(skeleton, q, actuator.body_b, placements)
             loads = [(actuator.body_a, origin, zero, torque),
                      (actuator.body_b, origin_b, zero, -torque)]
-        wrenches = joint_wrenches(skeleton, q, loads)
-        forces = wrench_generalized_forces(dynamics, coordinates, wrenches)
+        wrenches = joint_wrenches(skeleton, q, loads, placements)
+        forces = wrench_generalized_forces(dynamics, coordinates, wrenches, placements)
         # Through the couplers, as the muscles' moment arms and the moments.
         arms[:, a, :] = unconstrained_moments(skeleton, coordinates, forces.values, about)
     return arms

@@ -32,7 +32,7 @@ import pinocchio as pin
 
 from muscleopt.errors import UserError
 from muscleopt.kinematics.skeleton import (Skeleton, _rotation, body_placements,
-                                           configurations, joint_placements)
+                                           bodies_on_joints, configurations, joint_placements)
 
 _FIRST_STEP = 1e-6
 _SECOND_STEP = 1e-4
@@ -113,39 +113,43 @@ def axis_motion(skeleton: Skeleton, coordinates: np.ndarray, speeds: np.ndarray,
     speeds and accelerations (P, n_coordinates)."""
     index = {name: i for i, name in enumerate(skeleton.coordinate_names)}
     count = coordinates.shape[0]
-    q, v, a, slope = (np.zeros((count, skeleton.nq)) for _ in range(4))
+    slope = _axis_slopes(skeleton, coordinates)
+    q, v, a = (np.zeros((count, skeleton.nq)) for _ in range(3))
     for driver in skeleton.drivers:
         c = index[driver.coordinate]
         value = coordinates[:, c]
         f = driver.function
-        h1, h2 = _FIRST_STEP, _SECOND_STEP
-        first = (f(value + h1) - f(value - h1)) / (2 * h1)
+        h2 = _SECOND_STEP
+        first = slope[:, driver.index]
         second = (f(value + h2) - 2 * f(value) + f(value - h2)) / (h2 * h2)
         q[:, driver.index] = f(value)
         v[:, driver.index] = first * speeds[:, c]
         a[:, driver.index] = first * accelerations[:, c] + second * speeds[:, c] ** 2
-        slope[:, driver.index] = first
     return q, v, a, slope
 
 
-def body_placement(skeleton: Skeleton, q: np.ndarray, body: str):
+def body_placement(skeleton: Skeleton, q: np.ndarray, body: str, placements=None):
     """(rotation (P, 3, 3), origin (P, 3)) of a body in ground at Pinocchio
-    configurations q (P, nq)."""
+    configurations q (P, nq); ``placements``: joint_placements(skeleton, q)
+    when the caller has them."""
     model = skeleton.model
     count = q.shape[0]
     if body == model.ground:
         return np.broadcast_to(np.eye(3), (count, 3, 3)), np.zeros((count, 3))
     if body not in skeleton.body_joint:
         raise UserError(f"body {body!r} is not in {model.file}")
+    if placements is not None:
+        return bodies_on_joints(skeleton, placements, [body])[body]
     return body_placements(skeleton, q, [body])[body]
 
 
-def joint_wrenches(skeleton: Skeleton, q: np.ndarray, loads) -> np.ndarray:
+def joint_wrenches(skeleton: Skeleton, q: np.ndarray, loads, placements=None) -> np.ndarray:
     """Pinocchio joint wrenches (P, njoints, 6: force then moment about the
     joint origin, in the joint frame) of ``loads``: (body, point, force,
-    torque), each (P, 3) in ground, the force acting at the point."""
+    torque), each (P, 3) in ground, the force acting at the point;
+    ``placements``: joint_placements(skeleton, q) when the caller has them."""
     count = q.shape[0]
-    rotation, translation = joint_placements(skeleton, q)
+    rotation, translation = placements if placements is not None else joint_placements(skeleton, q)
     wrenches = np.zeros((count, skeleton.pin_model.njoints, 6))
     for body, point, force, torque in loads:
         joint = skeleton.body_joint[body] if body != skeleton.model.ground else 0
@@ -159,32 +163,58 @@ def joint_wrenches(skeleton: Skeleton, q: np.ndarray, loads) -> np.ndarray:
 
 
 def wrench_generalized_forces(dynamics: Dynamics, coordinates: np.ndarray,
-                              wrenches: np.ndarray) -> GeneralizedForces:
+                              wrenches: np.ndarray, placements=None) -> GeneralizedForces:
     """The generalized forces (P, n_coordinates) that joint wrenches (P,
-    njoints, 6) apply, J^T w, at coordinate values (P, n_coordinates):
-    inverse dynamics at rest without them minus with them (RNEA is linear in
-    the external forces)."""
-    zero = np.zeros_like(coordinates)
-    without = inverse_dynamics(dynamics, coordinates, zero, zero)
-    loaded = inverse_dynamics(dynamics, coordinates, zero, zero, wrenches)
-    return GeneralizedForces(without.coordinates, without.values - loaded.values)
+    njoints, 6) apply, J^T w, at coordinate values (P, n_coordinates), by
+    virtual work: a wrench on joint j acts on every axis k from j to the
+    root, u_k . (m + (o_j - o_k) x f) for a revolute axis u_k through o_k,
+    u_k . f for a prismatic one (f, m in ground, m about o_j); then through
+    the axis functions to the coordinates as RNEA's torques are (what
+    Pinocchio's RNEA subtracts for external forces, without a call a
+    frame). ``placements``: joint_placements of the configurations, when
+    the caller has them."""
+    skeleton = dynamics.skeleton
+    coordinates = np.atleast_2d(np.asarray(coordinates, float))
+    q = configurations(skeleton, coordinates)
+    rotation, translation = placements if placements is not None else joint_placements(skeleton, q)
+    idx_q = skeleton.pin_model.idx_qs
+    axis_forces = np.zeros_like(q)
+    for j in np.flatnonzero(np.any(wrenches != 0.0, axis=(0, 2))):
+        force = np.einsum("pij,pj->pi", rotation[j], wrenches[:, j, :3])
+        moment = np.einsum("pij,pj->pi", rotation[j], wrenches[:, j, 3:])
+        k = int(j)
+        while k > 0:
+            axis = rotation[k] @ skeleton.joint_axis[k]
+            if skeleton.joint_revolute[k]:
+                about = moment + np.cross(translation[j] - translation[k], force)
+                axis_forces[:, idx_q[k]] += np.einsum("pi,pi->p", axis, about)
+            else:
+                axis_forces[:, idx_q[k]] += np.einsum("pi,pi->p", axis, force)
+            k = int(skeleton.parents[k])
+    return GeneralizedForces(skeleton.coordinate_names, _coordinate_forces(
+        skeleton, _axis_slopes(skeleton, coordinates), _euler_rate_maps(skeleton, coordinates),
+        axis_forces))
 
 
 def external_wrenches(dynamics: Dynamics, loads, time: np.ndarray,
-                      coordinates: np.ndarray) -> np.ndarray:
+                      coordinates: np.ndarray, placements=None) -> np.ndarray:
     """The ExternalLoads (muscleopt.io.external_loads) at ``time`` (P,) and
     coordinate values (P, n_coordinates) as Pinocchio joint wrenches
     (P, njoints, 6: force then moment about the joint origin, in the joint
-    frame), as OpenSim's ExternalForce.computeForce applies them."""
+    frame), as OpenSim's ExternalForce.computeForce applies them.
+    ``placements``: joint_placements of the configurations, when the caller
+    has them."""
     from muscleopt.io.external_loads import interpolate
 
     skeleton = dynamics.skeleton
     q = configurations(skeleton, coordinates)
     count = q.shape[0]
+    if placements is None:
+        placements = joint_placements(skeleton, q)
 
     def placement(body):
         try:
-            return body_placement(skeleton, q, body)
+            return body_placement(skeleton, q, body, placements)
         except UserError as error:
             raise UserError(f"{loads.file}: {error}") from None
 
@@ -206,7 +236,7 @@ def external_wrenches(dynamics: Dynamics, loads, time: np.ndarray,
             world_torque = np.einsum("pij,pj->pi", expressed,
                                      interpolate(loads.data, force.torque_columns, time))
         applied.append((force.applied_to_body, point, world_force, world_torque))
-    return joint_wrenches(skeleton, q, applied)
+    return joint_wrenches(skeleton, q, applied, placements)
 
 
 def inverse_dynamics(dynamics: Dynamics, coordinates: np.ndarray, speeds: np.ndarray,
@@ -215,7 +245,8 @@ def inverse_dynamics(dynamics: Dynamics, coordinates: np.ndarray, speeds: np.nda
     """Generalized forces (P, n_coordinates) at coordinate values, speeds and
     accelerations (P, n_coordinates), as OpenSim's InverseDynamicsSolver with
     the model's forces excluded (gravity kept); ``external``: joint wrenches
-    (P, njoints, 6) from :func:`external_wrenches`."""
+    (P, njoints, 6) from :func:`external_wrenches` (RNEA is linear in them:
+    their J^T w is subtracted, :func:`wrench_generalized_forces`)."""
     skeleton = dynamics.skeleton
     coordinates, speeds, accelerations = (np.atleast_2d(np.asarray(x, float))
                                           for x in (coordinates, speeds, accelerations))
@@ -224,23 +255,39 @@ def inverse_dynamics(dynamics: Dynamics, coordinates: np.ndarray, speeds: np.nda
     data = dynamics.pin_model.createData()
     torque = np.empty_like(q)
     for frame in range(q.shape[0]):  # one C++ call a frame
-        if external is None:
-            torque[frame] = pin.rnea(dynamics.pin_model, data, q[frame], v[frame], a[frame])
-        else:
-            fext = pin.StdVec_Force()
-            for wrench in external[frame]:
-                fext.append(pin.Force(wrench[:3], wrench[3:]))
-            torque[frame] = pin.rnea(dynamics.pin_model, data, q[frame], v[frame], a[frame],
-                                     fext)
+        torque[frame] = pin.rnea(dynamics.pin_model, data, q[frame], v[frame], a[frame])
+    forces = _coordinate_forces(skeleton, slope, spherical, torque)
+    if external is not None:
+        forces -= wrench_generalized_forces(dynamics, coordinates, external).values
+    return GeneralizedForces(skeleton.coordinate_names, forces)
+
+
+def _axis_slopes(skeleton: Skeleton, coordinates: np.ndarray) -> np.ndarray:
+    """df_i/dc (P, nq) of every axis function at the coordinate values."""
     index = {name: i for i, name in enumerate(skeleton.coordinate_names)}
-    forces = np.zeros_like(coordinates)
+    slope = np.zeros((coordinates.shape[0], skeleton.nq))
     for driver in skeleton.drivers:
-        forces[:, index[driver.coordinate]] += slope[:, driver.index] * torque[:, driver.index]
+        value = coordinates[:, index[driver.coordinate]]
+        slope[:, driver.index] = (driver.function(value + _FIRST_STEP)
+                                  - driver.function(value - _FIRST_STEP)) / (2 * _FIRST_STEP)
+    return slope
+
+
+def _coordinate_forces(skeleton: Skeleton, slope: np.ndarray, spherical,
+                       axis_forces: np.ndarray) -> np.ndarray:
+    """Generalized forces (P, n_coordinates) from forces on the Pinocchio
+    axes (P, nq): sum of f_i'(c) tau_i over a coordinate's axes, and E^-T
+    tau for Ball and Free joints (``spherical``: _euler_rate_maps)."""
+    index = {name: i for i, name in enumerate(skeleton.coordinate_names)}
+    forces = np.zeros((axis_forces.shape[0], len(skeleton.coordinate_names)))
+    for driver in skeleton.drivers:
+        forces[:, index[driver.coordinate]] += (slope[:, driver.index]
+                                                * axis_forces[:, driver.index])
     for columns, indices, matrix in spherical:
         # Power: tau_pin . e_dot = tau_u . omega, omega = E e_dot.
         forces[:, columns] = np.linalg.solve(np.swapaxes(matrix, 1, 2),
-                                             torque[:, indices][..., None])[..., 0]
-    return GeneralizedForces(skeleton.coordinate_names, forces)
+                                             axis_forces[:, indices][..., None])[..., 0]
+    return forces
 
 
 def _angular_velocity_joints(skeleton, coordinates, speeds, accelerations, v, a):
@@ -250,6 +297,22 @@ def _angular_velocity_joints(skeleton, coordinates, speeds, accelerations, v, a)
     rotation axes in ``v``, ``a`` (in place) and returns, per joint, the
     coordinate columns, Pinocchio indices and the map E (P, 3, 3) from Euler
     rates to angular velocity: omega = E e_dot, columns a0, R0 a1, R0 R1 a2."""
+    maps = _euler_rate_maps(skeleton, coordinates)
+    for columns, indices, matrix in maps:
+        c0, c1, c2 = (matrix[..., i] for i in range(3))
+        rate = np.linalg.solve(matrix, speeds[:, columns][..., None])[..., 0]
+        # d/dt(E) e_dot, from dc1/dt = e0' a0 x c1, dc2/dt = e0' a0 x c2 + e1' c1 x c2.
+        drift = (rate[:, :1] * rate[:, 1:2] * np.cross(c0, c1)
+                 + rate[:, 2:3] * (rate[:, :1] * np.cross(c0, c2) + rate[:, 1:2] * np.cross(c1, c2)))
+        second = np.linalg.solve(matrix, (accelerations[:, columns] - drift)[..., None])[..., 0]
+        v[:, indices] = rate
+        a[:, indices] = second
+    return maps
+
+
+def _euler_rate_maps(skeleton: Skeleton, coordinates: np.ndarray) -> list:
+    """Per Ball or Free joint: its coordinate columns, Pinocchio indices and
+    E (P, 3, 3), omega = E e_dot (columns a0, R0 a1, R0 R1 a2)."""
     index = {name: i for i, name in enumerate(skeleton.coordinate_names)}
     by_axis = {(d.coordinate, id(d.function)): d.index for d in skeleton.drivers}
     result = []
@@ -264,13 +327,5 @@ def _angular_velocity_joints(skeleton, coordinates, speeds, accelerations, v, a)
         c0 = np.broadcast_to(axes[0], angle.shape)
         c1 = first @ axes[1]
         c2 = np.einsum("pij,pj->pi", first, _rotation(axes[1], angle[:, 1]) @ axes[2])
-        matrix = np.stack([c0, c1, c2], axis=-1)
-        rate = np.linalg.solve(matrix, speeds[:, columns][..., None])[..., 0]
-        # d/dt(E) e_dot, from dc1/dt = e0' a0 x c1, dc2/dt = e0' a0 x c2 + e1' c1 x c2.
-        drift = (rate[:, :1] * rate[:, 1:2] * np.cross(c0, c1)
-                 + rate[:, 2:3] * (rate[:, :1] * np.cross(c0, c2) + rate[:, 1:2] * np.cross(c1, c2)))
-        second = np.linalg.solve(matrix, (accelerations[:, columns] - drift)[..., None])[..., 0]
-        v[:, indices] = rate
-        a[:, indices] = second
-        result.append((columns, indices, matrix))
+        result.append((columns, indices, np.stack([c0, c1, c2], axis=-1)))
     return result

@@ -202,7 +202,15 @@ def body_placements(skeleton: Skeleton, q: np.ndarray, bodies=None
                     ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """World placement (rotation (P,3,3), translation (P,3)) of each body."""
     bodies = list(bodies if bodies is not None else skeleton.body_joint)
-    rotation, translation = joint_placements(skeleton, q, [skeleton.body_joint[b] for b in bodies])
+    return bodies_on_joints(skeleton, joint_placements(
+        skeleton, q, [skeleton.body_joint[b] for b in bodies]), bodies)
+
+
+def bodies_on_joints(skeleton: Skeleton, placements, bodies
+                     ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """World placement of ``bodies`` from their joints' ``placements``
+    (joint_placements' rotations and translations)."""
+    rotation, translation = placements
     result = {}
     for body in bodies:
         j = skeleton.body_joint[body]
