@@ -21,8 +21,8 @@ def storage_bytes(header: str, time: np.ndarray, labels, values: np.ndarray,
     rows = [header.format(rows=len(time), columns=len(labels) + 1),
             "\t".join(("time", *labels)) + "\n"]
     table = np.column_stack([time, values])
-    rows.extend("\t".join(f"{v:{precision + 8}.{precision}f}" for v in row) + "\n"
-                for row in table)
+    line = "\t".join([f"%{precision + 8}.{precision}f"] * table.shape[1]) + "\n"
+    rows.extend(line % tuple(row) for row in table.tolist())
     return "".join(rows).encode()
 
 
