@@ -11,10 +11,12 @@ from muscleopt.errors import UserError
 
 
 @click.command("forces")
-@click.option("--setup", "setup_file", required=True, type=click.Path(dir_okay=False),
-              help="OpenSim AnalyzeTool setup with a StaticOptimization analysis.")
+@click.option("--setup", "setup_files", required=True, multiple=True,
+              type=click.Path(dir_okay=False),
+              help="OpenSim AnalyzeTool setup with a StaticOptimization analysis; repeatable "
+                   "(a cohort's trials in one run: every result is written, or none).")
 @click.option("--results-dir", type=click.Path(file_okay=False), default=None,
-              help="Folder for the outputs (default: the setup's results_directory).")
+              help="Folder for the outputs (default: each setup's results_directory).")
 @click.option("--criterion", type=click.Choice(["activation-squared", "activation"]), default=None,
               help="Sum of a^p (the setup's activation_exponent) or sum of a (an LP); default "
                    "from the setup's exponent (1: the LP).")
@@ -32,12 +34,14 @@ from muscleopt.errors import UserError
 @click.option("--moments", "moments_file", type=click.Path(dir_okay=False), default=None,
               help="InverseDynamicsTool output (<coordinate>_moment / _force columns) to use "
                    "instead of computing the generalized forces (the setup's external loads "
-                   "are then not applied: they are in the file); frames matched by time.")
+                   "are then not applied: they are in the file); frames matched by time. One "
+                   "trial's: with one --setup only.")
 @click.option("--plots", "plots_folder", type=click.Path(path_type=Path), default=None,
               help="Also write activations.png and forces.png over time into this folder "
-                   "(made if missing; its parent must exist).")
+                   "(made if missing; its parent must exist); with several setups, into a "
+                   "folder per setup name inside it.")
 @click.option("--force", is_flag=True, help="Overwrite existing outputs.")
-def forces(setup_file, results_dir, criterion, passive, actuator_files, reserves, moments_file,
+def forces(setup_files, results_dir, criterion, passive, actuator_files, reserves, moments_file,
            plots_folder, force):
     """Muscle activations and forces that produce the motion's joint moments
     (OpenSim's static optimization), written as OpenSim writes them."""
@@ -46,46 +50,67 @@ def forces(setup_file, results_dir, criterion, passive, actuator_files, reserves
     from muscleopt.forces.storage import activation_bytes, force_bytes
     from muscleopt.io.files import check_outputs, write_all_atomically
 
-    if not Path(setup_file).is_file():
-        raise UserError(f"{setup_file}: no such setup file")
-    for path in (*actuator_files, *([moments_file] if moments_file else [])):
+    for path in (*setup_files, *actuator_files, *([moments_file] if moments_file else [])):
         if not Path(path).is_file():
-            raise UserError(f"{path}: no such file")
-    setup = read_static_optimization_setup(setup_file)
-    folder = Path(results_dir) if results_dir is not None else setup.results_directory
-    if not folder.is_dir():
-        raise UserError(f"{folder}: the results folder does not exist")
-    outputs = [folder / f"{setup.name}_StaticOptimization_activation.sto",
-               folder / f"{setup.name}_StaticOptimization_force.sto"]
-    checked = [("results", path) for path in outputs]
+            kind = "setup file" if path in setup_files else "file"
+            raise UserError(f"{path}: no such {kind}")
+    if moments_file is not None and len(setup_files) > 1:
+        raise UserError(f"{moments_file}: --moments holds one trial's moments; give one --setup "
+                        f"with it (got {len(setup_files)})")
     if plots_folder is not None:
-        from muscleopt.forces.plots import FILE_NAMES
-
         if plots_folder.exists() and not plots_folder.is_dir():
             raise UserError(f"{plots_folder}: --plots must be a folder, and this is a file")
         if not (plots_folder.parent if str(plots_folder.parent) else Path(".")).is_dir():
             raise UserError(f"{plots_folder}: the folder {plots_folder.parent} does not exist")
-        if plots_folder.is_dir():
-            checked.extend(("--plots", plots_folder / name) for name in FILE_NAMES)
-    check_outputs(checked, force=force)
-    sharing, table = static_optimization_outputs(setup, criterion, actuator_files, reserves,
-                                                 moments_file, passive)
-    shown = sharing.missing_mask()
-    for f in sharing.infeasible_frames:
-        missing = ", ".join(f"{c} {m:.6g}" for c, m, s in zip(
-            sharing.coordinates, sharing.missing_moment[f], shown[f]) if s)
-        click.echo(f"warning: t = {sharing.time[f]:.6f} s: the muscles cannot produce the "
-                   f"moments; missing {missing}", err=True)
-    contents = [(outputs[0], activation_bytes(sharing, setup.output_precision)),
-                (outputs[1], force_bytes(sharing, table, setup.output_precision))]
-    written = f"{outputs[0]} and {outputs[1]}"
-    if plots_folder is not None:
-        from muscleopt.assess.plots import png_bytes
-        from muscleopt.forces.plots import figures
+    several = len(setup_files) > 1
+    jobs, checked = [], []
+    for setup_file in setup_files:
+        setup = read_static_optimization_setup(setup_file)
+        folder = Path(results_dir) if results_dir is not None else setup.results_directory
+        if not folder.is_dir():
+            raise UserError(f"{folder}: the results folder does not exist")
+        outputs = [folder / f"{setup.name}_StaticOptimization_activation.sto",
+                   folder / f"{setup.name}_StaticOptimization_force.sto"]
+        where = f"{setup_file}: results" if several else "results"
+        checked.extend((where, path) for path in outputs)
+        plots = None
+        if plots_folder is not None:
+            from muscleopt.forces.plots import FILE_NAMES
 
-        contents.extend((plots_folder / name, png_bytes(make())) for name, make in figures(sharing))
-        plots_folder.mkdir(exist_ok=True)  # only now: a refused or failed run leaves no folder
-        written += f", and {len(contents) - 2} figures in {plots_folder}"
+            plots = plots_folder / setup.name if several else plots_folder
+            if plots.exists() and not plots.is_dir():
+                raise UserError(f"{plots}: --plots needs a folder here, and this is a file")
+            if plots.is_dir():
+                checked.extend((f"{setup_file}: --plots" if several else "--plots", plots / name)
+                               for name in FILE_NAMES)
+        jobs.append((setup, outputs, plots))
+    check_outputs(checked, force=force)
+    contents, folders, lines = [], [], []
+    for setup, outputs, plots in jobs:
+        sharing, table = static_optimization_outputs(setup, criterion, actuator_files, reserves,
+                                                     moments_file, passive)
+        shown = sharing.missing_mask()
+        prefix = f"{setup.name}: " if several else ""
+        for f in sharing.infeasible_frames:
+            missing = ", ".join(f"{c} {m:.6g}" for c, m, s in zip(
+                sharing.coordinates, sharing.missing_moment[f], shown[f]) if s)
+            click.echo(f"warning: {prefix}t = {sharing.time[f]:.6f} s: the muscles cannot "
+                       f"produce the moments; missing {missing}", err=True)
+        contents += [(outputs[0], activation_bytes(sharing, setup.output_precision)),
+                     (outputs[1], force_bytes(sharing, table, setup.output_precision))]
+        written = f"{outputs[0]} and {outputs[1]}"
+        if plots is not None:
+            from muscleopt.assess.plots import png_bytes
+            from muscleopt.forces.plots import figures
+
+            drawn = [(plots / name, png_bytes(make())) for name, make in figures(sharing)]
+            contents += drawn
+            folders.append(plots)
+            written += f", and {len(drawn)} figures in {plots}"
+        lines.append(f"{prefix}{len(sharing.time)} frames, {len(sharing.infeasible_frames)} "
+                     f"infeasible; wrote {written}")
+    for folder in dict.fromkeys([plots_folder] + folders if folders else []):
+        folder.mkdir(exist_ok=True)  # only now: a refused or failed run leaves no folder
     write_all_atomically(contents, force=force)
-    click.echo(f"{len(sharing.time)} frames, {len(sharing.infeasible_frames)} infeasible; "
-               f"wrote {written}")
+    for line in lines:
+        click.echo(line)

@@ -135,3 +135,48 @@ def test_setup_values_after_comments_are_read_as_opensim_reads_them(tmp_path):
         '</OpenSimDocument>')
     loads = read_external_loads(tmp_path / "loads.xml")
     assert Path(loads.data.file).name == "grf.mot" and loads.data.values.shape == (2, 3)
+
+
+def test_forces_command_takes_a_cohort_of_setups_all_or_nothing(capsys, tmp_path):
+    """Several --setup in one run: each trial's files as a run of its own
+    writes them, figures in a folder per setup; a name written twice, a
+    failing trial or --moments with several setups write nothing."""
+    single, cohort = tmp_path / "single", tmp_path / "cohort"
+    single.mkdir()
+    cohort.mkdir()
+    first = _arm26_setup(single)
+    second = tmp_path / "trial2_Setup.xml"
+    second.write_text(first.read_text().replace('<AnalyzeTool name="arm26">',
+                                                '<AnalyzeTool name="trial2">'))
+    assert 'name="trial2"' in second.read_text()
+    code, _, err = run_cli(capsys, "forces", "--setup", first, "--results-dir", single)
+    assert code == 0, err
+    code, out, err = run_cli(capsys, "forces", "--setup", first, "--setup", second,
+                             "--results-dir", cohort, "--plots", cohort / "plots")
+    assert code == 0, err
+    assert out.count("61 frames, 0 infeasible") == 2 and "trial2: 61 frames" in out
+    for kind in ("activation", "force"):
+        name = f"_StaticOptimization_{kind}.sto"
+        assert (cohort / f"arm26{name}").read_bytes() == (single / f"arm26{name}").read_bytes()
+        assert (cohort / f"trial2{name}").read_bytes() == (single / f"arm26{name}").read_bytes()
+    for name in ("arm26", "trial2"):
+        assert sorted(p.name for p in (cohort / "plots" / name).iterdir()) == [
+            "activations.png", "forces.png"]
+    # The same trial name twice into one folder.
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    code, _, err = run_cli(capsys, "forces", "--setup", first, "--setup", first,
+                           "--results-dir", empty)
+    assert code == 2 and "given as both" in err and err.count("\n") == 1, err
+    # A trial that fails (its motion file is gone) leaves the others unwritten.
+    broken = tmp_path / "broken_Setup.xml"
+    broken.write_text(second.read_text().replace('name="trial2"', 'name="broken"').replace(
+        str(shared_model(FOLDER + "arm26_InverseKinematics.mot")), str(tmp_path / "gone.mot")))
+    code, _, err = run_cli(capsys, "forces", "--setup", first, "--setup", broken,
+                           "--results-dir", empty)
+    assert code == 2 and "gone.mot" in err, err
+    assert list(empty.iterdir()) == []
+    code, _, err = run_cli(capsys, "forces", "--setup", first, "--setup", second,
+                           "--moments", first, "--results-dir", empty)
+    assert code == 2 and "one --setup" in err
+    assert list(empty.iterdir()) == []
