@@ -12,6 +12,10 @@ Cases:
   at 6 Hz, activation exponent 2. The benchmark writes the AnalyzeTool setup
   itself (into a temporary folder, absolute paths) and hands the very same
   file to both programs.
+* cohort: ``--cohort`` (default 10) trials of the gait case, each its own
+  setup and outputs, in one process per program: ``muscleopt forces`` with
+  one ``--setup`` per trial, and OpenSim's AnalyzeTool run on each setup in
+  turn in one Python process (as a lab's script loops over its trials).
 
 Each program runs in its own process, end to end as a user runs it (the
 interpreter, the imports, reading, inverse dynamics, the optimization,
@@ -116,46 +120,50 @@ def gait_setup(folder: Path, model: Path, work: Path, loads: bool, actuators: bo
 
 # -- the timed processes ---------------------------------------------------------------
 
-def inner_muscleopt(setup: str, results: str) -> dict:
+def inner_muscleopt(setups: list[str], results: str) -> dict:
     """In the child: the whole command's work after the imports, timed."""
     started, cpu = time.perf_counter(), time.process_time()
-    import scipy.optimize  # noqa: F401  (what the command imports when it runs)
-
-    import muscleopt.forces.setup  # noqa: F401
+    import muscleopt.forces.setup  # noqa: F401  (what the command imports when it runs)
     import muscleopt.forces.sharing  # noqa: F401
     import muscleopt.io.files  # noqa: F401
     import muscleopt.kinematics.dynamics  # noqa: F401
     from muscleopt.cli import entry
 
     imported, imported_cpu = time.perf_counter(), time.process_time()
-    code = entry(["-q", "forces", "--setup", setup, "--results-dir", results, "--force"])
+    given = [argument for setup in setups for argument in ("--setup", setup)]
+    code = entry(["-q", "forces", *given, "--results-dir", results, "--force"])
     return {"code": code, "import_wall": imported - started, "import_cpu": imported_cpu - cpu,
             "work_wall": time.perf_counter() - imported,
             "work_cpu": time.process_time() - imported_cpu}
 
 
-def inner_opensim(setup: str, results: str) -> dict:
+def inner_opensim(setups: list[str], results: str) -> dict:
     started, cpu = time.perf_counter(), time.process_time()
     import opensim
 
     opensim.Logger.setLevelString("error")
     imported, imported_cpu = time.perf_counter(), time.process_time()
-    tool = opensim.AnalyzeTool(setup)
-    tool.setResultsDir(results)
-    ok = tool.run()
+    ok = True
+    for setup in setups:
+        tool = opensim.AnalyzeTool(setup)
+        tool.setResultsDir(results)
+        ok = tool.run() and ok
     return {"code": 0 if ok else 1, "import_wall": imported - started,
             "import_cpu": imported_cpu - cpu, "work_wall": time.perf_counter() - imported,
             "work_cpu": time.process_time() - imported_cpu}
 
 
-def timed_child(which: str, setup: Path, results: Path) -> dict:
+def timed_child(which: str, setups: list[Path], results: Path) -> dict:
     """Run one program in a child process: wall and CPU seen from outside,
-    the child's own import/work split, and its last stderr line."""
+    the child's own import/work split, and its last stderr line. The child
+    may cache bytecode, as an installed package has it (a machine that sets
+    PYTHONDONTWRITEBYTECODE would recompile every changed module at start)."""
     results.mkdir(parents=True, exist_ok=True)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
-    done = subprocess.run([sys.executable, __file__, f"--inner-{which}", str(setup), str(results)],
-                          capture_output=True, text=True)
+    environment = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    done = subprocess.run([sys.executable, __file__, f"--inner-{which}", str(results),
+                           *map(str, setups)], capture_output=True, text=True, env=environment)
     wall = time.perf_counter() - started
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -217,20 +225,37 @@ def differences(ours: Path, theirs: Path, name: str, muscles: set[str]) -> dict 
 
 # -- the table ------------------------------------------------------------------------
 
-def run_case(case: str, setup: Path, name: str, work: Path, repeat: int, opensim: bool,
+def run_case(case: str, setups: list[Path], name: str, work: Path, repeat: int, opensim: bool,
              keep: Path | None) -> dict:
+    """``name``: the first setup's trial name (its outputs are compared)."""
     outputs = keep if keep is not None else work
-    ours = [timed_child("muscleopt", setup, outputs / case / "muscleopt") for _ in range(repeat)]
+    ours = [timed_child("muscleopt", setups, outputs / case / "muscleopt")
+            for _ in range(repeat)]
     theirs = []
     if opensim:
-        theirs = [timed_child("opensim", setup, outputs / case / "opensim") for _ in range(repeat)]
+        theirs = [timed_child("opensim", setups, outputs / case / "opensim")
+                  for _ in range(repeat)]
+    frames = (frames_of(outputs / case / "muscleopt", name)
+              or frames_of(outputs / case / "opensim", name))
     row = {"case": case, "muscleopt": best(ours), "opensim": best(theirs) if theirs else None,
-           "frames": frames_of(outputs / case / "muscleopt", name)
-           or frames_of(outputs / case / "opensim", name)}
+           "frames": frames * len(setups), "trials": len(setups)}
     if row["opensim"] is not None and row["muscleopt"]["code"] == 0:
         row["differences"] = differences(outputs / case / "muscleopt", outputs / case / "opensim",
-                                         name, model_muscles(setup))
+                                         name, model_muscles(setups[0]))
     return row
+
+
+def cohort_setups(setup: Path, count: int, work: Path) -> list[Path]:
+    """``count`` copies of a setup, trials named <name>_1 ... <name>_count."""
+    text = setup.read_text()
+    name = 'name="subject01_walk"'
+    assert name in text
+    paths = []
+    for trial in range(1, count + 1):
+        path = work / f"subject01_walk_{trial}_Setup_StaticOptimization.xml"
+        path.write_text(text.replace(name, f'name="subject01_walk_{trial}"', 1))
+        paths.append(path)
+    return paths
 
 
 def print_table(rows: list[dict]) -> None:
@@ -264,7 +289,9 @@ def print_table(rows: list[dict]) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--case", choices=("arm26", "gait"), action="append")
+    parser.add_argument("--case", choices=("arm26", "gait", "cohort"), action="append")
+    parser.add_argument("--cohort", type=int, default=10,
+                        help="trials in the cohort case (default 10)")
     parser.add_argument("--arm26-setup", type=Path, default=ARM26_SETUP)
     parser.add_argument("--gait-folder", type=Path, default=None,
                         help="folder with the Gait10dof18musc files (recipe in the docstring)")
@@ -277,16 +304,16 @@ def main() -> None:
     parser.add_argument("--no-opensim", action="store_true")
     parser.add_argument("--keep", type=Path, default=None,
                         help="write both programs' outputs under this folder (kept)")
-    parser.add_argument("--inner-muscleopt", nargs=2, help=argparse.SUPPRESS)
-    parser.add_argument("--inner-opensim", nargs=2, help=argparse.SUPPRESS)
+    parser.add_argument("--inner-muscleopt", nargs="+", help=argparse.SUPPRESS)
+    parser.add_argument("--inner-opensim", nargs="+", help=argparse.SUPPRESS)
     args = parser.parse_args()
-    if args.inner_muscleopt:
-        print(json.dumps(inner_muscleopt(*args.inner_muscleopt)))
+    if args.inner_muscleopt:  # results folder, then the setups
+        print(json.dumps(inner_muscleopt(args.inner_muscleopt[1:], args.inner_muscleopt[0])))
         return
     if args.inner_opensim:
-        print(json.dumps(inner_opensim(*args.inner_opensim)))
+        print(json.dumps(inner_opensim(args.inner_opensim[1:], args.inner_opensim[0])))
         return
-    cases = args.case or (["arm26", "gait"] if args.gait_folder else ["arm26"])
+    cases = args.case or (["arm26", "gait", "cohort"] if args.gait_folder else ["arm26"])
     opensim = not args.no_opensim
     if opensim:
         try:
@@ -301,14 +328,17 @@ def main() -> None:
             if case == "arm26":
                 if not args.arm26_setup.is_file():
                     sys.exit(f"{args.arm26_setup}: not here (--arm26-setup)")
-                setup, name = args.arm26_setup, "arm26"
+                setups, name = [args.arm26_setup], "arm26"
             else:
                 if args.gait_folder is None:
-                    sys.exit("the gait case needs --gait-folder (recipe in the docstring)")
-                setup = gait_setup(args.gait_folder, args.gait_model, work,
-                                   not args.no_external_loads, not args.no_actuators)
+                    sys.exit(f"the {case} case needs --gait-folder (recipe in the docstring)")
+                setups = [gait_setup(args.gait_folder, args.gait_model, work,
+                                     not args.no_external_loads, not args.no_actuators)]
                 name = "subject01_walk"
-            rows.append(run_case(case, setup, name, work, args.repeat, opensim, args.keep))
+                if case == "cohort":
+                    setups = cohort_setups(setups[0], args.cohort, work)
+                    name = "subject01_walk_1"
+            rows.append(run_case(case, setups, name, work, args.repeat, opensim, args.keep))
             print(f"{case}: done", file=sys.stderr, flush=True)
     print_table(rows)
 
