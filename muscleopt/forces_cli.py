@@ -86,9 +86,15 @@ def forces(setup_files, results_dir, criterion, passive, actuator_files, reserve
         jobs.append((setup, outputs, plots))
     check_outputs(checked, force=force)
     contents, folders, lines = [], [], []
+    models = {}  # each model file read once: a subject's trials share it
     for setup, outputs, plots in jobs:
+        model_file = Path(setup.model_file).resolve()
+        if model_file not in models:
+            from muscleopt.io import read_osim
+
+            models[model_file] = read_osim(setup.model_file)
         sharing, table = static_optimization_outputs(setup, criterion, actuator_files, reserves,
-                                                     moments_file, passive)
+                                                     moments_file, passive, models[model_file])
         shown = sharing.missing_mask()
         prefix = f"{setup.name}: " if several else ""
         for f in sharing.infeasible_frames:

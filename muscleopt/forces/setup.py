@@ -127,7 +127,7 @@ def static_optimization(setup: StaticOptimizationSetup, criterion: str | None = 
 
 def static_optimization_outputs(setup: StaticOptimizationSetup, criterion: str | None = None,
                                 actuator_files=(), reserves: float | None = None, moments=None,
-                                passive: bool = False):
+                                passive: bool = False, model=None):
     """(ForceSharing, (labels, values)): activations and forces of the
     setup's job, and the columns of OpenSim's force file. Criterion:
     "activation" for an exponent of 1 (the LP), else "activation-squared"
@@ -136,8 +136,9 @@ def static_optimization_outputs(setup: StaticOptimizationSetup, criterion: str |
     optimal force of a reserve CoordinateActuator on every unconstrained
     coordinate; ``moments``: an InverseDynamicsTool output to use instead of
     computing the generalized forces (muscleopt.forces.inputs); ``passive``:
-    include the passive fiber forces (Kaufman et al. 1991; not OpenSim's).
-    The force file's columns: muscleopt.forces.inputs.force_table."""
+    include the passive fiber forces (Kaufman et al. 1991; not OpenSim's);
+    ``model``: the setup's model_file as read_osim read it already (trials
+    of one subject share it). The force file's columns: muscleopt.forces.inputs.force_table."""
     from muscleopt.forces.actuators import actuator_moment_arms, with_actuators
     from muscleopt.forces.inputs import (external_force_records, force_table,
                                          moments_from_file, other_generalized_forces,
@@ -151,7 +152,8 @@ def static_optimization_outputs(setup: StaticOptimizationSetup, criterion: str |
     from muscleopt.kinematics.motion import coordinate_trajectories
     from muscleopt.kinematics.skeleton import build_skeleton
 
-    model = read_osim(setup.model_file)
+    if model is None:
+        model = read_osim(setup.model_file)
     skeleton = build_skeleton(model)
     unconstrained = unconstrained_coordinates(skeleton)
     forces = static_optimization_forces(model, unconstrained,
