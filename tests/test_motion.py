@@ -102,6 +102,12 @@ def test_motion_reader_full_paths_and_errors(tmp_path):
     bad.write_text("x\nversion=1\nendheader\ntime\ta\n0\t1\t2\n")
     with pytest.raises(UserError, match="3 values for 2 columns"):
         read_motion(bad)
+    bad.write_text("x\nversion=1\nendheader\ntime\ta\n\n  \n")
+    with pytest.raises(UserError, match="no rows of data"):
+        read_motion(bad)
+    bad.write_text("x\nversion=1\nendheader\ntime\ta\n0\t1\n# 0.1\t2\n")
+    with pytest.raises(UserError, match=r"bad.mot:6: a row must hold numbers"):
+        read_motion(bad)
 
 
 def test_lowpass_resampling_is_capped_as_opensim(tmp_path):

@@ -15,6 +15,7 @@ Units: seconds; coordinates as in the file (see ``in_degrees``).
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
@@ -48,6 +49,35 @@ def coordinate_label(label: str) -> str:
     return label
 
 
+def _numbers(path: Path, lines: list[str], first: int, columns: int) -> np.ndarray:
+    """The rows of numbers from line index ``first`` on (blank lines
+    skipped): numpy's parser, and on any trouble a line-by-line reading that
+    names the offending line."""
+    body = lines[first:]
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # an empty body warns: the slow path reports it
+            data = np.loadtxt(body, dtype=float, comments=None, ndmin=2)
+        if data.shape[1] == columns:
+            return data
+    except (ValueError, UserWarning):
+        pass
+    rows = []
+    for number, line in enumerate(body, start=first + 1):
+        if not line.strip():
+            continue
+        try:
+            row = [float(v) for v in line.split()]
+        except ValueError:
+            raise UserError(f"{path}:{number}: a row must hold numbers") from None
+        if len(row) != columns:
+            raise UserError(f"{path}:{number}: {len(row)} values for {columns} columns")
+        rows.append(row)
+    if not rows:
+        raise UserError(f"{path}: no rows of data")
+    return np.array(rows)
+
+
 def read_motion(path) -> Motion:
     path = Path(path)
     if not path.is_file():
@@ -75,20 +105,7 @@ def read_motion(path) -> Motion:
     if not labels or labels[0].lower() != "time":
         raise UserError(f"{path}:{label_line + 1}: the first column must be time, "
                         f"got {labels[0]!r}")
-    rows = []
-    for number, line in enumerate(lines[label_line + 1:], start=label_line + 2):
-        if not line.strip():
-            continue
-        try:
-            row = [float(v) for v in line.split()]
-        except ValueError:
-            raise UserError(f"{path}:{number}: a row must hold numbers") from None
-        if len(row) != len(labels):
-            raise UserError(f"{path}:{number}: {len(row)} values for {len(labels)} columns")
-        rows.append(row)
-    if not rows:
-        raise UserError(f"{path}: no rows of data")
-    data = np.array(rows)
+    data = _numbers(path, lines, label_line + 1, len(labels))
     if not np.all(np.isfinite(data)):
         bad = int(np.flatnonzero(~np.isfinite(data).all(axis=1))[0])
         raise UserError(f"{path}: row {bad + 1} holds a value that is not finite")
