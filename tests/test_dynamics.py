@@ -10,9 +10,10 @@ import pytest
 
 from conftest import shared_model
 from muscleopt.io import read_osim
-from muscleopt.kinematics.dynamics import (_axis_slopes, _coordinate_forces, _euler_rate_maps,
-                                           build_dynamics, wrench_generalized_forces)
-from muscleopt.kinematics.skeleton import build_skeleton, configurations, coordinate_values
+from muscleopt.kinematics.dynamics import (_coordinate_forces, _euler_rate_maps, build_dynamics,
+                                           wrench_generalized_forces)
+from muscleopt.kinematics.skeleton import (axis_slopes, build_skeleton, configurations,
+                                           coordinate_values)
 from muscleopt.paths.moment_arms import independent_coordinates
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_models" / "leg_reference.osim"
@@ -44,7 +45,7 @@ def test_wrench_generalized_forces_equal_pinocchio_rnea_with_external_forces(whe
             fext.append(pin.Force(wrench[:3], wrench[3:]))
         axis[p] = (pin.rnea(dynamics.pin_model, data, q[p], zero, zero)
                    - pin.rnea(dynamics.pin_model, data, q[p], zero, zero, fext))
-    expected = _coordinate_forces(skeleton, _axis_slopes(skeleton, coordinates),
+    expected = _coordinate_forces(skeleton, axis_slopes(skeleton, coordinates),
                                   _euler_rate_maps(skeleton, coordinates), axis)
     assert np.abs(expected).max() > 10.0
     np.testing.assert_allclose(ours, expected, rtol=0, atol=1e-9 * np.abs(expected).max())

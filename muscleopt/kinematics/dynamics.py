@@ -31,10 +31,9 @@ import numpy as np
 import pinocchio as pin
 
 from muscleopt.errors import UserError
-from muscleopt.kinematics.skeleton import (Skeleton, _rotation, body_placements,
+from muscleopt.kinematics.skeleton import (Skeleton, _rotation, axis_slopes, body_placements,
                                            bodies_on_joints, configurations, joint_placements)
 
-_FIRST_STEP = 1e-6
 _SECOND_STEP = 1e-4
 
 
@@ -113,7 +112,7 @@ def axis_motion(skeleton: Skeleton, coordinates: np.ndarray, speeds: np.ndarray,
     speeds and accelerations (P, n_coordinates)."""
     index = {name: i for i, name in enumerate(skeleton.coordinate_names)}
     count = coordinates.shape[0]
-    slope = _axis_slopes(skeleton, coordinates)
+    slope = axis_slopes(skeleton, coordinates)
     q, v, a = (np.zeros((count, skeleton.nq)) for _ in range(3))
     for driver in skeleton.drivers:
         c = index[driver.coordinate]
@@ -192,7 +191,7 @@ def wrench_generalized_forces(dynamics: Dynamics, coordinates: np.ndarray,
                 axis_forces[:, idx_q[k]] += np.einsum("pi,pi->p", axis, force)
             k = int(skeleton.parents[k])
     return GeneralizedForces(skeleton.coordinate_names, _coordinate_forces(
-        skeleton, _axis_slopes(skeleton, coordinates), _euler_rate_maps(skeleton, coordinates),
+        skeleton, axis_slopes(skeleton, coordinates), _euler_rate_maps(skeleton, coordinates),
         axis_forces))
 
 
@@ -260,17 +259,6 @@ def inverse_dynamics(dynamics: Dynamics, coordinates: np.ndarray, speeds: np.nda
     if external is not None:
         forces -= wrench_generalized_forces(dynamics, coordinates, external).values
     return GeneralizedForces(skeleton.coordinate_names, forces)
-
-
-def _axis_slopes(skeleton: Skeleton, coordinates: np.ndarray) -> np.ndarray:
-    """df_i/dc (P, nq) of every axis function at the coordinate values."""
-    index = {name: i for i, name in enumerate(skeleton.coordinate_names)}
-    slope = np.zeros((coordinates.shape[0], skeleton.nq))
-    for driver in skeleton.drivers:
-        value = coordinates[:, index[driver.coordinate]]
-        slope[:, driver.index] = (driver.function(value + _FIRST_STEP)
-                                  - driver.function(value - _FIRST_STEP)) / (2 * _FIRST_STEP)
-    return slope
 
 
 def _coordinate_forces(skeleton: Skeleton, slope: np.ndarray, spherical,

@@ -147,6 +147,20 @@ def configurations(skeleton: Skeleton, coordinates: np.ndarray) -> np.ndarray:
     return q
 
 
+def axis_slopes(skeleton: Skeleton, coordinates: np.ndarray, step: float = 1e-6) -> np.ndarray:
+    """df_i/dc (P, nq) of every axis function at the coordinate values
+    (P, n_coordinates): central differences, ``step`` (errors ~1e-10
+    relative for the splines of the shared models, exact for linear
+    functions up to round-off)."""
+    index = {name: i for i, name in enumerate(skeleton.coordinate_names)}
+    slope = np.zeros((coordinates.shape[0], skeleton.nq))
+    for driver in skeleton.drivers:
+        value = coordinates[:, index[driver.coordinate]]
+        slope[:, driver.index] = (driver.function(value + step)
+                                  - driver.function(value - step)) / (2 * step)
+    return slope
+
+
 def _rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Rotations (P, 3, 3) by ``angle`` (P,) about unit ``axis`` (3,) or (P, 3)."""
     axis = np.broadcast_to(axis, angle.shape + (3,))
@@ -160,8 +174,8 @@ def _rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     ], -2)
 
 
-def _needed_joints(skeleton: Skeleton, joints) -> list[int]:
-    """``joints`` and all their ancestors, parents first."""
+def ancestor_joints(skeleton: Skeleton, joints) -> list[int]:
+    """``joints`` and all their ancestors (not the universe), parents first."""
     needed = set()
     for j in joints:
         while j > 0 and j not in needed:
@@ -182,7 +196,7 @@ def joint_placements(skeleton: Skeleton, q: np.ndarray, joints=None
     rotation[0] = np.eye(3)
     translation[0] = 0.0
     idx_q = skeleton.pin_model.idx_qs
-    order = range(1, njoints) if joints is None else _needed_joints(skeleton, joints)
+    order = range(1, njoints) if joints is None else ancestor_joints(skeleton, joints)
     for j in order:
         parent = skeleton.parents[j]
         parent_rotation = rotation[parent]

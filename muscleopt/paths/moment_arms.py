@@ -20,13 +20,17 @@ only where the wrap solvers' tangent points are exact; OpenSim's are not
 reproduces the virtual-work sum itself: r_j = sum of u . (dp_a/dq_j -
 dp_b/dq_j) over those segments, u the unit vector from a to b.
 
-Point velocities dp/dq_j are central differences of the points held fixed in
-their bodies (forward kinematics only, no wrapping at the perturbed poses),
-all coordinates' perturbations in one kinematics pass. Step 1e-5 (rad or
-m): the largest error against OpenSim 4.6 over the shared models
-(benchmarks/moment_arm_step.py, 5 random poses, every muscle x spanned
-coordinate) is 1.6e-7 m at h = 1e-3, 1.9e-9 at 1e-4, 8e-11 at 1e-5, 1e-9
-at 1e-6 and 6e-9 at 1e-7 — truncation ~h^2 above, round-off ~eps/h below.
+Point velocities dp/dq_j are those of the points held fixed in their bodies:
+each body's twist per unit coordinate speed, summed along its chain of
+joint axes (revolute u x (p - o), prismatic u) times the axis function's
+slope f'(c) and the coupling dc/dq_j; only the 1-D functions (axis
+functions, couplers, moving points) take central differences (axis
+functions at 1e-6, the others at ``step`` = 1e-5). Against OpenSim 4.6 over
+the shared models (tests/test_moment_arms_opensim.py) the largest error is
+9e-9 m (ToyLandingModel), 5e-11 m elsewhere; central differences of the
+whole kinematics, before, gave 1.6e-8 and 8e-11 at twice the time
+(benchmarks/moment_arm_step.py measured the step: 1.6e-7 m at 1e-3, 1.9e-9
+at 1e-4, 8e-11 at 1e-5, 1e-9 at 1e-6).
 
 Units: metres, radians; moment arms in m (m/m for a translational coordinate).
 """
@@ -37,7 +41,8 @@ from typing import Iterable
 
 import numpy as np
 
-from muscleopt.kinematics.skeleton import Skeleton, body_placements, configurations
+from muscleopt.kinematics.skeleton import (Skeleton, ancestor_joints, axis_slopes,
+                                           bodies_on_joints, configurations, joint_placements)
 from muscleopt.mapping.coordinates import path_coordinates
 from muscleopt.mapping.sampling import CHUNK
 from muscleopt.paths.length import path_points, straight_path_length, wrap_frame
@@ -184,31 +189,24 @@ def _block(skeleton, coordinates, names, about, used, spans, step) -> np.ndarray
     segments between points on different bodies (GeometryPath.produceForces),
     mapped onto the coordinate: r_j = sum over segments of
     u . (dp_from/dq_j - dp_to/dq_j), u the unit vector from point to point.
-    The point velocities dp/dq_j are central differences of the points held
-    fixed in their bodies (tangent points in the wrap object's body; moving
-    path points move with their coordinate); the directions use OpenSim's
-    ground locations. Returns (moment arms (P, M, C), lengths (P, M))."""
+    The point velocities dp/dq_j are those of the points held fixed in
+    their bodies (tangent points in the wrap object's body; moving path
+    points move with their coordinate too), from each body's twist per unit
+    coordinate speed; the directions use OpenSim's ground locations.
+    Returns (moment arms (P, M, C), lengths (P, M))."""
     model = skeleton.model
     count = coordinates.shape[0]
-    index = {name: i for i, name in enumerate(skeleton.coordinate_names)}
     values = np.zeros((count, len(names), len(about)))
     lengths = np.empty((count, len(names)))
-    # Rows: block 0 is the pose itself; block 1 + 2k is coordinate used[k] + step,
-    # block 2 + 2k is - step.
-    blocks = [coordinates]
-    for name in used:
-        for sign in (1.0, -1.0):
-            shifted = coordinates.copy()
-            shifted[:, index[name]] += sign * step
-            blocks.append(shifted)
-    perturbed = apply_couplers(skeleton, np.concatenate(blocks))
-    perturbed[:count] = coordinates
     bodies = set()
     for m in names:
         bodies |= _bodies_of(model, model.muscles[m])
-    placements = body_placements(skeleton, configurations(skeleton, perturbed), bodies)
-    here = {body: (rotation[:count], translation[:count])
-            for body, (rotation, translation) in placements.items()}
+    joints = joint_placements(skeleton, configurations(skeleton, coordinates),
+                              [skeleton.body_joint[b] for b in bodies])
+    here = bodies_on_joints(skeleton, joints, bodies)
+    coupling = coordinate_coupling(skeleton, coordinates, used, step)
+    twists = _body_twists(skeleton, coordinates, joints, bodies, coupling)
+    body_id = {body: i for i, body in enumerate(sorted(bodies))}
     for m, muscle_name in enumerate(names):
         muscle = model.muscles[muscle_name]
         sequence, positions, ground, element_body, lengths[:, m] = _muscle_path(
@@ -216,30 +214,21 @@ def _block(skeleton, coordinates, names, about, used, spans, step) -> np.ndarray
         mine = [k for k, c in enumerate(used) if c in spans[muscle_name]]
         if not mine:
             continue
-        rows = np.concatenate([np.arange(count) + (1 + 2 * k + s) * count
-                               for k in mine for s in (0, 1)])
-        sub = {body: (placements[body][0][rows], placements[body][1][rows])
-               for body in _bodies_of(model, muscle)}
-        n = len(mine)
         # Every point held fixed in its body (tangent points in the wrap
-        # object's body) and moved with it.
-        velocity = np.empty((n, count, positions.shape[1], 3))
+        # object's body) and moved with it: v = v_0 + omega x p.
+        velocity = np.empty((len(mine), count, positions.shape[1], 3))
         for e, body in enumerate(element_body):
-            rotation, translation = here[body]
-            local = np.einsum("pji,pj->pi", rotation, positions[:, e] - translation)
-            rotation, translation = sub[body]
-            world = np.einsum("pij,pj->pi", rotation, np.tile(local, (2 * n, 1))) + translation
-            world = world.reshape(n, 2, count, 3)
-            velocity[:, :, e] = (world[:, 0] - world[:, 1]) / (2.0 * step)
+            angular, linear = twists[body]
+            velocity[:, :, e] = linear[mine] + np.cross(angular[mine], positions[:, e])
         for k, point in enumerate(muscle.path):
             if point.kind == "moving":
-                velocity[:, :, k] += _moving_point_velocity(
-                    skeleton, point, coordinates, perturbed[rows], here, step, n)
-        body_id = np.array([sorted(bodies).index(b) for b in element_body])
+                velocity[:, :, k] += _moving_point_velocity(skeleton, point, coordinates,
+                                                            coupling[mine], here, step)
+        element_id = np.array([body_id[b] for b in element_body])
         first, second = sequence[:, :-1], sequence[:, 1:]
         present = (first >= 0) & (second >= 0)
         i1, i2 = np.maximum(first, 0), np.maximum(second, 0)
-        counted = present & (body_id[i1] != body_id[i2])
+        counted = present & (element_id[i1] != element_id[i2])
         pose = np.arange(count)[:, None]
         direction = ground[pose, i2] - ground[pose, i1]
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -254,13 +243,66 @@ def _block(skeleton, coordinates, names, about, used, spans, step) -> np.ndarray
     return values, lengths
 
 
-def _moving_point_velocity(skeleton, point, coordinates, perturbed, here, step, n):
+def coordinate_coupling(skeleton: Skeleton, coordinates: np.ndarray, about,
+                        step: float = 1e-6) -> np.ndarray:
+    """(A, P, n_coordinates): d q_c / d q_j for each independent coordinate
+    j of ``about`` at coordinate values (P, n_coordinates), couplers
+    satisfied: 1 on j itself, 0 on the other independent coordinates, the
+    couplers' total derivative (central differences, ``step``) on the
+    dependent ones."""
+    index = {name: i for i, name in enumerate(skeleton.coordinate_names)}
+    count, n = coordinates.shape
+    coupling = np.zeros((len(about), count, n))
+    dependent = [index[c.dependent] for c in skeleton.model.couplers]
+    for a, name in enumerate(about):
+        j = index[name]
+        if dependent:
+            shift = np.zeros(n)
+            shift[j] = step
+            change = (apply_couplers(skeleton, coordinates + shift)
+                      - apply_couplers(skeleton, coordinates - shift)) / (2.0 * step)
+            coupling[a][:, dependent] = change[:, dependent]
+        coupling[a][:, j] = 1.0
+    return coupling
+
+
+def _body_twists(skeleton: Skeleton, coordinates: np.ndarray, joints, bodies,
+                 coupling: np.ndarray) -> dict:
+    """{body: (angular (A, P, 3), linear (A, P, 3))}: the world velocity of a
+    point p fixed in the body per unit speed of each coordinate of
+    ``coupling`` (coordinate_coupling) is linear + angular x p. Each
+    Pinocchio axis k adds f_k'(c) (dc/dq_j) times its own twist: (u_k,
+    o_k x u_k) revolving about u_k through o_k, (0, u_k) sliding along it."""
+    rotation, translation = joints
+    slope = axis_slopes(skeleton, coordinates)
+    index = {name: i for i, name in enumerate(skeleton.coordinate_names)}
+    driven_by = {d.index: index[d.coordinate] for d in skeleton.drivers}
+    idx_q = skeleton.pin_model.idx_qs
+    zero = np.zeros(coupling.shape[:2] + (3,))
+    cumulative = {0: (zero, zero)}  # ground
+    for k in ancestor_joints(skeleton, [skeleton.body_joint[b] for b in bodies]):
+        axis = rotation[k] @ skeleton.joint_axis[k]  # (P, 3) in ground
+        i = idx_q[k]
+        weight = (slope[:, i] * coupling[:, :, driven_by[i]])[..., None]  # (A, P, 1)
+        angular, linear = cumulative[int(skeleton.parents[k])]
+        if skeleton.joint_revolute[k]:
+            cumulative[k] = (angular + weight * axis,
+                             linear + weight * np.cross(translation[k], axis))
+        else:
+            cumulative[k] = (angular, linear + weight * axis)
+    return {body: cumulative[skeleton.body_joint[body]] for body in bodies}
+
+
+def _moving_point_velocity(skeleton, point, coordinates, coupling, here, step):
     """d(location in body)/dq_j of a MovingPathPoint in the world (n, P, 3),
     as OpenSim's getdPointdQ: each of x, y, z differentiated with respect to
     its own coordinate at the coordinate's unclamped value, and the whole
-    vector credited to the x coordinate (GeometryPath.produceForces)."""
+    vector credited to the x coordinate (GeometryPath.produceForces);
+    ``coupling`` (n, P, n_coordinates): coordinate_coupling of the n
+    coordinates."""
     index = {name: i for i, name in enumerate(skeleton.coordinate_names)}
     count = coordinates.shape[0]
+    n = coupling.shape[0]
     d_local = np.zeros((count, 3))
     for axis, entry in enumerate(point.location_functions):
         if entry is None or entry[0] is None:
@@ -273,9 +315,7 @@ def _moving_point_velocity(skeleton, point, coordinates, perturbed, here, step, 
         return np.zeros((n, count, 3))
     rotation, _ = here[point.frame.body]
     d_world = np.einsum("pij,pj->pi", rotation, d_local @ point.frame.offset.rotation.T)
-    shifted = perturbed[:, index[x_coordinate]].reshape(n, 2, count)
-    coupling = (shifted[:, 0] - shifted[:, 1]) / (2.0 * step)  # (n, P)
-    return coupling[..., None] * d_world[None]
+    return coupling[:, :, index[x_coordinate], None] * d_world[None]
 
 
 def _bodies_of(model, muscle) -> set[str]:
