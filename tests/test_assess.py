@@ -135,6 +135,17 @@ def test_muscles_over_a_coordinate_the_model_locks_are_skipped_with_a_reason():
     assert assessment.models[0].muscle("vas_lat_r").metrics.rmse < 1e-12  # itself
 
 
+def test_a_fiber_range_that_leaves_too_few_poses_is_named_in_the_reason():
+    """The reference's fiber range [0.9, 1.1] keeps one knee pose of three of
+    vas_int_r (normalized fiber lengths 0.58, 1.05, 1.43): the reason says so."""
+    assessment = assess_models(LEG_REFERENCE, [LEG_TARGET], n_error=3,
+                               muscles=("vas_int_r",), fiber_range=(0.9, 1.1))
+    (muscle,) = assessment.models[0].muscles
+    assert muscle.status == "skipped"
+    assert muscle.reason == ("only 1 poses with the reference's normalized fiber length within "
+                             "the fiber range [0.9, 1.1]")
+
+
 def test_a_model_without_equilibria_is_skipped_saying_so():
     """The shared LHDL target carries placeholder parameters (l_s longer than
     its paths for some muscles): no equilibrium, so those muscles are skipped."""

@@ -541,3 +541,49 @@ def test_the_sample_leg_equals_the_algorithm_run_through_opensim():
             worst = max(worst, relative)
             assert relative < 1e-9, (muscle.muscle, ours, solution)  # measured 4.4e-11
     print(f"sample leg, N=3: 13 muscles within {worst:.1e} relative of OpenSim 4.6")
+
+
+def test_a_skip_reason_names_the_rules_that_dropped_the_poses():
+    """At n_eval 3 with fiber range [0.9, 1.1], the knee and ankle muscles keep
+    fewer than 2 poses. A reason names the fiber range (with its bounds) where
+    it dropped poses the 0.5 rule keeps, and the 0.5 rule where that dropped
+    any: lat_gas_r has a pose below 0.5 as well."""
+    low, high = 0.9, 1.1
+    result = scale(REFERENCE, TARGET, n_eval=3, fiber_range=(low, high))
+    reasons = {}
+    for muscle in result.muscles:
+        coordinates = SPANS[muscle.muscle]
+        state = _equilibria(REFERENCE, muscle.muscle, coordinates, _even(coordinates, 3))
+        fiber = state.normalized_fiber_length.to_numpy()
+        kept = state.converged.to_numpy() & (fiber > 0.5) & (fiber >= low) & (fiber <= high)
+        assert (muscle.status == "skipped") == (np.count_nonzero(kept) < 2), muscle.muscle
+        if muscle.status == "skipped":
+            reasons[muscle.muscle] = muscle.reason
+    within = "normalized fiber length within the fiber range [0.9, 1.1]"
+    assert reasons == {
+        "vas_lat_r": f"only 0 poses with {within}",
+        "vas_int_r": f"only 1 poses with {within}",
+        "lat_gas_r": "only 1 poses with normalized fiber length above 0.5 and within the fiber "
+                     "range [0.9, 1.1]",
+        "soleus_r": f"only 1 poses with {within}",
+        "tib_ant_r": f"only 1 poses with {within}",
+    }
+
+
+@pytest.mark.parametrize("fiber_range", [None, (0.3, 2.0)])
+def test_a_skip_reason_names_only_the_minimum_when_the_range_drops_nothing(tmp_path, fiber_range):
+    """A 3.5 cm longer tendon leaves vas_lat_r one pose of three above 0.5; a
+    fiber range that drops no pose the 0.5 rule keeps is not named."""
+    def longer_tendon(text):
+        start = text.index('<Thelen2003Muscle name="vas_lat_r">')
+        return text[:start] + text[start:].replace("<tendon_slack_length>0.23<",
+                                                   "<tendon_slack_length>0.265<", 1)
+    reference = _copy(tmp_path, REFERENCE, "long_tendon.osim", longer_tendon)
+    (muscle,) = scale(reference, TARGET, n_eval=3, muscles=["vas_lat_r"],
+                      fiber_range=fiber_range).muscles
+    fiber = _equilibria(reference, "vas_lat_r", ("knee_angle_r",),
+                        _even(("knee_angle_r",), 3)).normalized_fiber_length.to_numpy()
+    assert np.count_nonzero(fiber > 0.5) == 1
+    # The range drops a pose below 0.5 too (0.245), but none that the 0.5 rule keeps.
+    assert np.count_nonzero(fiber < 0.3) == 1 and np.all(fiber[fiber > 0.5] < 2.0)
+    assert muscle.reason == "only 1 poses with normalized fiber length above 0.5"

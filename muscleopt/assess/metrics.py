@@ -33,7 +33,7 @@ import pandas as pd
 
 from muscleopt.errors import UserError
 from muscleopt.kinematics.skeleton import build_skeleton
-from muscleopt.mapping.sampling import design_lengths
+from muscleopt.mapping.sampling import design_lengths, kept_poses_rule
 from muscleopt.mapping.scale import ReferencePlan, immovable_coordinates, plan_reference
 from muscleopt.mapping.settings import ScaleSettings, resolve_settings
 from muscleopt.model.description import Model
@@ -282,10 +282,9 @@ def assess_model(plan: ReferencePlan, model, name: str | None = None, *,
         count = int(np.count_nonzero(used))
         if count < 2:
             kept = int(np.count_nonzero(sample.used))
+            rule = kept_poses_rule(sample, plan.settings.fiber_range, "the reference's ")
             reason = (f"the model has an equilibrium in only {count} of the {kept} poses the "
-                      "reference keeps" if kept >= 2 else
-                      f"only {kept} poses with the reference's normalized fiber length above "
-                      f"{sample.minimum_normalized_fiber_length:.3g}")
+                      "reference keeps" if kept >= 2 else f"only {kept} poses with {rule}")
             muscles.append(MuscleAssessment(status=SKIPPED, reason=reason, **arrays, **base))
             continue
         dropped = int(np.count_nonzero(sample.used & ~used))

@@ -104,3 +104,27 @@ def sample_reference(skeleton: Skeleton, design: PoseDesign, muscles: Iterable[s
         samples[name] = ReferenceSample(name, design, length, normalized_fiber, fiber_on_tendon,
                                         normalized_tendon, tendon, lowest, used, not_converged)
     return samples
+
+
+def kept_poses_rule(sample: ReferenceSample, fiber_range: tuple[float, float] | None,
+                    whose: str = "") -> str:
+    """What the poses ``sample`` keeps have, in words, naming only the rules
+    that dropped poses (so a skip reason points at the rule to relax): the
+    minimum normalized fiber length, the fiber range with its bounds, or
+    for want of either, the equilibrium. ``whose``: "the reference's " or ""."""
+    fiber = np.asarray(sample.normalized_fiber_length, dtype=float)
+    lowest = sample.minimum_normalized_fiber_length
+    minimum = f"{whose}normalized fiber length above {lowest:.3g}"
+    if fiber_range is None:
+        return minimum
+    finite = np.isfinite(fiber)
+    above = finite & (fiber > lowest)
+    within = (fiber >= fiber_range[0]) & (fiber <= fiber_range[1])
+    # The fiber range counts only where the minimum rule keeps a pose (the built-in rule first).
+    rules = [minimum] if np.any(finite & ~above) else []
+    if np.any(above & ~within):
+        bounds = f"within the fiber range [{fiber_range[0]:g}, {fiber_range[1]:g}]"
+        rules.append(bounds if rules else f"{whose}normalized fiber length {bounds}")
+    if not rules:
+        return "an equilibrium" if sample.not_converged else minimum
+    return " and ".join(rules)

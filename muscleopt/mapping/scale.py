@@ -23,7 +23,8 @@ from muscleopt.mapping.coordinates import SpannedCoordinates, spanned_coordinate
 from muscleopt.mapping.fit import LinearFit, fit_parameters
 from muscleopt.mapping.design import (GRID, PoseDesign, grid_size, largest_fitting_n_eval,
                                       pose_design)
-from muscleopt.mapping.sampling import ReferenceSample, design_lengths, sample_reference
+from muscleopt.mapping.sampling import (ReferenceSample, design_lengths, kept_poses_rule,
+                                        sample_reference)
 from muscleopt.mapping.selection import select_names
 from muscleopt.mechanics.muscles import signed_tendon_length
 from muscleopt.mapping.settings import PoseBudgetError, ScaleSettings, resolve_settings
@@ -268,7 +269,8 @@ def map_onto(plan: ReferencePlan, target,
         range_warnings = _range_warnings(reference_model, target_model, coordinate_names)
         for name in names:
             results[name] = _fit_muscle(reference_model, target_model, plan.samples[name],
-                                        target_lengths[name], plan.spans[name], range_warnings)
+                                        target_lengths[name], plan.spans[name], range_warnings,
+                                        plan.settings.fiber_range)
             done += 1
             if progress is not None:
                 progress(done, total)
@@ -330,7 +332,8 @@ def _range_warnings(reference: Model, target: Model, coordinates) -> tuple[str, 
 
 
 def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
-                target_length: np.ndarray, span, range_warnings) -> MuscleResult:
+                target_length: np.ndarray, span, range_warnings,
+                fiber_range: tuple[float, float] | None = None) -> MuscleResult:
     muscle = reference.muscles[sample.muscle]
     target_muscle = target.muscles[sample.muscle]
     warnings = list(range_warnings)
@@ -361,8 +364,7 @@ def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
             reason = (f"only {np.count_nonzero(used)} of the {kept} poses the reference keeps has "
                       "a length of the target's path")
         else:
-            reason = (f"only {kept} poses with normalized fiber length above "
-                      f"{sample.minimum_normalized_fiber_length:.3g}")
+            reason = f"only {kept} poses with {kept_poses_rule(sample, fiber_range)}"
         return MuscleResult(status=SKIPPED, reason=reason, warnings=tuple(warnings), **base)
     fit = fit_parameters(sample.fiber_on_tendon[used],
                          sample.normalized_tendon_length[used],
