@@ -75,7 +75,7 @@ def run_opensim(name: str, grouped: bool) -> dict:
     muscles and measures the target's; one least squares per muscle."""
     reference, target, n_eval, _ = CASES[name]
     sys.path.insert(0, str(TESTS))
-    from muscleopt.mapping.grid import pose_grid
+    from muscleopt.mapping.design import pose_grid
     from muscleopt.mapping.scale import scale
 
     result = scale(SHARED / reference, SHARED / target, n_eval=n_eval)

@@ -17,7 +17,7 @@ from opensim_algorithm import opensim_sample
 
 from muscleopt.assess import assess_models, scaletool_parameters
 from muscleopt.io.models import read_model
-from muscleopt.mapping.grid import pose_grid
+from muscleopt.mapping.design import pose_grid
 
 
 def toolbox_metrics(reference: np.ndarray, model: np.ndarray, pennation_angle_at_optimal: float):

@@ -242,3 +242,15 @@ def test_span8_runs_on_sobol_within_a_2_gb_address_space(span8, tmp_path):
 def test_the_budget_is_a_setting():
     assert ScaleSettings().sampling == "auto" and ScaleSettings().max_poses == 65536
     assert ScaleSettings(max_poses=10 ** 30).max_poses == 10 ** 30
+
+
+def test_the_former_names_are_gone():
+    """One name for one thing: the designs are ``ReferencePlan.designs`` and
+    live in ``mapping.design`` (no ``grids`` alias, no ``mapping.grid`` shim)."""
+    import importlib.util
+
+    from muscleopt.mapping.scale import ReferencePlan
+
+    assert importlib.util.find_spec("muscleopt.mapping.grid") is None
+    assert not hasattr(ReferencePlan, "grids")
+    assert "designs" in ReferencePlan.__dataclass_fields__

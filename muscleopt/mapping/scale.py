@@ -149,11 +149,6 @@ class ReferencePlan:
     samples: Mapping[str, ReferenceSample]
     seconds: float
 
-    @property
-    def grids(self) -> Mapping[tuple[str, ...], PoseDesign]:
-        """The former name of ``designs``."""
-        return self.designs
-
 
 def plan_reference(reference, settings: ScaleSettings | None = None, *,
                    progress: Callable[[int, int], None] | None = None,
