@@ -96,7 +96,7 @@ def _with_force_scaling(jobs, manifest, method, reference_height, reference_mass
               "the manifest's height and mass columns (see `muscleopt scale --help`).")
 @reference_subject_options
 @click.option("--workers", type=int, default=None,
-              help="Local worker processes (default: the machine's cores).")
+              help="Local worker processes (default: the machine's cores); not with --dask.")
 @click.option("--dask", "dask_address", default=None,
               help="Address of a dask.distributed scheduler (e.g. tcp://host:8786) to run the "
                    "targets on instead of local processes.")
@@ -159,6 +159,10 @@ def batch(obj, reference, targets, manifest, out_dir, n_eval, min_increment, sam
     _check_number("--max-change-percent", max_change_percent)
     if workers is not None and workers < 1:
         raise UserError(f"--workers must be at least 1, got {workers}")
+    if workers is not None and dask_address is not None:
+        # The scheduler's cluster has its own workers: --workers would silently change nothing.
+        raise UserError("--workers has no effect with --dask (the targets run on the "
+                        "scheduler's workers); give one or the other")
     gates = cohort.Gates(max_rmse_mm, max_change_percent, fail_on_skip, fail_on_fallback,
                          max_rmse, max_mean_error_percent)
     assess_targets = assess_targets or max_rmse is not None or max_mean_error_percent is not None

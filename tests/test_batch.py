@@ -281,6 +281,16 @@ def test_without_distributed_dask_says_so(cohort, tmp_path, capsys, monkeypatch)
     assert err == "muscleopt: error: --dask needs dask.distributed: pip install 'muscleopt[dask]'\n"
 
 
+def test_workers_with_dask_is_refused(cohort, tmp_path, capsys):
+    """The scheduler's cluster has its own workers: --workers would change nothing."""
+    code, out, err = run(capsys, "batch", REFERENCE, *cohort[0], "--out-dir", tmp_path / "out",
+                         "--dask", "tcp://127.0.0.1:1", "--workers", "2")
+    assert (code, out) == (2, "")
+    assert err == ("muscleopt: error: --workers has no effect with --dask (the targets run on "
+                   "the scheduler's workers); give one or the other\n")
+    assert not (tmp_path / "out").exists()
+
+
 def test_ctrl_c_keeps_finished_targets_and_lists_the_rest_as_not_run(tmp_path):
     folder = tmp_path / "cohort"
     targets = write_cohort(folder) * 4
