@@ -404,7 +404,28 @@ def jobs_from_manifest(manifest, out_dir, warn=None) -> list[Job]:
             _check_output_format(manifest, line, values["output"], muscles_file or target)
         jobs.append(Job(id_, target, output, report, muscles_file,
                         numbers.get("height"), numbers.get("mass")))
+    _check_shared_outputs(manifest, [line for line, _, _, _ in entries], jobs)
     return jobs
+
+
+def _check_shared_outputs(manifest: str, lines: Sequence[int], jobs: Sequence[Job]) -> None:
+    """Refuse two rows that would write one file, naming both rows: the same
+    path, or paths that differ only in case (one file on macOS and Windows,
+    where the second target would silently replace the first's)."""
+    seen: dict[str, tuple[int, str, str]] = {}  # casefolded path -> (line, kind, path)
+    for line, job in zip(lines, jobs):
+        for kind, path in (("output", job.output), ("report", job.report)):
+            key = os.path.normpath(os.path.abspath(path)).casefold()
+            if key not in seen:
+                seen[key] = (line, kind, path)
+                continue
+            first_line, first_kind, first = seen[key]
+            if first == path:
+                raise UserError(f"{manifest}:{line}: {kind} {path} is also the {first_kind} of "
+                                f"line {first_line}")
+            raise UserError(f"{manifest}:{line}: {kind} {path} and the {first_kind} {first} of "
+                            f"line {first_line} differ only in case (one file on macOS and "
+                            "Windows)")
 
 
 def _check_output_format(manifest: str, line: int, output: str, edited: str) -> None:

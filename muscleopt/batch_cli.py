@@ -193,11 +193,14 @@ def batch(obj, reference, targets, manifest, out_dir, n_eval, min_increment, sam
     summary = out_dir / "summary.csv"
     outputs = [summary] + ([junit] if junit is not None else [])
     outputs += [Path(p) for job in jobs for p in (job.output, job.report)]
-    seen = set()
+    seen = {}  # ignoring case: one file on macOS and Windows
     for path in outputs:
-        if path.resolve() in seen:
-            raise UserError(f"{path}: two targets would write this file")
-        seen.add(path.resolve())
+        other = seen.setdefault(str(path.resolve()).casefold(), path)
+        if other is not path:
+            raise UserError(f"{path}: two targets would write this file"
+                            if other.resolve() == path.resolve() else
+                            f"{path} and {other} differ only in case (one file on macOS and "
+                            "Windows): two outputs would write it")
     inputs = [reference, reference_muscles_file, manifest] + [
         Path(p) for job in jobs for p in (job.target, job.muscles_file) if p is not None]
     # --out-dir is made after the reference's work: check its files only when it exists.

@@ -205,13 +205,35 @@ def test_bad_manifest_is_a_usage_error(tmp_path, capsys, content, expected):
     assert not (tmp_path / "out").exists()
 
 
-def test_two_targets_writing_one_file_is_a_usage_error(tmp_path, capsys):
+@pytest.mark.parametrize("rows, expected", [
+    ("a.osim,same.osim\nb.osim,same.osim\n", "{manifest}:3: output {folder}/same.osim is also "
+                                            "the output of line 2"),
+    # One file on macOS and Windows: the second target would replace the first's.
+    ("a.osim,A.osim\nb.osim,a.osim\n", "{manifest}:3: output {folder}/a.osim and the output "
+                                       "{folder}/A.osim of line 2 differ only in case (one file "
+                                       "on macOS and Windows)"),
+    ("a.osim,Out/B_OPT.osim\nb.osim,\n", "{manifest}:3: output {out}/b_opt.osim and the output "
+                                         "{folder}/Out/B_OPT.osim of line 2 differ only in case "
+                                         "(one file on macOS and Windows)"),
+])
+def test_two_targets_writing_one_file_is_a_usage_error(tmp_path, capsys, rows, expected):
     manifest = tmp_path / "cohort.csv"
-    manifest.write_text("target,output\na.osim,same.osim\nb.osim,same.osim\n")
-    code, _, err = run(capsys, "batch", REFERENCE, "--manifest", manifest, "--out-dir",
-                       tmp_path / "out")
-    assert (code, err) == (2, f"muscleopt: error: {tmp_path / 'same.osim'}: two targets would "
-                              "write this file\n")
+    manifest.write_text("target,output\n" + rows)
+    out = tmp_path / "out"
+    code, stdout, err = run(capsys, "batch", REFERENCE, "--manifest", manifest, "--out-dir", out)
+    said = expected.format(manifest=manifest, folder=tmp_path, out=out)
+    assert (code, stdout, err) == (2, "", f"muscleopt: error: {said}\n")
+    assert not out.exists()
+
+
+def test_outputs_that_differ_only_in_case_are_refused(cohort, tmp_path, capsys):
+    """--junit out/SUMMARY.csv would be summary.csv on macOS and Windows."""
+    out = tmp_path / "out"
+    code, _, err = run(capsys, "batch", REFERENCE, *cohort[0], "--out-dir", out,
+                       "--junit", out / "SUMMARY.csv")
+    assert (code, err) == (2, f"muscleopt: error: {out / 'SUMMARY.csv'} and {out / 'summary.csv'} "
+                              "differ only in case (one file on macOS and Windows): two outputs "
+                              "would write it\n")
 
 
 def test_usage_errors(cohort, tmp_path, capsys):
