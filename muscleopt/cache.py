@@ -22,6 +22,7 @@ import hashlib
 import io
 import json
 import os
+import re
 import sys
 import tempfile
 import time
@@ -32,6 +33,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from muscleopt import __version__
+from muscleopt.errors import UserError
 from muscleopt.mapping.coordinates import SpannedCoordinates
 from muscleopt.mapping.design import PoseDesign
 from muscleopt.mapping.sampling import ReferenceSample
@@ -280,12 +282,51 @@ def cached_plan(reference, settings: ScaleSettings, *, muscles_file=None, cache_
 
 # -- info and clear -------------------------------------------------------------------------------
 
-def cache_entries(cache_dir) -> list[Path]:
+# Only files named as ``entry_path`` and ``write_entry`` name them are the cache's: nothing else
+# in the folder is ever listed as an entry or removed.
+_ENTRY_NAME = re.compile(rf"{re.escape(ENTRY_PREFIX)}[0-9a-f]{{64}}{re.escape(ENTRY_SUFFIX)}")
+_TEMPORARY_NAME = re.compile(rf"\.{_ENTRY_NAME.pattern}\..+\.tmp")
+
+
+@dataclasses.dataclass(frozen=True)
+class CacheListing:
+    """What a cache folder holds: entries, stale temporary files, and the
+    names of anything else (never touched)."""
+
+    entries: tuple[Path, ...]
+    temporaries: tuple[Path, ...]
+    others: tuple[str, ...]
+
+
+def list_cache(cache_dir) -> CacheListing:
+    """The cache folder's contents (empty when it does not exist); a
+    ``UserError`` when it is a file or cannot be read. Entries are regular
+    files with an entry's name (not links, not folders)."""
     folder = Path(cache_dir)
+    if not os.path.lexists(folder):
+        return CacheListing((), (), ())
     if not folder.is_dir():
-        return []
-    return sorted(p for p in folder.iterdir()
-                  if p.name.startswith(ENTRY_PREFIX) and p.name.endswith(ENTRY_SUFFIX))
+        raise UserError(f"{folder}: not a cache folder "
+                        f"({'a file' if folder.is_file() else 'not a folder'})")
+    try:
+        with os.scandir(folder) as listing:
+            items = [(item.name, item.is_file(follow_symlinks=False)) for item in listing]
+    except OSError as error:
+        raise UserError(f"{folder}: cannot read the cache folder "
+                        f"({error.strerror or error})") from None
+    entries, temporaries, others = [], [], []
+    for name, regular in sorted(items):
+        if regular and _ENTRY_NAME.fullmatch(name):
+            entries.append(folder / name)
+        elif regular and _TEMPORARY_NAME.fullmatch(name):
+            temporaries.append(folder / name)
+        else:
+            others.append(name)
+    return CacheListing(tuple(entries), tuple(temporaries), tuple(others))
+
+
+def cache_entries(cache_dir) -> list[Path]:
+    return list(list_cache(cache_dir).entries)
 
 
 def cache_info(cache_dir) -> dict:
@@ -293,7 +334,10 @@ def cache_info(cache_dir) -> dict:
     why an entry is corrupt) and total size in bytes."""
     entries = []
     for path in cache_entries(cache_dir):
-        row = {"file": path.name, "bytes": path.stat().st_size}
+        try:
+            row = {"file": path.name, "bytes": path.stat().st_size}
+        except FileNotFoundError:  # another run cleared it meanwhile
+            continue
         try:
             meta, _ = read_entry(path)
             row.update(reference=meta.get("reference"), created=meta.get("created"),
@@ -306,13 +350,19 @@ def cache_info(cache_dir) -> dict:
 
 
 def clear_cache(cache_dir) -> int:
-    """Remove every entry (and stale temporary files); the number removed."""
+    """Remove every entry (and stale temporary files); the number of entries
+    removed. A folder that holds other things but no entry is not a cache:
+    refused (``UserError``), nothing removed. Other files beside entries stay."""
     folder = Path(cache_dir)
-    removed = 0
-    for path in cache_entries(folder):
-        path.unlink(missing_ok=True)
-        removed += 1
-    if folder.is_dir():
-        for stale in folder.glob(f".{ENTRY_PREFIX}*.tmp"):
-            stale.unlink(missing_ok=True)
-    return removed
+    listing = list_cache(folder)
+    if listing.others and not (listing.entries or listing.temporaries):
+        raise UserError(f"{folder}: not a muscleopt cache (no cache entries, {len(listing.others)} "
+                        f"other {'item' if len(listing.others) == 1 else 'items'}); nothing "
+                        "removed")
+    for path in listing.entries + listing.temporaries:
+        try:
+            path.unlink(missing_ok=True)
+        except OSError as error:
+            raise UserError(f"{path}: cannot remove this cache file "
+                            f"({error.strerror or error})") from None
+    return len(listing.entries)

@@ -267,3 +267,71 @@ def test_cache_info_and_clear(tmp_path, capsys):
     assert entry(["cache", "clear", "--cache", str(folder)]) == 0
     assert "removed 2 entries" in capsys.readouterr().err
     assert list(folder.iterdir()) == []
+
+
+def _cli(capsys, *args):
+    code = entry([str(a) for a in args])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_clear_removes_only_cache_entries(tmp_path, capsys):
+    """Beside two real entries: a file named plan-*.npz that is not an
+    entry's name, a folder and a link with an entry's name, a stale
+    temporary file. Only the entries and the temporary file go."""
+    folder = tmp_path / "cache"
+    cache.cached_plan(LEG_REFERENCE, SETTINGS, cache_dir=folder)
+    cache.cached_plan(ARM_REFERENCE, SETTINGS, cache_dir=folder)
+    entries = sorted(p.name for p in folder.iterdir())
+    (folder / "plan-notes.npz").write_text("mine")
+    (folder / "notes.txt").write_text("mine")
+    (folder / f"plan-{'b' * 64}.npz").mkdir()
+    (tmp_path / "precious").write_text("mine")
+    (folder / f"plan-{'c' * 64}.npz").symlink_to(tmp_path / "precious")
+    (folder / f".plan-{'d' * 64}.npz.x1y2.tmp").write_text("stale")
+    assert [p.name for p in cache.cache_entries(folder)] == entries
+    assert _cli(capsys, "cache", "clear", "--cache", folder) == (
+        0, "", f"removed 2 entries from {folder}\n")
+    assert sorted(p.name for p in folder.iterdir()) == sorted([
+        "notes.txt", "plan-notes.npz", f"plan-{'b' * 64}.npz", f"plan-{'c' * 64}.npz"])
+    assert (tmp_path / "precious").read_text() == "mine"
+
+
+def test_clear_and_info_on_an_odd_folder_say_so_in_one_line(tmp_path, capsys, monkeypatch):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("mine")
+    for command in ("clear", "info"):
+        assert _cli(capsys, "cache", command, "--cache", a_file) == (
+            2, "", f"muscleopt: error: {a_file}: not a cache folder (a file)\n")
+    assert a_file.read_text() == "mine"
+    # A folder that holds no entry is not a cache: nothing in it is touched.
+    documents = tmp_path / "documents"
+    (documents / "plan-x.npz").mkdir(parents=True)
+    (documents / "notes.txt").write_text("mine")
+    assert _cli(capsys, "cache", "clear", "--cache", documents) == (
+        2, "", f"muscleopt: error: {documents}: not a muscleopt cache (no cache entries, "
+               "2 other items); nothing removed\n")
+    assert sorted(p.name for p in documents.iterdir()) == ["notes.txt", "plan-x.npz"]
+    # Nothing there yet: nothing to remove, no error.
+    assert _cli(capsys, "cache", "clear", "--cache", tmp_path / "new") == (
+        0, "", f"removed 0 entries from {tmp_path / 'new'}\n")
+    # A folder or an entry the user may not read or remove (root may anyway: simulated).
+    folder = tmp_path / "cache"
+    cache.cached_plan(LEG_REFERENCE, SETTINGS, cache_dir=folder)
+    (path,) = cache.cache_entries(folder)
+
+    def refused(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    with monkeypatch.context() as patched:
+        patched.setattr(cache.Path, "unlink", refused)
+        assert _cli(capsys, "cache", "clear", "--cache", folder) == (
+            2, "", f"muscleopt: error: {path}: cannot remove this cache file "
+                   "(Permission denied)\n")
+    with monkeypatch.context() as patched:
+        patched.setattr(cache.os, "scandir", refused)
+        for command in ("clear", "info"):
+            assert _cli(capsys, "cache", command, "--cache", folder) == (
+                2, "", f"muscleopt: error: {folder}: cannot read the cache folder "
+                       "(Permission denied)\n")
+    assert path.exists()
