@@ -8,12 +8,13 @@ from pathlib import Path
 
 import click
 
-from muscleopt.cli_options import EXIT_GATE, mapping_gate_options
+from muscleopt.cli_options import (EXIT_GATE, design_options, mapping_gate_options,
+                                   muscles_file_option, reference_muscles_file_option)
 from muscleopt.errors import UserError
 
 # The option each ScaleSettings field is given with here.
 OPTIONS = {"n_eval": "--n-error", "activation": "--activation", "muscles": "--muscles",
-           "coordinates": "--coordinates"}
+           "coordinates": "--coordinates", "sampling": "--sampling", "max_poses": "--max-poses"}
 
 
 def _patterns(values) -> tuple[str, ...] | None:
@@ -100,12 +101,16 @@ def report_bytes(assessment, path: Path, convergence=None) -> bytes:
 @click.argument("models", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--n-error", type=int, default=10, show_default=True,
               help="Points per spanned coordinate of the assessment grid (full factorial).")
+@design_options
 @click.option("--activation", type=float, default=1.0, show_default=True,
               help="Activation of every equilibrium.")
 @click.option("--muscles", "muscle_patterns", multiple=True,
               help="Muscles to assess (names or glob patterns, comma separated); default all.")
 @click.option("--coordinates", "coordinate_patterns", multiple=True,
               help="Coordinates that may be sampled (names or glob patterns); default all.")
+@muscles_file_option("Muscles of a URDF MODEL in a separate file: once for every MODEL, or "
+                     "once per MODEL in their order.", multiple=True)
+@reference_muscles_file_option
 @click.option("--baseline", type=click.Choice(["scaletool"]), default=None,
               help="Also assess OpenSim's Scale-tool rule applied to the first MODEL's geometry.")
 @click.option("--write-baseline", type=click.Path(path_type=Path), default=None,
@@ -124,9 +129,10 @@ def report_bytes(assessment, path: Path, convergence=None) -> bytes:
 @mapping_gate_options
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
 @click.pass_obj
-def assess(obj, reference, models, n_error, activation, muscle_patterns, coordinate_patterns,
-           baseline, write_baseline, convergence_range, tolerance, plots_folder, report,
-           output_format, max_rmse, max_mean_error_percent, force):
+def assess(obj, reference, models, n_error, sampling, max_poses, activation, muscle_patterns,
+           coordinate_patterns, muscles_file, reference_muscles_file, baseline, write_baseline,
+           convergence_range, tolerance, plots_folder, report, output_format, max_rmse,
+           max_mean_error_percent, force):
     """How closely each MODEL (a version of the target: scaled, optimized)
     tracks REFERENCE's normalized fiber length over the joint ranges, with
     the metrics of Modenese et al. (2016): RMSE, mean/SD/max/min error [%],
@@ -143,6 +149,7 @@ def assess(obj, reference, models, n_error, activation, muscle_patterns, coordin
       muscleopt assess ref.osim a.osim b.osim --max-rmse 0.05 --report metrics.csv
     """
     from muscleopt.assess import assess_models, convergence, gate_failures
+    from muscleopt.assess.metrics import model_names
     from muscleopt.assess.baseline import scaletool_model_bytes
     from muscleopt.assess.convergence import parse_range
     from muscleopt.io.files import check_outputs, write_all_atomically
@@ -154,9 +161,15 @@ def assess(obj, reference, models, n_error, activation, muscle_patterns, coordin
         if not quiet:
             click.echo(message, err=True)
 
-    settings = _settings(n_eval=n_error, activation=activation,
-                         muscles=_patterns(muscle_patterns),
+    settings = _settings(n_eval=n_error, sampling=sampling, max_poses=max_poses,
+                         activation=activation, muscles=_patterns(muscle_patterns),
                          coordinates=_patterns(coordinate_patterns))
+    # One muscles file for every MODEL, or one per MODEL.
+    if len(muscles_file) not in (0, 1, len(models)):
+        raise UserError(f"--muscles-file given {len(muscles_file)} times for {len(models)} "
+                        "MODELs: give it once (for every MODEL) or once per MODEL")
+    muscles_files = (list(muscles_file) if len(muscles_file) == len(models)
+                     else [muscles_file[0] if muscles_file else None] * len(models))
     n_evals = parse_range(convergence_range) if convergence_range is not None else None
     if n_evals is not None and len(models) != 1:
         raise UserError("--convergence takes exactly one MODEL (the target to scale)")
@@ -165,25 +178,27 @@ def assess(obj, reference, models, n_error, activation, muscle_patterns, coordin
     if report is not None and report.suffix.lower() not in (".csv", ".json"):
         raise UserError(f"{report}: --report must end in .csv or .json")
     # As every command: never over an input or another output, nor an existing file without --force.
-    inputs = [reference, *models]
+    inputs = [reference, reference_muscles_file, *models, *muscles_files]
     check_outputs([("--report", report), ("--write-baseline", write_baseline)], inputs, force)
-    if write_baseline is not None:  # written in the first MODEL's format
+    if write_baseline is not None:  # written in the format of the first MODEL's edited file
         from muscleopt.cli import _check_model_suffix
-        _check_model_suffix(write_baseline, models[0], "--write-baseline")
+        _check_model_suffix(write_baseline, muscles_files[0] or models[0], "--write-baseline")
     if plots_folder is not None:
         if plots_folder.exists() and not plots_folder.is_dir():
             raise UserError(f"{plots_folder}: --plots must be a folder, and this is a file")
         if not (plots_folder.parent if str(plots_folder.parent) else Path(".")).is_dir():
             raise UserError(f"{plots_folder}: the folder {plots_folder.parent} does not exist")
 
-    reference_model = read_model(reference)
-    loaded = [read_model(m) for m in models]
+    reference_model = read_model(reference, reference_muscles_file)
+    loaded = [read_model(m, f) for m, f in zip(models, muscles_files)]
     profile = None
     if n_evals is not None:
         profile = convergence(reference_model, loaded[0], n_evals, settings, n_error=n_error,
                               tolerance=tolerance)
+    # A model read with a muscles file is named by it (two may share one URDF).
     assessment = assess_models(reference_model, loaded, settings, n_error=n_error,
-                               baseline=baseline)
+                               baseline=baseline,
+                               names=model_names([f or m for m, f in zip(models, muscles_files)]))
     frame = assessment.report()
 
     outputs = []

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import click
 
-from muscleopt.cli_options import (EXIT_GATE, mapping_gate_options, reference_subject_options,
+from muscleopt.cli_options import (EXIT_GATE, mapping_gate_options,
+                                   reference_muscles_file_option, reference_subject_options,
                                    sampling_options)
 
 EXIT_GATE_OR_FAILED = EXIT_GATE  # a failed target, like a breached gate, is a result
@@ -89,8 +90,7 @@ def _with_force_scaling(jobs, manifest, method, reference_height, reference_mass
 @click.option("--out-dir", type=click.Path(path_type=Path), required=True,
               help="Folder for <id>_opt.<ext>, <id>_report.csv and summary.csv.")
 @sampling_options
-@click.option("--reference-muscles-file", type=click.Path(path_type=Path), default=None,
-              help="Muscles of a URDF reference in a separate file.")
+@reference_muscles_file_option
 @click.option("--force-scaling", type=click.Choice(["none", "volume", "mass"]), default="none",
               show_default=True, help="Also give each subject its maximum isometric forces, from "
               "the manifest's height and mass columns (see `muscleopt scale --help`).")

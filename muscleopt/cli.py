@@ -18,7 +18,8 @@ from muscleopt import __version__
 from muscleopt.batch_cli import cache_options, cache_folder
 from muscleopt.errors import UserError
 from muscleopt.io.files import check_outputs, write_all_atomically
-from muscleopt.cli_options import reference_subject_options, sampling_options
+from muscleopt.cli_options import (muscles_file_option, reference_muscles_file_option,
+                                   reference_subject_options, sampling_options)
 from muscleopt.mapping.settings import pattern_list
 
 EXIT_USER_ERROR = 2
@@ -97,8 +98,7 @@ def main(context, quiet, verbose, debug):
 @click.argument("model", type=click.Path(path_type=Path))
 @click.option("--format", "output_format", type=click.Choice(["text", "json"]), default="text",
               help="Output format on stdout.")
-@click.option("--muscles-file", type=click.Path(path_type=Path), default=None,
-              help="Muscles of a URDF model in a separate file.")
+@muscles_file_option("Muscles of a URDF model in a separate file.")
 @click.pass_obj
 def inspect(obj, model, output_format, muscles_file):
     """Print a model's muscles and coordinates.
@@ -128,8 +128,7 @@ def inspect(obj, model, output_format, muscles_file):
               help="Activation for the fiber-tendon equilibrium.")
 @click.option("--muscles", "muscle_patterns", multiple=True,
               help="Muscles (names or glob patterns, comma separated); default all.")
-@click.option("--muscles-file", type=click.Path(path_type=Path), default=None,
-              help="Muscles of a URDF model in a separate file.")
+@muscles_file_option("Muscles of a URDF model in a separate file.")
 @click.option("--moment-arms", is_flag=True,
               help="Add moment_arm_<coordinate> columns (m, or m/m for a translational "
                    "coordinate; 0 where the muscle does not span it).")
@@ -318,11 +317,9 @@ def _check_model_suffix(output: Path, edited: Path, option: str) -> None:
 @click.option("--report", type=click.Path(path_type=Path), default=None,
               help="Per-muscle report, .csv or .json.")
 @sampling_options
-@click.option("--muscles-file", type=click.Path(path_type=Path), default=None,
-              help="Muscles of a URDF target in a separate file; -o is then the optimized "
-                   "muscles file.")
-@click.option("--reference-muscles-file", type=click.Path(path_type=Path), default=None,
-              help="Muscles of a URDF reference in a separate file.")
+@muscles_file_option("Muscles of a URDF target in a separate file; -o is then the optimized "
+                     "muscles file.")
+@reference_muscles_file_option
 @click.option("--write-setup", type=click.Path(path_type=Path), default=None,
               help="Also write these settings as a MuscleOptimizeTool setup file.")
 @click.option("--format", "output_format", type=click.Choice(["text", "json"]), default="text",

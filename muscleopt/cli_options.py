@@ -1,12 +1,14 @@
 """Options that several commands share, defined once: what the reference is
-sampled with (``scale``, ``batch``), the reference subject of force
-scaling, and the gates on a mapping's quality (``assess``, ``batch``).
+sampled with (``scale``, ``batch``; the pose design also ``assess``), the
+muscles files of URDF models, the reference subject of force scaling, and
+the gates on a mapping's quality (``assess``, ``batch``).
 Only click and the settings' defaults are imported here, so the command
 modules can import this at their top."""
 from __future__ import annotations
 
 import math
 from functools import reduce
+from pathlib import Path
 
 import click
 
@@ -18,17 +20,22 @@ def _stack(*options):
     return lambda function: reduce(lambda f, option: option(f), reversed(options), function)
 
 
+# The pose design and its budget (``assess`` takes these two with its own --n-error grid).
+design_options = _stack(
+    click.option("--sampling", type=click.Choice(["auto", "grid", "sobol"]), default="auto",
+                 show_default=True, help="Pose design: the full grid, a scrambled Sobol sequence, "
+                 "or auto (the grid when it fits --max-poses, otherwise Sobol)."),
+    click.option("--max-poses", type=int, default=DEFAULT_MAX_POSES, show_default=True,
+                 help="Pose budget per muscle group (per set of spanned coordinates)."),
+)
+
 # The fields of ScaleSettings, as options (scale_settings() in muscleopt.cli builds one).
 sampling_options = _stack(
     click.option("--n-eval", type=int, default=10, show_default=True,
                  help="Points per spanned coordinate (full-factorial grid)."),
     click.option("--min-increment", type=float, default=None,
                  help="Never sample a rotational coordinate closer than DEG degrees."),
-    click.option("--sampling", type=click.Choice(["auto", "grid", "sobol"]), default="auto",
-                 show_default=True, help="Pose design: the full grid, a scrambled Sobol sequence, "
-                 "or auto (the grid when it fits --max-poses, otherwise Sobol)."),
-    click.option("--max-poses", type=int, default=DEFAULT_MAX_POSES, show_default=True,
-                 help="Pose budget per muscle group (per set of spanned coordinates)."),
+    design_options,
     click.option("--fiber-range", default=None, help="Also drop poses with normalized fiber "
                  "length outside LO,HI (e.g. 0.5,1.5)."),
     click.option("--muscles", "muscle_patterns", multiple=True,
@@ -38,6 +45,19 @@ sampling_options = _stack(
     click.option("--activation", type=float, default=1.0, show_default=True,
                  help="Activation of the reference equilibrium."),
 )
+
+
+def muscles_file_option(text: str, multiple: bool = False):
+    """--muscles-file: the muscles of a URDF model kept in a file of their own
+    (the target's, or with ``multiple`` each model's); ``text`` its help."""
+    return click.option("--muscles-file", "muscles_file", type=click.Path(path_type=Path),
+                        multiple=multiple, default=() if multiple else None, help=text)
+
+
+
+reference_muscles_file_option = click.option(
+    "--reference-muscles-file", type=click.Path(path_type=Path), default=None,
+    help="Muscles of a URDF reference in a separate file.")
 
 # The reference subject and the method of force scaling (the subject's own height and mass
 # come from scale's --height/--mass or from batch's manifest).

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import SAMPLE_MODELS, shared_model
+from conftest import SAMPLE_MODELS, sample_generator, shared_model
 from muscleopt.assess import (assess_models, assessment_plan, convergence, gate_failures,
                               mapping_metrics, range_summary, scaletool_parameters)
 from muscleopt.assess.baseline import default_pose_lengths, scaletool_model_bytes
@@ -27,6 +27,7 @@ from muscleopt.mapping.scale import scale
 LEG_REFERENCE = SAMPLE_MODELS / "leg_reference.osim"
 LEG_TARGET = SAMPLE_MODELS / "leg_target.osim"
 ARM_REFERENCE = SAMPLE_MODELS / "arm_reference.urdf"
+ARM_TARGET = SAMPLE_MODELS / "arm_target.urdf"
 
 
 def run(capsys, *args):
@@ -433,6 +434,114 @@ def test_assess_and_batch_share_one_definition_of_the_mapping_gates(capsys):
         assert code == 0 and "exit 1" in " ".join(out.split())
     code, out, _ = run(capsys, "assess", "--help")
     assert "--convergence FIRST:LAST[:STEP]" in out  # as parse_range takes it
+
+
+def test_assess_and_scale_share_the_definitions_of_their_common_options():
+    """--sampling, --max-poses, --muscles-file and --reference-muscles-file are
+    scale's (one definition in cli_options; --muscles-file repeats in assess)."""
+    from muscleopt.assess_cli import assess
+    from muscleopt.cli import scale_command
+
+    def option(command, name):
+        return next(p for p in command.params if p.name == name)
+
+    for name in ("sampling", "max_poses", "reference_muscles_file", "muscles_file"):
+        a, s = option(assess, name), option(scale_command, name)
+        assert (a.opts, type(a.type), a.callback) == (s.opts, type(s.type), s.callback), name
+        if name != "muscles_file":
+            assert (a.help, a.default, a.type) == (s.help, s.default, s.type), name
+    assert option(assess, "muscles_file").multiple and not option(scale_command,
+                                                                  "muscles_file").multiple
+
+
+def test_assess_command_samples_as_sampling_and_max_poses_say(tmp_path, capsys):
+    """Sobol with a budget of 64 poses: every muscle group of more than one
+    coordinate gets 64 Sobol poses (the 3^k grid would have 27 or 81), the
+    one-coordinate groups their grid of 3; as the library computes it."""
+    report = tmp_path / "m.csv"
+    code, _, err = run(capsys, "assess", LEG_REFERENCE, LEG_TARGET, "--n-error", "3",
+                       "--sampling", "sobol", "--max-poses", "64", "--report", report)
+    assert code == 0, err
+    frame = pd.read_csv(report).set_index("muscle")
+    assert set(frame.poses_sampled) == {64}
+    expected = assess_models(LEG_REFERENCE, [LEG_TARGET], n_error=3, sampling="sobol",
+                             max_poses=64).report().set_index("muscle")
+    np.testing.assert_allclose(frame.rmse, expected.rmse, rtol=1e-12)
+    grid = assess_models(LEG_REFERENCE, [LEG_TARGET], n_error=3).report().set_index("muscle")
+    assert not np.allclose(frame.rmse, grid.rmse, rtol=1e-6)
+    # An explicit grid over the budget is refused in one line.
+    code, out, err = run(capsys, "assess", LEG_REFERENCE, LEG_TARGET, "--n-error", "3",
+                         "--sampling", "grid", "--max-poses", "26")
+    assert (code, out) == (2, "") and "over the pose budget of 26" in err, err
+    assert err.count("\n") == 1
+
+
+def _urdf_pair_with_muscles_files(folder):
+    """The sample arms with their muscles in files of their own."""
+    make = sample_generator("make_sample_urdf")
+    files = {}
+    for side, arm in (("reference", make.reference_arm()), ("target", make.target_arm())):
+        skeleton, muscles = folder / f"{side}_skeleton.urdf", folder / f"{side}_muscles.xml"
+        skeleton.write_text(make.urdf_text(arm, embed_muscles=False))
+        muscles.write_text(make.muscles_text(arm))
+        files[side] = (skeleton, muscles)
+    return files
+
+
+def test_assess_command_reads_muscles_files(tmp_path, capsys):
+    """URDF models whose muscles are in separate files: the target before and
+    after scale (one skeleton, two muscles files, named by them) give the
+    metrics of the same models with their muscles embedded."""
+    files = _urdf_pair_with_muscles_files(tmp_path)
+    (reference, reference_muscles), (skeleton, muscles) = files["reference"], files["target"]
+    optimized = tmp_path / "target_muscles_opt.xml"
+    assert entry(["-q", "scale", str(reference), str(skeleton), "--muscles-file", str(muscles),
+                  "--reference-muscles-file", str(reference_muscles), "-o", str(optimized),
+                  "--n-eval", "4"]) == 0
+    report, baseline = tmp_path / "separate.csv", tmp_path / "baseline_muscles.xml"
+    code, _, err = run(capsys, "assess", reference, skeleton, skeleton, "--n-error", "3",
+                       "--reference-muscles-file", reference_muscles, "--muscles-file", muscles,
+                       "--muscles-file", optimized, "--report", report,
+                       "--baseline", "scaletool", "--write-baseline", baseline)
+    assert code == 0, err
+    embedded_optimized = tmp_path / "arm_opt.urdf"
+    assert entry(["-q", "scale", str(ARM_REFERENCE), str(ARM_TARGET), "-o",
+                  str(embedded_optimized), "--n-eval", "4"]) == 0
+    embedded = tmp_path / "embedded.csv"
+    code, _, err = run(capsys, "assess", ARM_REFERENCE, ARM_TARGET, embedded_optimized,
+                       "--n-error", "3", "--report", embedded, "--baseline", "scaletool")
+    assert code == 0, err
+    separate, together = pd.read_csv(report), pd.read_csv(embedded)
+    assert list(separate.model.unique()) == ["target_muscles.xml", "target_muscles_opt.xml",
+                                             "scaletool:target_skeleton.urdf"]
+    assert (separate.status == "assessed").all() and len(separate) == len(together) == 27
+    for column in ("rmse", "max_error_percent", "optimal_fiber_length", "tendon_slack_length"):
+        np.testing.assert_allclose(separate[column], together[column], rtol=1e-12, atol=1e-15)
+    # The baseline is written as the first MODEL's muscles file.
+    written = read_model(skeleton, baseline)
+    scaletool = separate[separate.model == "scaletool:target_skeleton.urdf"].set_index("muscle")
+    for name, muscle in written.muscles.items():
+        assert muscle.optimal_fiber_length == pytest.approx(
+            scaletool.optimal_fiber_length[name], rel=1e-12)
+    # One muscles file serves every MODEL; another count is a mistake.
+    code, _, err = run(capsys, "assess", reference, skeleton, skeleton, "--n-error", "2",
+                       "--reference-muscles-file", reference_muscles, "--muscles-file", muscles)
+    assert code == 0, err
+    code, out, err = run(capsys, "assess", reference, skeleton, skeleton, skeleton,
+                         "--reference-muscles-file", reference_muscles, "--muscles-file", muscles,
+                         "--muscles-file", optimized)
+    assert (code, out) == (2, "")
+    assert err == ("muscleopt: error: --muscles-file given 2 times for 3 MODELs: give it once "
+                   "(for every MODEL) or once per MODEL\n")
+    # A muscles file is an input: never an output, even with --force.
+    before = muscles.read_bytes()
+    for given in (muscles, reference_muscles):
+        code, _, err = run(capsys, "assess", reference, skeleton, "--muscles-file", muscles,
+                           "--reference-muscles-file", reference_muscles, "--baseline",
+                           "scaletool", "--write-baseline", given, "--force")
+        assert (code, err) == (2, f"muscleopt: error: {given}: --write-baseline would overwrite "
+                                  f"the input {given}\n")
+    assert muscles.read_bytes() == before
 
 
 def test_assess_command_convergence(tmp_path, capsys):

@@ -296,10 +296,10 @@ def assess_model(plan: ReferencePlan, model, name: str | None = None, *,
     return ModelAssessment(name, model, tuple(muscles))
 
 
-def _names(models: Sequence[Model]) -> list[str]:
+def model_names(files: Sequence) -> list[str]:
     """File names; the paths as given where two file names coincide."""
-    names = [Path(m.file).name for m in models]
-    return [str(m.file) if names.count(n) > 1 else n for m, n in zip(models, names)]
+    names = [Path(f).name for f in files]
+    return [str(f) if names.count(n) > 1 else n for f, n in zip(files, names)]
 
 
 def assess_models(reference, models: Iterable, settings: ScaleSettings | None = None, *,
@@ -323,7 +323,7 @@ def assess_models(reference, models: Iterable, settings: ScaleSettings | None = 
         raise UserError(f"baseline must be {SCALETOOL!r}, got {baseline!r}")
     if names is not None and len(names) != len(loaded):
         raise UserError(f"{len(names)} names for {len(loaded)} models")
-    names = list(names) if names is not None else _names(loaded)
+    names = list(names) if names is not None else model_names([m.file for m in loaded])
     assessed = [assess_model(plan, m, n) for m, n in zip(loaded, names)]
     if baseline == SCALETOOL:
         from muscleopt.assess.baseline import scaletool_model
