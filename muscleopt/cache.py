@@ -241,31 +241,37 @@ def write_entry(path: Path, data: bytes) -> None:
 def cached_plan(reference, settings: ScaleSettings, *, muscles_file=None, cache_dir=None,
                 progress: Callable[[int, int], None] | None = None,
                 warn: Callable[[str], None] | None = None,
-                note: Callable[[str], None] | None = None) -> ReferencePlan:
+                note: Callable[[str], None] | None = None,
+                designs_known: Callable[[Mapping], None] | None = None) -> ReferencePlan:
     """The reference plan for ``settings``: loaded from ``cache_dir`` when a
     valid entry exists, else computed (and stored there). ``cache_dir=None``
     computes without a cache. ``warn`` receives problems with the cache (a
     corrupt entry, a folder that cannot be written), which never fail the
-    run; ``note`` says whether the plan was loaded or computed."""
+    run; ``note`` says whether the plan was loaded or computed;
+    ``designs_known(designs)`` as for ``plan_reference`` (called once, for a
+    loaded plan too)."""
     from muscleopt.io.models import read_model
 
     warn = warn or (lambda message: warnings.warn(message, stacklevel=3))
     started = time.perf_counter()
     model = read_model(reference, muscles_file)
     if cache_dir is None:
-        return plan_reference(model, settings, progress=progress)
+        return plan_reference(model, settings, progress=progress, designs_known=designs_known)
     key = plan_key(reference, settings, muscles_file)
     path = entry_path(cache_dir, key)
     if path.exists():
         try:
             meta, arrays = read_entry(path, key)
             plan = plan_from_data(model, settings, meta, arrays, time.perf_counter() - started)
-            if note:
-                note(f"reference plan loaded from the cache ({path})")
-            return plan
         except (CorruptEntry, KeyError, IndexError, TypeError, ValueError) as error:
             warn(f"cache entry {path} is corrupt ({error}); recomputing it")
-    plan = plan_reference(model, settings, progress=progress)
+        else:
+            if note:
+                note(f"reference plan loaded from the cache ({path})")
+            if designs_known is not None:
+                designs_known(plan.designs)
+            return plan
+    plan = plan_reference(model, settings, progress=progress, designs_known=designs_known)
     try:
         meta, arrays = plan_to_data(plan)
         meta["reference"] = str(reference)

@@ -237,40 +237,53 @@ def run_scale(obj, reference, target, settings, *, output, report, force, output
               output_option="-o", forces=None, cache_dir=None):
     from muscleopt.cache import cached_plan
     from muscleopt.io.formats import default_output_path
+    from muscleopt.io.mjcf import included_files
     from muscleopt.io.models import read_model
+    from muscleopt.io.writers import included_outputs
+    from muscleopt.mapping.design import design_label
     from muscleopt.mapping.scale import map_onto, require_optimized
     from muscleopt.report import check_report_path, report_bytes, report_records, summary_text
 
-    if output is None:
-        output = default_output_path(target, muscles_file, settings.n_eval)
-    # Every output refused before any work: wrong kind, an input, given twice, existing.
-    check_outputs([(output_option, output), ("--report", report), ("--write-setup", write_setup)],
-                  [reference, target, muscles_file, reference_muscles_file, setup], force)
-    _check_model_suffix(output, muscles_file if muscles_file is not None else target,
-                        output_option)
+    def refuse(output, target_model=None):
+        """Every output refused before any work: wrong kind, an input, given
+        twice, existing. An MJCF target whose muscles live in included files
+        is written as several files: the copies are checked as the others."""
+        named = [(output_option, output), ("--report", report), ("--write-setup", write_setup)]
+        inputs = [reference, target, muscles_file, reference_muscles_file, setup]
+        check_outputs(named, inputs, force)
+        if output is None:
+            return
+        _check_model_suffix(output, muscles_file if muscles_file is not None else target,
+                            output_option)
+        copies = included_outputs(target_model, output) if target_model is not None else {}
+        if copies:
+            check_outputs(named + [(f"{output_option} (copy of {Path(original).name})", copy)
+                                   for original, copy in copies.items()],
+                          inputs + [*included_files(target), *copies], force)
+
+    def name_by_designs(designs):
+        """The default output, named by how the poses were chosen (known
+        before any sampling), and checked as the other outputs."""
+        nonlocal output
+        output = default_output_path(target, muscles_file,
+                                     design_label(designs.values(), settings.n_eval))
+        refuse(output, target_model)
+
+    refuse(output)
     if report is not None:
         check_report_path(report)
     progress = Progress(not obj.quiet, "scaling")
     halves = lambda offset: lambda done, total: progress(offset * total + done, 2 * total)
     try:
         target_model = read_model(target, muscles_file)
-        # An MJCF target whose muscles live in included files is written as several
-        # files: the copies are checked as the other outputs, before the fit.
-        from muscleopt.io.mjcf import included_files
-        from muscleopt.io.writers import included_outputs
-        copies = included_outputs(target_model, output)
-        if copies:
-            check_outputs([(output_option, output), ("--report", report),
-                           ("--write-setup", write_setup)]
-                          + [(f"{output_option} (copy of {Path(original).name})", copy)
-                             for original, copy in copies.items()],
-                          [reference, target, *included_files(target), muscles_file,
-                           reference_muscles_file, setup, *copies], force)
+        if output is not None:
+            refuse(output, target_model)
         # The reference's plan comes from the cache when an entry exists.
         plan = cached_plan(reference, settings, muscles_file=reference_muscles_file,
                            cache_dir=cache_dir, progress=halves(0),
                            warn=lambda message: click.echo(f"warning: {message}", err=True),
-                           note=obj.info if obj.verbose else None)
+                           note=obj.info if obj.verbose else None,
+                           designs_known=name_by_designs if output is None else None)
         result = map_onto(plan, target_model, halves(1))
     finally:
         progress.close()
@@ -313,7 +326,8 @@ def _check_model_suffix(output: Path, edited: Path, option: str) -> None:
 @click.argument("reference", type=click.Path(path_type=Path))
 @click.argument("target", type=click.Path(path_type=Path))
 @click.option("-o", "--output", type=click.Path(path_type=Path), default=None,
-              help="Optimized model (default: <target stem>_opt_N<N> next to the target).")
+              help="Optimized model (default: <target stem>_opt_N<N> next to the target; "
+                   "_opt_S<P> for Sobol designs of P poses, _opt_N<N>_S<P> for both).")
 @click.option("--report", type=click.Path(path_type=Path), default=None,
               help="Per-muscle report, .csv or .json.")
 @sampling_options

@@ -7,6 +7,7 @@ import sys
 import textwrap
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from conftest import REPO, SAMPLE_MODELS
@@ -254,3 +255,61 @@ def test_the_former_names_are_gone():
     assert importlib.util.find_spec("muscleopt.mapping.grid") is None
     assert not hasattr(ReferencePlan, "grids")
     assert "designs" in ReferencePlan.__dataclass_fields__
+
+
+def test_design_label_names_the_designs_used():
+    from muscleopt.io import read_osim
+    from muscleopt.mapping.design import design_label
+
+    model = read_osim(REFERENCE)
+    grid, sobol = pose_grid(model, HIP, 3), sobol_design(model, HIP, 16)
+    assert design_label([grid, grid], 3) == "N3"
+    assert design_label([sobol, sobol], 3) == "S16"
+    assert design_label([grid, sobol], 10) == "N10_S16"
+    assert design_label([], 10) == "N10"
+
+
+@pytest.mark.parametrize("options, name", [
+    ((), "leg_opt_N3.osim"),  # the grid default: unchanged
+    (("--sampling", "grid"), "leg_opt_N3.osim"),
+    (("--sampling", "sobol", "--max-poses", "64"), "leg_opt_S64.osim"),
+    # auto: the hip groups (27 and 81 grid poses) over the budget take 16 Sobol poses,
+    # the knee and ankle groups (3 and 9) keep their grids.
+    (("--max-poses", "26"), "leg_opt_N3_S16.osim"),
+])
+def test_the_default_output_is_named_by_the_designs_used(tmp_path, capsys, options, name):
+    target = tmp_path / "leg.osim"
+    target.write_bytes(TARGET.read_bytes())
+    report = tmp_path / "report.csv"
+    code = entry(["-q", "scale", str(REFERENCE), str(target), "--n-eval", "3",
+                  "--report", str(report), *options])
+    assert code == 0, capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([name, "leg.osim", "report.csv"])
+    kinds = set(pd.read_csv(report).sampling)
+    assert ("N3" in name) == ("grid" in kinds) and ("_S" in name) == ("sobol" in kinds)
+
+
+@pytest.mark.parametrize("cached", [False, True])
+def test_an_existing_default_output_is_refused_before_any_sampling(tmp_path, capsys,
+                                                                   monkeypatch, cached):
+    """Named by its designs, the default output is still checked before the
+    reference is sampled (and before the target is fitted when the plan is cached)."""
+    target = tmp_path / "leg.osim"
+    target.write_bytes(TARGET.read_bytes())
+    options = ["scale", str(REFERENCE), str(target), "--n-eval", "3", "--sampling", "sobol",
+               "--max-poses", "64"]
+    if cached:
+        assert entry(["-q", *options, "-o", str(tmp_path / "first.osim")]) == 0
+    existing = tmp_path / "leg_opt_S64.osim"
+    existing.write_text("mine")
+
+    def refused(*args, **kwargs):
+        raise AssertionError("worked before refusing")
+
+    monkeypatch.setattr("muscleopt.mapping.scale.sample_reference", refused)
+    monkeypatch.setattr("muscleopt.mapping.scale.map_onto", refused)
+    capsys.readouterr()
+    assert entry(options) == 2
+    assert capsys.readouterr().err == (f"muscleopt: error: {existing}: exists (use --force to "
+                                       "overwrite)\n")
+    assert existing.read_text() == "mine"

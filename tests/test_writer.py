@@ -441,11 +441,12 @@ def test_utf16_files_are_refused_with_a_reason(tmp_path):
 # -- the format registry --------------------------------------------------------------------
 
 def test_default_output_names():
-    assert default_output_path(Path("d/leg.osim"), None, 10) == Path("d/leg_opt_N10.osim")
-    assert default_output_path(Path("d/arm.urdf"), None, 5) == Path("d/arm_opt_N5.urdf")
-    assert default_output_path(Path("d/arm.urdf"), Path("e/m.xml"), 5) == Path("e/m_opt_N5.xml")
+    assert default_output_path(Path("d/leg.osim")) == Path("d/leg_opt_N10.osim")
+    assert default_output_path(Path("d/arm.urdf"), None, "N5") == Path("d/arm_opt_N5.urdf")
+    assert default_output_path(Path("d/arm.urdf"), Path("e/m.xml"), "S4096") == \
+        Path("e/m_opt_S4096.xml")
     with pytest.raises(UserError, match=r"x.stl: unknown model format \(expected .osim or .urdf\)"):
-        default_output_path(Path("x.stl"), None, 10)
+        default_output_path(Path("x.stl"), None, "N10")
 
 
 def test_every_format_reads_and_writes_its_own_models():

@@ -113,11 +113,13 @@ def format_of_model(model: Model) -> ModelFormat:
     raise UserError(f"{model.file}: cannot write models of format {model.format}")
 
 
-def default_output_path(target, muscles_file=None, n_eval: int = 10) -> Path:
+def default_output_path(target, muscles_file=None, designs: str = "N10") -> Path:
     """Where ``scale`` writes the optimized model when not told:
-    ``<stem>_opt_N<n_eval><suffix>`` next to the edited file (the target, or
-    the sidecar muscles file when the format keeps muscles in one)."""
+    ``<stem>_opt_<designs><suffix>`` next to the edited file (the target, or
+    the sidecar muscles file when the format keeps muscles in one);
+    ``designs`` says how the poses were chosen
+    (``muscleopt.mapping.design.design_label``: N10, S65536, N10_S65536)."""
     target = Path(target)
     edited = format_of_file(target).edited_file(
         target, None if muscles_file is None else Path(muscles_file))
-    return edited.with_name(f"{edited.stem}_opt_N{n_eval}{edited.suffix}")
+    return edited.with_name(f"{edited.stem}_opt_{designs}{edited.suffix}")

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
-from typing import Iterator, Sequence
+from typing import Iterable, Iterator, Sequence
 
 import numpy as np
 
@@ -174,3 +174,13 @@ def pose_design(model: Model, coordinates: Sequence[str], n_eval: int,
                             and grid_size(model, coordinates, n_eval, min_increment) <= max_poses):
         return pose_grid(model, coordinates, n_eval, min_increment)
     return sobol_design(model, coordinates, sobol_size(max_poses))
+
+
+def design_label(designs: Iterable[PoseDesign], n_eval: int) -> str:
+    """How a run chose its poses, for file names: ``N<n_eval>`` for grids,
+    ``S<size>`` for Sobol designs, joined by ``_`` when it used both
+    (``auto`` with some groups over the budget): N10, S65536, N10_S65536."""
+    designs = list(designs)
+    grids = not designs or any(design.kind == GRID for design in designs)
+    sobol_sizes = sorted({design.size for design in designs if design.kind == SOBOL})
+    return "_".join(([f"N{n_eval}"] if grids else []) + [f"S{size}" for size in sobol_sizes])

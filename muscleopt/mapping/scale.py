@@ -152,10 +152,13 @@ class ReferencePlan:
 
 def plan_reference(reference, settings: ScaleSettings | None = None, *,
                    progress: Callable[[int, int], None] | None = None,
-                   **options) -> ReferencePlan:
+                   designs_known: Callable[[Mapping[tuple[str, ...], PoseDesign]], None]
+                   | None = None, **options) -> ReferencePlan:
     """Sample and equilibrate the reference's muscles. ``settings`` (or
     keyword ``options``, ScaleSettings fields, applied over it) as for
-    ``scale``; ``progress(done, total)`` counts sampled muscles."""
+    ``scale``; ``progress(done, total)`` counts sampled muscles;
+    ``designs_known(designs)`` is called once the pose designs are chosen,
+    before any sampling (the CLI names its default output by them)."""
     started = time.perf_counter()
     settings = resolve_settings(settings, options)
     model = _load(reference)
@@ -177,6 +180,8 @@ def plan_reference(reference, settings: ScaleSettings | None = None, *,
                                              settings.min_increment, settings.sampling,
                                              settings.max_poses)
                for coordinate_names in groups}
+    if designs_known is not None:
+        designs_known(designs)
     samples = {}
     total = sum(len(names) for names in groups.values())
     for coordinate_names, names in groups.items():
