@@ -14,7 +14,8 @@ from pathlib import Path
 
 import click
 
-from muscleopt.cli_options import (EXIT_GATE, mapping_gate_options, reference_subject_options,
+from muscleopt.cli_options import (EXIT_GATE, mapping_gate_options,
+                                   reference_muscles_file_option, reference_subject_options,
                                    sampling_options)
 
 EXIT_GATE_OR_FAILED = EXIT_GATE  # a failed target, like a breached gate, is a result
@@ -89,14 +90,13 @@ def _with_force_scaling(jobs, manifest, method, reference_height, reference_mass
 @click.option("--out-dir", type=click.Path(path_type=Path), required=True,
               help="Folder for <id>_opt.<ext>, <id>_report.csv and summary.csv.")
 @sampling_options
-@click.option("--reference-muscles-file", type=click.Path(path_type=Path), default=None,
-              help="Muscles of a URDF reference in a separate file.")
+@reference_muscles_file_option
 @click.option("--force-scaling", type=click.Choice(["none", "volume", "mass"]), default="none",
               show_default=True, help="Also give each subject its maximum isometric forces, from "
               "the manifest's height and mass columns (see `muscleopt scale --help`).")
 @reference_subject_options
 @click.option("--workers", type=int, default=None,
-              help="Local worker processes (default: the machine's cores).")
+              help="Local worker processes (default: the machine's cores); not with --dask.")
 @click.option("--dask", "dask_address", default=None,
               help="Address of a dask.distributed scheduler (e.g. tcp://host:8786) to run the "
                    "targets on instead of local processes.")
@@ -159,6 +159,10 @@ def batch(obj, reference, targets, manifest, out_dir, n_eval, min_increment, sam
     _check_number("--max-change-percent", max_change_percent)
     if workers is not None and workers < 1:
         raise UserError(f"--workers must be at least 1, got {workers}")
+    if workers is not None and dask_address is not None:
+        # The scheduler's cluster has its own workers: --workers would silently change nothing.
+        raise UserError("--workers has no effect with --dask (the targets run on the "
+                        "scheduler's workers); give one or the other")
     gates = cohort.Gates(max_rmse_mm, max_change_percent, fail_on_skip, fail_on_fallback,
                          max_rmse, max_mean_error_percent)
     assess_targets = assess_targets or max_rmse is not None or max_mean_error_percent is not None
@@ -189,11 +193,14 @@ def batch(obj, reference, targets, manifest, out_dir, n_eval, min_increment, sam
     summary = out_dir / "summary.csv"
     outputs = [summary] + ([junit] if junit is not None else [])
     outputs += [Path(p) for job in jobs for p in (job.output, job.report)]
-    seen = set()
+    seen = {}  # ignoring case: one file on macOS and Windows
     for path in outputs:
-        if path.resolve() in seen:
-            raise UserError(f"{path}: two targets would write this file")
-        seen.add(path.resolve())
+        other = seen.setdefault(str(path.resolve()).casefold(), path)
+        if other is not path:
+            raise UserError(f"{path}: two targets would write this file"
+                            if other.resolve() == path.resolve() else
+                            f"{path} and {other} differ only in case (one file on macOS and "
+                            "Windows): two outputs would write it")
     inputs = [reference, reference_muscles_file, manifest] + [
         Path(p) for job in jobs for p in (job.target, job.muscles_file) if p is not None]
     # --out-dir is made after the reference's work: check its files only when it exists.

@@ -33,7 +33,7 @@ import pandas as pd
 
 from muscleopt.errors import UserError
 from muscleopt.kinematics.skeleton import build_skeleton
-from muscleopt.mapping.sampling import design_lengths
+from muscleopt.mapping.sampling import design_lengths, kept_poses_rule
 from muscleopt.mapping.scale import ReferencePlan, immovable_coordinates, plan_reference
 from muscleopt.mapping.settings import ScaleSettings, resolve_settings
 from muscleopt.model.description import Model
@@ -282,10 +282,9 @@ def assess_model(plan: ReferencePlan, model, name: str | None = None, *,
         count = int(np.count_nonzero(used))
         if count < 2:
             kept = int(np.count_nonzero(sample.used))
+            rule = kept_poses_rule(sample, plan.settings.fiber_range, "the reference's ")
             reason = (f"the model has an equilibrium in only {count} of the {kept} poses the "
-                      "reference keeps" if kept >= 2 else
-                      f"only {kept} poses with the reference's normalized fiber length above "
-                      f"{sample.minimum_normalized_fiber_length:.3g}")
+                      "reference keeps" if kept >= 2 else f"only {kept} poses with {rule}")
             muscles.append(MuscleAssessment(status=SKIPPED, reason=reason, **arrays, **base))
             continue
         dropped = int(np.count_nonzero(sample.used & ~used))
@@ -297,10 +296,10 @@ def assess_model(plan: ReferencePlan, model, name: str | None = None, *,
     return ModelAssessment(name, model, tuple(muscles))
 
 
-def _names(models: Sequence[Model]) -> list[str]:
+def model_names(files: Sequence) -> list[str]:
     """File names; the paths as given where two file names coincide."""
-    names = [Path(m.file).name for m in models]
-    return [str(m.file) if names.count(n) > 1 else n for m, n in zip(models, names)]
+    names = [Path(f).name for f in files]
+    return [str(f) if names.count(n) > 1 else n for f, n in zip(files, names)]
 
 
 def assess_models(reference, models: Iterable, settings: ScaleSettings | None = None, *,
@@ -324,7 +323,7 @@ def assess_models(reference, models: Iterable, settings: ScaleSettings | None = 
         raise UserError(f"baseline must be {SCALETOOL!r}, got {baseline!r}")
     if names is not None and len(names) != len(loaded):
         raise UserError(f"{len(names)} names for {len(loaded)} models")
-    names = list(names) if names is not None else _names(loaded)
+    names = list(names) if names is not None else model_names([m.file for m in loaded])
     assessed = [assess_model(plan, m, n) for m, n in zip(loaded, names)]
     if baseline == SCALETOOL:
         from muscleopt.assess.baseline import scaletool_model
