@@ -21,11 +21,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import make_interp_spline
 
 from muscleopt.errors import UserError
 from muscleopt.io.motion import Motion, read_motion
 from muscleopt.io.xml import child_value, document_element, parse_xml
+from muscleopt.model.splines import natural_spline
 
 
 @dataclass(frozen=True)
@@ -113,4 +113,4 @@ def interpolate(data: Motion, columns: tuple[int, ...], time: np.ndarray) -> np.
         return np.repeat(values, np.size(time), axis=0)
     if data.time.size < 4:
         return np.stack([np.interp(time, data.time, values[:, c]) for c in range(3)], axis=1)
-    return make_interp_spline(data.time, values, k=3, bc_type="natural", axis=0)(time)
+    return natural_spline(data.time, values, 3)(time)

@@ -34,7 +34,7 @@ import numpy as np
 
 from muscleopt.io.motion import Motion
 from muscleopt.model.description import Model
-from scipy.interpolate import make_interp_spline
+from muscleopt.model.splines import BSpline, natural_spline
 
 _EPS = np.finfo(float).eps
 # Storage::MAX_RESAMPLE_SIZE: resample() never makes more steps than this.
@@ -100,16 +100,15 @@ def lowpass_iir(step: float, cutoff: float, signal: np.ndarray) -> np.ndarray:
     return one_pass(forward[::-1])[::-1].copy()
 
 
-def quintic_spline(time: np.ndarray, values: np.ndarray):
+def quintic_spline(time: np.ndarray, values: np.ndarray) -> BSpline:
     """GCVSplineSet(5, storage) without smoothing: the natural interpolating
     quintic (third and fourth derivatives 0 at the ends) through each column
     of ``values`` (N, C), the unique minimizer of the integral of (f^(3))^2
     as SimTK's gcvspl at zero error variance. Built as a B-spline (a banded
-    solve): the polyharmonic form of model.functions.GCVSpline loses ~1e-8
-    on hundreds of knots. Valid between the first and last time."""
-    zero = np.zeros(np.shape(values)[1:])
-    natural = [(3, zero), (4, zero)]
-    return make_interp_spline(time, values, k=5, bc_type=(natural, natural), axis=0)
+    solve, model.splines): the polyharmonic form of model.functions.GCVSpline
+    loses ~1e-8 on hundreds of knots. ``spline(t, nu)``: the nu-th derivative
+    at t (len(t), C). Valid between the first and last time."""
+    return natural_spline(time, values, 5)
 
 
 def resample(time: np.ndarray, values: np.ndarray, step: float):

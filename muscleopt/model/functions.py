@@ -13,6 +13,8 @@ from typing import Sequence
 
 import numpy as np
 
+from muscleopt.model.splines import natural_spline
+
 # OpenSim/Common/SimmMacros.h: knot spacings are floored at TINY_NUMBER.
 _TINY_NUMBER = 1e-7
 
@@ -154,17 +156,15 @@ class NaturalCubicSpline(_Knotted):
 
     @classmethod
     def fit(cls, x: Sequence[float], y: Sequence[float]) -> "NaturalCubicSpline":
-        from scipy.interpolate import CubicSpline
-
         x = np.asarray(x, dtype=float)
         y = np.asarray(y, dtype=float)
         if x.size < 2:
             raise ValueError("a spline needs at least 2 points")
-        spline = CubicSpline(x, y, bc_type="natural")
-        coefficients = spline.c  # (4, n-1): d, c, b, a
-        b = np.append(coefficients[2], spline(x[-1], 1))
-        c = np.append(coefficients[1], 0.0)
-        d = np.append(coefficients[0], 0.0)
+        spline = natural_spline(x, y, 3)
+        # Taylor coefficients of each piece at its left knot; none past the last.
+        b = spline(x, 1)
+        c = np.append(spline(x[:-1], 2) / 2.0, 0.0)
+        d = np.append(spline(x[:-1], 3) / 6.0, 0.0)
         return cls(x, y, b, c, d)
 
 

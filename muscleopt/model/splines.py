@@ -1,0 +1,272 @@
+"""Natural interpolating splines of odd degree in numpy: the B-splines that
+scipy.interpolate.make_interp_spline(x, y, k, bc_type=(natural, natural))
+builds, without importing scipy (its import costs ~0.8 s of CPU, most of a
+short `muscleopt forces` run).
+
+Degree k = 2m - 1 through n points x_0 < ... < x_{n-1}: the knots are
+x_0 (k + 1 times), x_1 ... x_{n-2}, x_{n-1} (k + 1 times), scipy's choice
+for end conditions given as derivatives; the n + k - 1 coefficients solve
+the n interpolation conditions and f^(j) = 0 at both ends for
+j = m ... 2m - 2 (the second derivative for a cubic, the third and fourth
+for a quintic): the spline that minimizes the integral of (f^(m))^2, as
+SimTK's gcvspl at zero error variance. Outside [x_0, x_{n-1}] it continues
+its end polynomials, as scipy's BSpline(extrapolate=True).
+
+The conditions are ordered x_0, the left derivative rows, x_1 ... x_{n-2},
+the right derivative rows (in reverse), x_{n-1}: the matrix then has m - 1
+diagonals on each side of its main one (tridiagonal for a cubic,
+pentadiagonal for a quintic). Small systems go to LAPACK through
+numpy.linalg.solve; larger ones to Gaussian elimination with partial
+pivoting in band storage (one Python step per row, vectorized over the
+columns of the data).
+
+Units: whatever x and y carry; derivatives are per unit of x.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# How the collocation system is solved, by its number of coefficients N
+# (CPU times on one core, quintic, 20 columns): up to DENSE_SOLVE_LIMIT by
+# numpy.linalg.solve (both ~2 ms at 200); up to BANDED_SOLVE_LIMIT by the
+# banded elimination here (~11 us a row: 5-7 ms at 600 where dense takes
+# 14-17 ms, 0.13 s at 10,000, 1.2 s at 100,000); above it by LAPACK's
+# dgbsv, the routine make_interp_spline calls, from scipy.linalg.lapack
+# imported then (~0.17 s of CPU, then ~20 ms at 100,000): Storage
+# resampling can make MAX_RESAMPLE_SIZE = 100,000 rows.
+DENSE_SOLVE_LIMIT = 200
+BANDED_SOLVE_LIMIT = 20_000
+
+
+@dataclass(frozen=True, eq=False)
+class BSpline:
+    """sum_j coefficients[j] B_j(x) with B_j the B-splines of ``degree`` on
+    ``knots`` (K,); ``coefficients`` (K - degree - 1, ...) — the trailing
+    shape is the shape of one value."""
+
+    knots: np.ndarray
+    coefficients: np.ndarray
+    degree: int
+
+    def __call__(self, x, nu: int = 0) -> np.ndarray:
+        """The spline's ``nu``-th derivative at ``x``: shape x.shape + the
+        trailing shape of the coefficients (0 for nu > degree)."""
+        x = np.asarray(x, dtype=float)
+        trailing = self.coefficients.shape[1:]
+        flat = self.coefficients.reshape(self.coefficients.shape[0], -1)
+        values = _evaluate(self.knots, flat, self.degree, x.ravel(), nu)
+        return values.reshape(x.shape + trailing)
+
+
+def natural_spline(x, y, degree: int) -> BSpline:
+    """The natural interpolating spline of odd ``degree`` = 2m - 1 through
+    (x_i, y_i) along axis 0 of ``y`` (n, ...). ``x`` strictly increasing,
+    n >= max(2, m); ValueError otherwise."""
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if degree < 1 or degree % 2 == 0:
+        raise ValueError(f"a natural spline has odd degree, not {degree}")
+    if x.ndim != 1 or x.size < 2 or y.shape[:1] != x.shape:
+        raise ValueError(f"natural_spline needs x (n,), n >= 2, and y (n, ...); got x "
+                         f"{x.shape}, y {y.shape}")
+    if not np.all(np.diff(x) > 0):
+        raise ValueError("natural_spline: x must be strictly increasing")
+    n, k = x.size, degree
+    half = (k + 1) // 2  # m
+    if n < half:
+        # Fewer leave polynomials of degree < m that vanish at every point.
+        raise ValueError(f"a natural spline of degree {k} needs at least {half} points, not {n}")
+    orders = list(range(half, k))  # the derivatives that vanish at each end
+    knots = np.concatenate([np.full(k + 1, x[0]), x[1:-1], np.full(k + 1, x[-1])])
+    size = n + k - 1
+    trailing = y.shape[1:]
+    rhs = np.zeros((size, int(np.prod(trailing, dtype=int))))
+    flat = y.reshape(n, -1)
+    # Row order: x_0, left derivatives, interior points, right derivatives
+    # (reversed), x_{n-1}; only the interpolation rows have nonzero data.
+    lead = 1 + len(orders)
+    rhs[0] = flat[0]
+    rhs[lead:lead + n - 2] = flat[1:-1]
+    rhs[-1] = flat[-1]
+    first, values = _conditions(knots, k, x, orders)
+    if size <= DENSE_SOLVE_LIMIT:
+        matrix = np.zeros((size, size))
+        matrix[np.arange(size)[:, None], first[:, None] + np.arange(k + 1)] = values
+        coefficients = np.linalg.solve(matrix, rhs)
+    elif size <= BANDED_SOLVE_LIMIT:
+        coefficients = _banded_solve(first, values, half - 1, rhs)
+    else:
+        coefficients = _lapack_banded_solve(first, values, half - 1, rhs)
+    return BSpline(knots, coefficients.reshape((size,) + trailing), k)
+
+
+def _conditions(knots, k, x, orders):
+    """The collocation system in the module's row order: each row's first
+    nonzero column (N,) and its k + 1 values from there (N, k + 1)."""
+    start, values = _basis(knots, k, x)
+    left = [_derivative_row(knots, k, x[0], nu) for nu in orders]
+    right = [_derivative_row(knots, k, x[-1], nu) for nu in reversed(orders)]
+    lead = len(left) + 1
+    first = np.concatenate([start[:1], [row[0] for row in left], start[1:-1],
+                            [row[0] for row in right], start[-1:]])
+    rows = np.concatenate([values[:1], [row[1] for row in left], values[1:-1],
+                           [row[1] for row in right], values[-1:]]).reshape(-1, k + 1)
+    assert rows.shape[0] == x.size + 2 * (lead - 1)
+    return first, rows
+
+
+def _derivative_row(knots, k, point, nu):
+    """(first column, values): the nu-th derivative at ``point`` of the
+    k + 1 B-splines that do not vanish there (the spline's own derivative
+    applied to unit coefficients)."""
+    start, _ = _basis(knots, k, np.array([point]))
+    first = int(start[0])
+    # Only the knots under those B-splines matter: their own k + 1 pieces.
+    local = knots[first:first + 2 * k + 2]
+    return first, _evaluate(local, np.eye(k + 1), k, np.array([point]), nu)[0]
+
+
+def _basis(knots, k, x):
+    """For each x (M,): the index of the first B-spline not vanishing on its
+    knot interval (M,) and the values of the k + 1 that do not (M, k + 1).
+    The interval is the last with knots[i] <= x, kept within the spline's
+    domain so that points outside continue the end pieces (Cox-de Boor)."""
+    count = knots.size - k - 1
+    interval = np.clip(np.searchsorted(knots, x, side="right") - 1, k, count - 1)
+    values = np.zeros((x.size, k + 1))
+    values[:, 0] = 1.0
+    for j in range(1, k + 1):
+        previous = values[:, :j].copy()
+        values[:, 0] = 0.0
+        for n in range(1, j + 1):
+            right = knots[interval + n]
+            left = knots[interval + n - j]
+            weight = previous[:, n - 1] / (right - left)
+            values[:, n - 1] += weight * (right - x)
+            values[:, n] = weight * (x - left)
+    return interval - k, values
+
+
+def _evaluate(knots, coefficients, k, x, nu):
+    """The nu-th derivative (M, C) at x (M,) of the spline with coefficients
+    (N, C): differentiated by differencing the coefficients (the derivative
+    of a degree-k spline is a degree-(k-1) spline on the inner knots)."""
+    if nu < 0:
+        raise ValueError(f"derivative order must be >= 0, not {nu}")
+    if nu > k:
+        return np.zeros((x.size, coefficients.shape[1]))
+    for _ in range(nu):
+        span = knots[k + 1:-1] - knots[1:-k - 1]
+        coefficients = k * np.diff(coefficients, axis=0) / span[:, None]
+        knots = knots[1:-1]
+        k -= 1
+    start, values = _basis(knots, k, x)
+    result = values[:, :1] * coefficients[start]
+    for j in range(1, k + 1):
+        result += values[:, j:j + 1] * coefficients[start + j]
+    return result
+
+
+def _band_offsets(first, values, half_width):
+    """Each value's diagonal (0 ... 2 half_width, half_width the main one);
+    ValueError if a nonzero lies outside the band."""
+    size, count = values.shape
+    offsets = first[:, None] + np.arange(count) - np.arange(size)[:, None] + half_width
+    inside = (offsets >= 0) & (offsets < 2 * half_width + 1)
+    if np.any(values[~inside] != 0.0):
+        raise ValueError("a collocation row lies outside the band")
+    return offsets, inside
+
+
+def _lapack_banded_solve(first, values, half_width, rhs):
+    """The same system by LAPACK's dgbsv (partial pivoting, band storage
+    ab[2 half_width + i - j, j] = A[i, j] below half_width rows of fill)."""
+    from scipy.linalg.lapack import dgbsv  # only here: its import costs ~0.17 s
+
+    size = values.shape[0]
+    offsets, inside = _band_offsets(first, values, half_width)
+    rows, _ = np.nonzero(inside)
+    columns = rows + offsets[inside] - half_width
+    band = np.zeros((3 * half_width + 1, size))
+    band[2 * half_width + rows - columns, columns] = values[inside]
+    _, _, solution, info = dgbsv(half_width, half_width, band, rhs)
+    if info > 0:
+        raise np.linalg.LinAlgError("the collocation matrix is singular")
+    if info < 0:
+        raise ValueError(f"dgbsv: illegal value in argument {-info}")
+    return solution
+
+
+def _banded_solve(first, values, half_width, rhs):
+    """Gaussian elimination with partial pivoting (LAPACK gbtrf's row
+    exchanges) of the system whose row r holds values[r] from column
+    first[r], all nonzeros within ``half_width`` of the diagonal; rhs (N, C).
+
+    The matrix is eliminated in plain Python floats, a few operations per
+    row (2 half_width + 1 diagonals, widened to 3 half_width + 1 by the row
+    exchanges), in one flat list (no object per row for the garbage
+    collector to scan); the right-hand sides follow with a few numpy
+    operations per row, over all their columns at once."""
+    size = values.shape[0]
+    width = 3 * half_width + 1
+    # band[r * width + d] = A[r, r - half_width + d]
+    offsets, inside = _band_offsets(first, values, half_width)
+    band_array = np.zeros((size, width))
+    band_array[np.nonzero(inside)[0], offsets[inside]] = values[inside]
+    band = band_array.ravel().tolist()
+    pivots = list(range(size))
+    multipliers = [0.0] * (size * half_width)
+    for column in range(size):
+        last = min(size - 1, column + half_width)
+        here = column * width
+        pivot, largest = column, abs(band[here + half_width])
+        for r in range(column + 1, last + 1):
+            # A[r, column] sits at d = column - r + half_width of row r.
+            magnitude = abs(band[r * width + column - r + half_width])
+            if magnitude > largest:
+                pivot, largest = r, magnitude
+        if largest == 0.0:
+            raise np.linalg.LinAlgError("the collocation matrix is singular")
+        if pivot != column:
+            # Exchange the rows, re-indexing each band to its new row.
+            shift = pivot - column
+            there = pivot * width
+            upper = band[here:here + width]
+            lower = band[there:there + width]
+            band[here:here + width] = [0.0] * shift + lower[:width - shift]
+            band[there:there + width] = upper[shift:] + [0.0] * shift
+            pivots[column] = pivot
+        diagonal = band[here + half_width]
+        for offset in range(1, last - column + 1):
+            below = (column + offset) * width - offset  # + d: A[row, same column as d]
+            factor = band[below + half_width] / diagonal
+            multipliers[column * half_width + offset - 1] = factor
+            if factor != 0.0:
+                band[below + half_width] = 0.0
+                for d in range(half_width + 1, width):
+                    band[below + d] -= factor * band[here + d]
+    # The right-hand sides: the same exchanges (of indices into ``work``)
+    # and eliminations, then back substitution through the upper band
+    # (columns row ... row + 2 half_width).
+    work = np.array(rhs, dtype=float)
+    order = list(range(size))
+    for column in range(size):
+        pivot = pivots[column]
+        if pivot != column:
+            order[column], order[pivot] = order[pivot], order[column]
+        source = work[order[column]]
+        for offset in range(1, min(half_width, size - 1 - column) + 1):
+            factor = multipliers[column * half_width + offset - 1]
+            if factor != 0.0:
+                work[order[column + offset]] -= factor * source
+    upper = np.array(band).reshape(size, width)[:, half_width:]
+    reach = 2 * half_width
+    coupling = upper[:, 1:] / upper[:, :1]
+    scaled = work[order] / upper[:, :1]
+    solution = np.zeros((size + reach, work.shape[1]))
+    for row in range(size - 1, -1, -1):
+        np.subtract(scaled[row], coupling[row] @ solution[row + 1:row + 1 + reach],
+                    out=solution[row])
+    return solution[:size]

@@ -1,0 +1,190 @@
+"""The numpy natural splines (muscleopt.model.splines) equal scipy's
+make_interp_spline with natural end conditions — the splines the motion and
+external-load paths used before — by every solver path, and the natural
+cubic equals OpenSim's NaturalCubicSpline. scipy is only the ground truth
+here (the run-time paths import none of scipy.interpolate)."""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.interpolate import CubicSpline, make_interp_spline
+
+from muscleopt.model import functions as fn
+from muscleopt.model import splines
+from muscleopt.model.splines import natural_spline
+
+DENSE = {"DENSE_SOLVE_LIMIT": 10**9, "BANDED_SOLVE_LIMIT": 10**9}
+BANDED = {"DENSE_SOLVE_LIMIT": 0, "BANDED_SOLVE_LIMIT": 10**9}
+LAPACK = {"DENSE_SOLVE_LIMIT": 0, "BANDED_SOLVE_LIMIT": 0}
+
+
+def scipy_spline(x, y, degree):
+    if degree == 3:
+        return make_interp_spline(x, y, k=3, bc_type="natural", axis=0)
+    zero = np.zeros(y.shape[1:])
+    natural = [(3, zero), (4, zero)]
+    return make_interp_spline(x, y, k=5, bc_type=(natural, natural), axis=0)
+
+
+def random_data(count, columns=3, seed=0):
+    """Knots at random, non-uniform steps (a factor 5 between them)."""
+    rng = np.random.default_rng(seed + count)
+    x = 0.3 + np.cumsum(rng.uniform(0.002, 0.01, count))
+    y = np.cumsum(rng.normal(size=(count, columns)), axis=0)
+    return x, y
+
+
+def evaluation_points(x):
+    """The knots, the middle of every interval and beyond both ends."""
+    step = x[-1] - x[0]
+    return np.concatenate([x, 0.5 * (x[1:] + x[:-1]), [x[0] - 0.01 * step, x[-1] + 0.01 * step]])
+
+
+def assert_equal_to_scipy(ours, theirs, points, rtol):
+    for nu in range(4):
+        expected = theirs(points, nu)
+        scale = np.abs(expected).max(axis=0)
+        error = np.abs(ours(points, nu) - expected).max(axis=0) / scale
+        assert error.max() < rtol, (nu, error.max())
+
+
+def solved_by(monkeypatch, path):
+    for name, value in path.items():
+        monkeypatch.setattr(splines, name, value)
+
+
+@pytest.mark.parametrize("count", [6, 50, 700])
+@pytest.mark.parametrize("path", [DENSE, BANDED, LAPACK], ids=["dense", "banded", "lapack"])
+@pytest.mark.parametrize("degree", [3, 5])
+def test_natural_spline_equals_scipy_by_every_solver(monkeypatch, degree, path, count):
+    solved_by(monkeypatch, path)
+    x, y = random_data(count)
+    ours, theirs = natural_spline(x, y, degree), scipy_spline(x, y, degree)
+    np.testing.assert_array_equal(ours.knots, theirs.t)
+    np.testing.assert_allclose(ours.coefficients, theirs.c, rtol=0,
+                               atol=1e-11 * np.abs(theirs.c).max())
+    assert_equal_to_scipy(ours, theirs, evaluation_points(x), 1e-11)
+    np.testing.assert_allclose(ours(x), y, rtol=0, atol=1e-12 * np.abs(y).max())
+
+
+@pytest.mark.parametrize("degree", [3, 5])
+def test_the_default_paths_by_size_equal_scipy(degree):
+    """Each size goes where the limits say; a Storage resampled near its
+    MAX_RESAMPLE_SIZE goes to LAPACK (25,000 rows here)."""
+    for count in (6, splines.DENSE_SOLVE_LIMIT + 100, splines.BANDED_SOLVE_LIMIT + 5000):
+        x, y = random_data(count, columns=2)
+        assert_equal_to_scipy(natural_spline(x, y, degree), scipy_spline(x, y, degree),
+                              evaluation_points(x), 1e-11)
+
+
+@pytest.mark.parametrize("degree", [3, 5])
+def test_natural_end_conditions_hold(degree):
+    """f'' = 0 (cubic), f''' = f'''' = 0 (quintic) at both ends, and not
+    inside (the conditions are where they belong)."""
+    x, y = random_data(300, columns=4)
+    spline = natural_spline(x, y, degree)
+    orders = (2,) if degree == 3 else (3, 4)
+    for nu in orders:
+        inside = np.abs(spline(x[1:-1], nu)).max(axis=0)
+        ends = np.abs(spline(x[[0, -1]], nu)).max(axis=0)
+        assert np.all(ends < 1e-9 * inside), (nu, ends / inside)
+    assert np.all(spline(x, degree + 1) == 0.0)
+
+
+def test_uniform_steps_and_value_shapes():
+    """Uniform time steps (a motion file's), a single column as a 1-D array,
+    values of any trailing shape, and a scalar argument."""
+    x = np.linspace(0.0, 2.5, 301)
+    y = np.sin(3.0 * x)[:, None, None] * np.arange(1.0, 7.0).reshape(1, 2, 3)
+    ours = natural_spline(x, y, 5)
+    theirs = scipy_spline(x, y, 5)
+    points = evaluation_points(x)[:-2]  # beyond the ends rounding grows as (distance / step)^5
+    assert ours(points, 1).shape == (points.size, 2, 3)
+    np.testing.assert_allclose(ours(points), theirs(points), rtol=1e-12, atol=1e-13)
+    for nu in (1, 2):
+        # Rounding of the coefficients (1e-15 here) grows by ~(degree / step)
+        # with each derivative, in scipy's spline as in ours.
+        bound = 1e-14 * np.abs(y).max() * (5 / (x[1] - x[0])) ** nu
+        np.testing.assert_allclose(ours(points, nu), theirs(points, nu), rtol=0, atol=bound)
+    column = natural_spline(x, y[:, 1, 2], 3)
+    assert column(points).shape == points.shape and column(0.7).shape == ()
+    np.testing.assert_allclose(column(0.7, 1), scipy_spline(x, y[:, 1, 2], 3)(0.7, 1),
+                               rtol=1e-12)
+
+
+def test_few_points():
+    """The fewest points that make each spline unique: m for degree 2m - 1
+    (a line through 2 for the cubic, a parabola through 3 for the quintic)."""
+    x = np.array([0.0, 0.4, 1.0])
+    line = natural_spline(x[[0, 2]], np.array([1.0, 3.0]), 3)
+    np.testing.assert_allclose(line(np.array([-1.0, 0.25, 2.0])), [-1.0, 1.5, 5.0], atol=1e-14)
+    parabola = natural_spline(x, 2.0 * x**2 - x + 0.5, 5)
+    points = np.array([-0.5, 0.2, 0.7, 1.5])
+    np.testing.assert_allclose(parabola(points), 2.0 * points**2 - points + 0.5, atol=1e-12)
+    np.testing.assert_allclose(parabola(points, 2), 4.0, atol=1e-10)
+
+
+@pytest.mark.parametrize("x, y, degree, words", [
+    ([0.0, 1.0, 1.0, 2.0], [0.0, 1.0, 2.0, 3.0], 3, "strictly increasing"),
+    ([0.0, 2.0, 1.0, 3.0], [0.0, 1.0, 2.0, 3.0], 3, "strictly increasing"),
+    ([0.0, 1.0, 2.0], [0.0, 1.0, 2.0], 4, "odd degree"),
+    ([0.0, 1.0], [0.0, 1.0], 5, "at least 3 points"),
+    ([0.0], [1.0], 3, "n >= 2"),
+    ([0.0, 1.0, 2.0], [0.0, 1.0], 3, "y (n, ...)"),
+])
+def test_bad_input_is_refused(x, y, degree, words):
+    with pytest.raises(ValueError, match=words.replace("(", r"\(").replace(")", r"\)")
+                       .replace(".", r"\.")):
+        natural_spline(np.array(x), np.array(y), degree)
+
+
+def test_natural_cubic_spline_function_equals_scipy():
+    """model.functions.NaturalCubicSpline (OpenSim's NaturalCubicSpline, not
+    in its Python bindings) as the scipy CubicSpline it was built from
+    before, continued linearly with the end slopes."""
+    x = np.array([-2.0944, -1.5708, -1.0472, -0.5236, 0.0, 0.1745, 0.7, 1.2, 2.0944])
+    y = np.array([0.0155, 0.0275, 0.0366, 0.0422, 0.0618, 0.0733, 0.05, 0.06, 0.0573])
+    ours = fn.NaturalCubicSpline.fit(x, y)
+    points = np.concatenate([np.linspace(x[0] - 1, x[-1] + 1, 201), x])
+    theirs = CubicSpline(x, y, bc_type="natural")
+    slopes = theirs(x[[0, -1]], 1)
+    expected = np.where(points < x[0], y[0] + slopes[0] * (points - x[0]),
+                        np.where(points > x[-1], y[-1] + slopes[1] * (points - x[-1]),
+                                 theirs(points)))
+    np.testing.assert_allclose(ours(points), expected, rtol=0, atol=1e-15)
+    for nu in (1, 2):
+        step = 1e-6
+        inside = np.linspace(x[0] + step, x[-1] - step, 97)
+        derivative = (ours(inside + step) - ours(inside - step)) / (2 * step)
+        if nu == 2:
+            derivative = (ours(inside + step) - 2 * ours(inside) + ours(inside - step)) / step**2
+        np.testing.assert_allclose(derivative, theirs(inside, nu), rtol=0,
+                                   atol=1e-8 if nu == 1 else 2e-3)
+
+
+def test_the_motion_and_load_paths_import_no_scipy():
+    """Trajectories and external loads of a gait-like motion, in a fresh
+    process: scipy is not imported (its interpolate package costs ~0.8 s)."""
+    code = """
+import sys
+import numpy as np
+from muscleopt.io.motion import Motion
+from muscleopt.io.external_loads import interpolate
+from muscleopt.kinematics.motion import filter_motion, quintic_spline
+time = np.round(np.linspace(0.0, 1.2, 121), 4)
+values = np.sin(np.outer(time, np.arange(1.0, 11.0)))
+time_f, values_f = filter_motion(time, values, 6.0)
+spline = quintic_spline(time_f, values_f)
+spline(time, 2)
+load_time = np.linspace(0.0, 1.2, 1201)
+loads = Motion("grf", load_time, tuple(f"f{i}" for i in range(10)),
+               np.cos(np.outer(load_time, np.arange(1.0, 11.0))))
+interpolate(loads, (0, 1, 2), time)
+print(sorted(m for m in sys.modules if m == "scipy" or m.startswith("scipy.")))
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    assert done.stdout.strip() == "[]", done.stdout
