@@ -115,6 +115,34 @@ def test_uniform_steps_and_value_shapes():
                                rtol=1e-12)
 
 
+@pytest.mark.parametrize("solve", [splines._banded_solve, splines._lapack_banded_solve],
+                         ids=["banded", "lapack"])
+@pytest.mark.parametrize("half_width", [1, 2])
+def test_banded_solvers_exchange_rows(solve, half_width):
+    """Both banded solvers on systems that need row exchanges (zeros on
+    the diagonal; the splines' own systems rarely do), as LAPACK's dense
+    solve; and a row outside the band is refused."""
+    rng = np.random.default_rng(half_width)
+    size, count = 60, 2 * half_width + 1
+    matrix = np.zeros((size, size))
+    for offset in range(-half_width, half_width + 1):
+        matrix += np.diag(rng.normal(size=size - abs(offset)), offset)
+    matrix[np.arange(0, size, 3), np.arange(0, size, 3)] = 0.0
+    first = np.clip(np.arange(size) - half_width, 0, None)
+    values = np.zeros((size, count))
+    for row in range(size):
+        part = matrix[row, first[row]:first[row] + count]
+        values[row, :part.size] = part
+    rhs = rng.normal(size=(size, 4))
+    expected = np.linalg.solve(matrix, rhs)
+    np.testing.assert_allclose(solve(first, values, half_width, rhs), expected,
+                               rtol=0, atol=1e-10 * np.abs(expected).max())
+    first[3] += 1  # its last value now lies half_width + 1 right of the diagonal
+    values[3, -1] = 1.0
+    with pytest.raises(ValueError, match="outside the band"):
+        solve(first, values, half_width, rhs)
+
+
 def test_few_points():
     """The fewest points that make each spline unique: m for degree 2m - 1
     (a line through 2 for the cubic, a parabola through 3 for the quintic)."""

@@ -169,15 +169,16 @@ def _evaluate(knots, coefficients, k, x, nu):
     return result
 
 
-def _band_offsets(first, values, half_width):
-    """Each value's diagonal (0 ... 2 half_width, half_width the main one);
-    ValueError if a nonzero lies outside the band."""
-    size, count = values.shape
-    offsets = first[:, None] + np.arange(count) - np.arange(size)[:, None] + half_width
-    inside = (offsets >= 0) & (offsets < 2 * half_width + 1)
-    if np.any(values[~inside] != 0.0):
+def _band_entries(first, values, half_width):
+    """The nonzero entries (rows, columns, values) of the system whose row r
+    holds values[r] from column first[r]; ValueError if one lies more than
+    ``half_width`` from the diagonal or outside the matrix."""
+    size = values.shape[0]
+    rows, place = np.nonzero(values)
+    columns = first[rows] + place
+    if np.any(np.abs(columns - rows) > half_width) or np.any((columns < 0) | (columns >= size)):
         raise ValueError("a collocation row lies outside the band")
-    return offsets, inside
+    return rows, columns, values[rows, place]
 
 
 def _lapack_banded_solve(first, values, half_width, rhs):
@@ -186,11 +187,9 @@ def _lapack_banded_solve(first, values, half_width, rhs):
     from scipy.linalg.lapack import dgbsv  # only here: its import costs ~0.17 s
 
     size = values.shape[0]
-    offsets, inside = _band_offsets(first, values, half_width)
-    rows, _ = np.nonzero(inside)
-    columns = rows + offsets[inside] - half_width
+    rows, columns, entries = _band_entries(first, values, half_width)
     band = np.zeros((3 * half_width + 1, size))
-    band[2 * half_width + rows - columns, columns] = values[inside]
+    band[2 * half_width + rows - columns, columns] = entries
     _, _, solution, info = dgbsv(half_width, half_width, band, rhs)
     if info > 0:
         raise np.linalg.LinAlgError("the collocation matrix is singular")
@@ -212,9 +211,9 @@ def _banded_solve(first, values, half_width, rhs):
     size = values.shape[0]
     width = 3 * half_width + 1
     # band[r * width + d] = A[r, r - half_width + d]
-    offsets, inside = _band_offsets(first, values, half_width)
+    rows, columns, entries = _band_entries(first, values, half_width)
     band_array = np.zeros((size, width))
-    band_array[np.nonzero(inside)[0], offsets[inside]] = values[inside]
+    band_array[rows, columns - rows + half_width] = entries
     band = band_array.ravel().tolist()
     pivots = list(range(size))
     multipliers = [0.0] * (size * half_width)
