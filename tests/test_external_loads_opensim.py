@@ -9,8 +9,8 @@ import pytest
 from conftest import opensim_or_skip, shared_model
 from muscleopt.errors import UserError
 from muscleopt.io import read_osim
-from muscleopt.io.external_loads import read_external_loads
-from muscleopt.io.motion import read_motion
+from muscleopt.io.external_loads import interpolate, read_external_loads
+from muscleopt.io.motion import Motion, read_motion
 from muscleopt.kinematics.dynamics import build_dynamics, external_wrenches, inverse_dynamics
 from muscleopt.kinematics.motion import coordinate_trajectories
 from muscleopt.kinematics.skeleton import build_skeleton
@@ -117,3 +117,23 @@ def test_external_loads_identifier_must_match_three_columns(tmp_path):
     with pytest.raises(UserError, match=r"loads.xml:\d+: ExternalForce 'right': force_identifier "
                                          r"'r_v' matches 2 columns"):
         read_external_loads(tmp_path / "loads.xml")
+
+
+def test_loads_between_their_rows_are_opensims_natural_cubics():
+    """ExternalForce's GCVSplineSet(3, data) without smoothing: at times
+    between the data's own (non-uniform) rows and beyond its last one, every
+    column as OpenSim's GCVSpline of degree 3."""
+    opensim = opensim_or_skip()
+    rng = np.random.default_rng(13)
+    time = np.cumsum(rng.uniform(0.002, 0.006, 40))
+    values = 100 * np.sin(2 * np.pi * 3.0 * time[:, None] + rng.uniform(0, 6, 3))
+    data = Motion("loads", time, ("fx", "fy", "fz"), values)
+    between = np.concatenate([0.5 * (time[1:] + time[:-1]), [time[-1] + 0.001]])
+    ours = interpolate(data, (0, 1, 2), between)
+    for column in range(3):
+        spline = opensim.GCVSpline()
+        spline.setDegree(3)
+        for t, value in zip(time, values[:, column]):
+            spline.addPoint(float(t), float(value))
+        theirs = np.array([spline.calcValue(opensim.Vector(1, float(t))) for t in between])
+        np.testing.assert_allclose(ours[:, column], theirs, rtol=0, atol=1e-9)

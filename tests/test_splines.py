@@ -5,6 +5,7 @@ cubic equals OpenSim's NaturalCubicSpline. scipy is only the ground truth
 here (the run-time paths import none of scipy.interpolate)."""
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 
@@ -12,6 +13,7 @@ import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline, make_interp_spline
 
+from conftest import opensim_or_skip
 from muscleopt.model import functions as fn
 from muscleopt.model import splines
 from muscleopt.model.splines import natural_spline
@@ -43,9 +45,23 @@ def evaluation_points(x):
     return np.concatenate([x, 0.5 * (x[1:] + x[:-1]), [x[0] - 0.01 * step, x[-1] + 0.01 * step]])
 
 
+def scipy_values(theirs, points, nu):
+    """scipy's spline between its end knots; beyond them, the Taylor
+    polynomial of degree m - 1 of scipy's spline at the nearer end (what
+    SimTK's splines do there: a line for the cubic, a parabola for the
+    quintic)."""
+    values = theirs(points, nu)
+    t, degree = theirs.t, theirs.k
+    for end, beyond in ((t[0], points < t[0]), (t[-1], points > t[-1])):
+        distance = (points[beyond] - end).reshape((-1,) + (1,) * (values.ndim - 1))
+        values[beyond] = sum(theirs(end, order) * distance ** power / math.factorial(power)
+                             for power, order in enumerate(range(nu, (degree + 1) // 2)))
+    return values
+
+
 def assert_equal_to_scipy(ours, theirs, points, rtol):
     for nu in range(4):
-        expected = theirs(points, nu)
+        expected = scipy_values(theirs, points, nu)
         scale = np.abs(expected).max(axis=0)
         error = np.abs(ours(points, nu) - expected).max(axis=0) / scale
         assert error.max() < rtol, (nu, error.max())
@@ -101,9 +117,9 @@ def test_uniform_steps_and_value_shapes():
     y = np.sin(3.0 * x)[:, None, None] * np.arange(1.0, 7.0).reshape(1, 2, 3)
     ours = natural_spline(x, y, 5)
     theirs = scipy_spline(x, y, 5)
-    points = evaluation_points(x)[:-2]  # beyond the ends rounding grows as (distance / step)^5
+    points = evaluation_points(x)[:-2]
     assert ours(points, 1).shape == (points.size, 2, 3)
-    np.testing.assert_allclose(ours(points), theirs(points), rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(ours(points), theirs(points), rtol=0, atol=1e-13)
     for nu in (1, 2):
         # Rounding of the coefficients (1e-15 here) grows by ~(degree / step)
         # with each derivative, in scipy's spline as in ours.
@@ -113,6 +129,22 @@ def test_uniform_steps_and_value_shapes():
     assert column(points).shape == points.shape and column(0.7).shape == ()
     np.testing.assert_allclose(column(0.7, 1), scipy_spline(x, y[:, 1, 2], 3)(0.7, 1),
                                rtol=1e-12)
+
+
+@pytest.mark.parametrize("degree", [3, 5])
+def test_natural_spline_equals_opensim_gcv_spline(degree):
+    """OpenSim's GCVSpline without smoothing (what GCVSplineSet fits through
+    motions and loads), between the knots and beyond both ends."""
+    opensim = opensim_or_skip()
+    x, y = random_data(40, columns=1, seed=7)
+    theirs = opensim.GCVSpline()
+    theirs.setDegree(degree)
+    for xi, yi in zip(x, y[:, 0]):
+        theirs.addPoint(float(xi), float(yi))
+    points = evaluation_points(x)
+    expected = np.array([theirs.calcValue(opensim.Vector(1, float(p))) for p in points])
+    ours = natural_spline(x, y[:, 0], degree)
+    np.testing.assert_allclose(ours(points), expected, rtol=0, atol=1e-9 * np.abs(y).max())
 
 
 @pytest.mark.parametrize("solve", [splines._banded_solve, splines._lapack_banded_solve],

@@ -10,7 +10,9 @@ the n interpolation conditions and f^(j) = 0 at both ends for
 j = m ... 2m - 2 (the second derivative for a cubic, the third and fourth
 for a quintic): the spline that minimizes the integral of (f^(m))^2, as
 SimTK's gcvspl at zero error variance. Outside [x_0, x_{n-1}] it continues
-its end polynomials, as scipy's BSpline(extrapolate=True).
+as its Taylor polynomial of degree m - 1 at the nearer end, as SimTK's
+spline (OpenSim's GCVSpline) does — a line for the cubic —, where scipy's
+BSpline continues the end pieces.
 
 The conditions are ordered x_0, the left derivative rows, x_1 ... x_{n-2},
 the right derivative rows (in reverse), x_{n-1}: the matrix then has m - 1
@@ -44,11 +46,15 @@ BANDED_SOLVE_LIMIT = 20_000
 class BSpline:
     """sum_j coefficients[j] B_j(x) with B_j the B-splines of ``degree`` on
     ``knots`` (K,); ``coefficients`` (K - degree - 1, ...) — the trailing
-    shape is the shape of one value."""
+    shape is the shape of one value. Beyond the first and last knots it
+    continues as its Taylor polynomial of degree ``end_degree`` at the
+    nearer one, or, when that is None, as its end pieces (scipy's
+    extrapolate=True)."""
 
     knots: np.ndarray
     coefficients: np.ndarray
     degree: int
+    end_degree: int | None = None
 
     def __call__(self, x, nu: int = 0) -> np.ndarray:
         """The spline's ``nu``-th derivative at ``x``: shape x.shape + the
@@ -56,8 +62,25 @@ class BSpline:
         x = np.asarray(x, dtype=float)
         trailing = self.coefficients.shape[1:]
         flat = self.coefficients.reshape(self.coefficients.shape[0], -1)
-        values = _evaluate(self.knots, flat, self.degree, x.ravel(), nu)
+        points = x.ravel()
+        values = _evaluate(self.knots, flat, self.degree, points, nu)
+        if self.end_degree is not None:
+            for end, beyond in ((self.knots[0], points < self.knots[0]),
+                                (self.knots[-1], points > self.knots[-1])):
+                if np.any(beyond):
+                    values[beyond] = self._continued(flat, end, points[beyond], nu)
         return values.reshape(x.shape + trailing)
+
+    def _continued(self, flat, end, points, nu):
+        """The nu-th derivative of the Taylor polynomial at ``end``."""
+        distance = (points - end)[:, None]
+        total = np.zeros((points.size, flat.shape[1]))
+        term = np.ones_like(distance)
+        for power, order in enumerate(range(nu, self.end_degree + 1)):
+            derivative = _evaluate(self.knots, flat, self.degree, np.array([end]), order)
+            total += term * derivative
+            term = term * distance / (power + 1)
+        return total
 
 
 def natural_spline(x, y, degree: int) -> BSpline:
@@ -99,7 +122,7 @@ def natural_spline(x, y, degree: int) -> BSpline:
         coefficients = _banded_solve(first, values, half - 1, rhs)
     else:
         coefficients = _lapack_banded_solve(first, values, half - 1, rhs)
-    return BSpline(knots, coefficients.reshape((size,) + trailing), k)
+    return BSpline(knots, coefficients.reshape((size,) + trailing), k, half - 1)
 
 
 def _conditions(knots, k, x, orders):
