@@ -137,3 +137,14 @@ def test_loads_between_their_rows_are_opensims_natural_cubics():
             spline.addPoint(float(t), float(value))
         theirs = np.array([spline.calcValue(opensim.Vector(1, float(t))) for t in between])
         np.testing.assert_allclose(ours[:, column], theirs, rtol=0, atol=1e-9)
+
+
+def test_external_loads_with_repeated_times_are_refused(tmp_path):
+    (tmp_path / "loads.mot").write_text(
+        "x\nversion=1\nendheader\ntime\tr_vx\tr_vy\tr_vz\tr_px\tr_py\tr_pz\tr_tx\tr_ty\tr_tz\t"
+        "l_vx\tl_vy\tl_vz\tl_px\tl_py\tl_pz\tp_tx\tp_ty\tp_tz\n"
+        + "".join(f"{t}" + "\t1" * 18 + "\n" for t in (0.0, 0.01, 0.01, 0.02)))
+    (tmp_path / "loads.xml").write_text(LOADS)
+    with pytest.raises(UserError, match=r"loads.mot: row 3 repeats the time 0.01 of the row "
+                                         r"before"):
+        read_external_loads(tmp_path / "loads.xml")

@@ -3,18 +3,21 @@ and inverse dynamics of the arm26 motion against OpenSim's own output
 (issue 13, items 2 and 3)."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from conftest import opensim_or_skip, shared_model
 from muscleopt.errors import UserError
 from muscleopt.io import read_osim
-from muscleopt.io.motion import read_motion
+from muscleopt.io.motion import Motion, read_motion
 from muscleopt.kinematics.dynamics import build_dynamics, inverse_dynamics
 from muscleopt.kinematics.motion import coordinate_trajectories, filter_motion, pad
 from muscleopt.kinematics.skeleton import build_skeleton
 
 FOLDER = "opensim-static-optimization/"
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_arm26_inverse_dynamics_equal_opensim_tool_output():
@@ -128,3 +131,25 @@ def test_lowpass_resampling_is_capped_as_opensim(tmp_path):
     np.testing.assert_allclose(ours_time[picks], expected_time, rtol=0, atol=1e-12)
     # 2e-8 measured: a 6 Hz Butterworth at 50 kHz has ill-conditioned coefficients.
     assert np.abs(ours[picks, 0] - expected).max() < 1e-7
+
+
+@pytest.mark.parametrize("time, cutoff, words", [
+    ([0.0, 0.01, 0.02, 0.02, 0.03, 0.04, 0.05], -1.0, r"m.mot: row 4 repeats the time 0.02"),
+    ([0.0, 0.01, 0.02, 0.02, 0.03, 0.04, 0.05], 6.0, r"m.mot: row 4 repeats the time 0.02"),
+    ([0.0, 0.01, 0.02, 0.03, 0.04], -1.0, r"m.mot: 5 rows; .* at least 6"),
+    ([0.0, 0.01, 0.02], 6.0, r"m.mot: 3 rows \(5 after padding\); .* at least 6"),
+])
+def test_motions_the_splines_cannot_fit_are_refused(time, cutoff, words):
+    """Repeated times, or fewer rows than the quintic's order (6, OpenSim's
+    GCVSpline): one line naming the file, not an internal error."""
+    model = read_osim(ROOT / "sample_models" / "leg_reference.osim")
+    name = next(iter(model.coordinates))
+    time = np.array(time)
+    motion = Motion("m", time, (name,), 0.1 * time[:, None], file="m.mot")
+    with pytest.raises(UserError, match=words):
+        coordinate_trajectories(model, motion, cutoff=cutoff)
+    if cutoff >= 0 and time.size == 3:
+        longer = np.arange(4) * 0.01  # 8 rows after padding: fitted
+        motion = Motion("m", longer, (name,), 0.1 * longer[:, None], file="m.mot")
+        fitted = coordinate_trajectories(model, motion, cutoff=cutoff, start=0.0, end=0.03)
+        np.testing.assert_allclose(fitted.time, longer, atol=1e-12)

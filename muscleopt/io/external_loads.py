@@ -80,6 +80,11 @@ def read_external_loads(path, working_directory=None) -> ExternalLoads:
         raise UserError(f"{path}:{holder.sourceline}: <ExternalLoads> has no <datafile>")
     first = Path(working_directory) / datafile if working_directory is not None else None
     data = read_motion(first if first is not None and first.is_file() else path.parent / datafile)
+    repeated = np.flatnonzero(np.diff(data.time) <= 0)
+    if repeated.size:
+        row = int(repeated[0]) + 2
+        raise UserError(f"{data.file}: row {row} repeats the time {data.time[row - 1]:g} of the "
+                        "row before (ExternalForce's splines need increasing times)")
     forces = []
     objects = holder.find("objects")
     for node in (objects if objects is not None else []):

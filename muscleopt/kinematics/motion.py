@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from muscleopt.errors import UserError
 from muscleopt.io.motion import Motion
 from muscleopt.model.description import Model
 from muscleopt.model.splines import BSpline, natural_spline
@@ -145,6 +146,24 @@ def filter_motion(time: np.ndarray, values: np.ndarray, cutoff: float):
     return time, lowpass_iir(smallest, cutoff, values)
 
 
+def _check_spline_rows(motion: Motion, cutoff: float) -> None:
+    """UserError where GCVSplineSet(5, ...) cannot fit: repeated times, or
+    fewer rows (after padding) than the quintic's order, 6 (GCVSpline)."""
+    repeated = np.flatnonzero(np.diff(motion.time) <= 0)
+    if repeated.size:
+        row = int(repeated[0]) + 2
+        raise UserError(f"{motion.file or motion.name}: row {row} repeats the time "
+                        f"{motion.time[row - 1]:g} of the row before (the splines through "
+                        "a motion need increasing times)")
+    count = motion.time.size
+    splined = count + 2 * (count // 2) if cutoff >= 0 else count
+    if splined < 6:
+        padded = f" ({splined} after padding)" if cutoff >= 0 else ""
+        rows = "1 row" if count == 1 else f"{count} rows"
+        raise UserError(f"{motion.file or motion.name}: {rows}{padded}; OpenSim's "
+                        "quintic splines through a motion need at least 6")
+
+
 def coordinate_trajectories(model: Model, motion: Motion, cutoff: float = -1.0,
                             start: float = -math.inf, end: float = math.inf,
                             accelerations_from_speeds: bool = False
@@ -160,6 +179,7 @@ def coordinate_trajectories(model: Model, motion: Motion, cutoff: float = -1.0,
     differ by the spline's interpolation error (on OpenSim's subject01 walk,
     up to 1e-2 N in the pelvis residual forces)."""
     time, values = motion.time, motion.values
+    _check_spline_rows(motion, cutoff)
     if cutoff >= 0:
         time, values = filter_motion(time, values, cutoff)
     names = tuple(model.coordinates)
