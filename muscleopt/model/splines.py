@@ -31,14 +31,15 @@ from dataclasses import dataclass
 import numpy as np
 
 # How the collocation system is solved, by its number of coefficients N
-# (CPU times on one core, quintic, 20 columns): up to DENSE_SOLVE_LIMIT by
-# numpy.linalg.solve (both ~2 ms at 200); up to BANDED_SOLVE_LIMIT by the
-# banded elimination here (~11 us a row: 5-7 ms at 600 where dense takes
-# 14-17 ms, 0.13 s at 10,000, 1.2 s at 100,000); above it by LAPACK's
-# dgbsv, the routine make_interp_spline calls, from scipy.linalg.lapack
-# imported then (~0.17 s of CPU, then ~20 ms at 100,000): Storage
+# (a whole build, CPU on one core, quintic, 10 columns): up to
+# DENSE_SOLVE_LIMIT by numpy.linalg.solve (1.7 ms at 300, where the banded
+# loop takes 2.1 ms); up to BANDED_SOLVE_LIMIT by the banded elimination
+# here (~7 us a row: 3.9 ms at 600 where dense takes 8 ms, 0.13 s at
+# 10,000); above it by LAPACK's dgbsv, the routine make_interp_spline calls,
+# from scipy.linalg.lapack imported then (~0.17 s of CPU once, then 26 ms at
+# 20,000, 0.18 s at 100,000 where the loop takes 1.4 s): Storage
 # resampling can make MAX_RESAMPLE_SIZE = 100,000 rows.
-DENSE_SOLVE_LIMIT = 200
+DENSE_SOLVE_LIMIT = 350
 BANDED_SOLVE_LIMIT = 20_000
 
 
@@ -129,26 +130,30 @@ def _conditions(knots, k, x, orders):
     """The collocation system in the module's row order: each row's first
     nonzero column (N,) and its k + 1 values from there (N, k + 1)."""
     start, values = _basis(knots, k, x)
-    left = [_derivative_row(knots, k, x[0], nu) for nu in orders]
-    right = [_derivative_row(knots, k, x[-1], nu) for nu in reversed(orders)]
-    lead = len(left) + 1
-    first = np.concatenate([start[:1], [row[0] for row in left], start[1:-1],
-                            [row[0] for row in right], start[-1:]])
-    rows = np.concatenate([values[:1], [row[1] for row in left], values[1:-1],
-                           [row[1] for row in right], values[-1:]]).reshape(-1, k + 1)
-    assert rows.shape[0] == x.size + 2 * (lead - 1)
+    count = knots.size - k - 1
+    left = _end_derivatives(knots[:2 * k + 2], k, orders, 0)
+    right = _end_derivatives(knots[-2 * k - 2:], k, orders[::-1], -1)
+    first = np.concatenate([start[:1], np.zeros(len(orders), int), start[1:-1],
+                            np.full(len(orders), count - k - 1), start[-1:]])
+    rows = np.concatenate([values[:1], left, values[1:-1], right, values[-1:]])
     return first, rows
 
 
-def _derivative_row(knots, k, point, nu):
-    """(first column, values): the nu-th derivative at ``point`` of the
-    k + 1 B-splines that do not vanish there (the spline's own derivative
-    applied to unit coefficients)."""
-    start, _ = _basis(knots, k, np.array([point]))
-    first = int(start[0])
-    # Only the knots under those B-splines matter: their own k + 1 pieces.
-    local = knots[first:first + 2 * k + 2]
-    return first, _evaluate(local, np.eye(k + 1), k, np.array([point]), nu)[0]
+def _end_derivatives(knots, k, orders, end):
+    """The nu-th derivatives (one row per order) at the first (end 0) or last
+    (end -1) knot of the k + 1 B-splines on ``knots`` (2 k + 2, clamped at
+    that end). There only the first (last) B-spline of each derivative's
+    lower degree is nonzero, and it is 1: the derivative is that entry of
+    the coefficients differenced nu times — here of the identity."""
+    rows = []
+    for nu in orders:
+        coefficients, t, degree = np.eye(k + 1), knots, k
+        for _ in range(nu):
+            span = t[degree + 1:-1] - t[1:-degree - 1]
+            coefficients = degree * np.diff(coefficients, axis=0) / span[:, None]
+            t, degree = t[1:-1], degree - 1
+        rows.append(coefficients[end])
+    return np.array(rows).reshape(len(orders), k + 1)
 
 
 def _basis(knots, k, x):
