@@ -18,9 +18,10 @@ The conditions are ordered x_0, the left derivative rows, x_1 ... x_{n-2},
 the right derivative rows (in reverse), x_{n-1}: the matrix then has m - 1
 diagonals on each side of its main one (tridiagonal for a cubic,
 pentadiagonal for a quintic). Small systems go to LAPACK through
-numpy.linalg.solve; larger ones to Gaussian elimination with partial
+numpy.linalg.solve, larger ones to Gaussian elimination with partial
 pivoting in band storage (one Python step per row, vectorized over the
-columns of the data).
+columns of the data), and the largest (over 20,000 coefficients) to
+LAPACK's banded dgbsv through scipy.linalg.lapack, imported only then.
 
 Units: whatever x and y carry; derivatives are per unit of x.
 """
