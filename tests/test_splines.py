@@ -18,9 +18,11 @@ from muscleopt.model import functions as fn
 from muscleopt.model import splines
 from muscleopt.model.splines import natural_spline
 
-DENSE = {"DENSE_SOLVE_LIMIT": 10**9, "BANDED_SOLVE_LIMIT": 10**9}
-BANDED = {"DENSE_SOLVE_LIMIT": 0, "BANDED_SOLVE_LIMIT": 10**9}
-LAPACK = {"DENSE_SOLVE_LIMIT": 0, "BANDED_SOLVE_LIMIT": 0}
+# The collocation solvers (cubics too), and the cubics' moment equations.
+DENSE = {"DENSE_SOLVE_LIMIT": 10**9, "BANDED_SOLVE_LIMIT": 10**9, "_GENERIC_CUBIC": True}
+BANDED = {"DENSE_SOLVE_LIMIT": 0, "BANDED_SOLVE_LIMIT": 10**9, "_GENERIC_CUBIC": True}
+LAPACK = {"DENSE_SOLVE_LIMIT": 0, "BANDED_SOLVE_LIMIT": 0, "_GENERIC_CUBIC": True}
+MOMENTS = {"_GENERIC_CUBIC": False}
 
 
 def scipy_spline(x, y, degree):
@@ -73,9 +75,12 @@ def solved_by(monkeypatch, path):
 
 
 @pytest.mark.parametrize("count", [6, 50, 700])
-@pytest.mark.parametrize("path", [DENSE, BANDED, LAPACK], ids=["dense", "banded", "lapack"])
+@pytest.mark.parametrize("path", [DENSE, BANDED, LAPACK, MOMENTS],
+                         ids=["dense", "banded", "lapack", "moments"])
 @pytest.mark.parametrize("degree", [3, 5])
 def test_natural_spline_equals_scipy_by_every_solver(monkeypatch, degree, path, count):
+    if path is MOMENTS and degree != 3:
+        pytest.skip("the moment equations are the cubic's")
     solved_by(monkeypatch, path)
     x, y = random_data(count)
     ours, theirs = natural_spline(x, y, degree), scipy_spline(x, y, degree)
@@ -94,6 +99,18 @@ def test_the_default_paths_by_size_equal_scipy(degree):
         x, y = random_data(count, columns=2)
         assert_equal_to_scipy(natural_spline(x, y, degree), scipy_spline(x, y, degree),
                               evaluation_points(x), 1e-11)
+
+
+@pytest.mark.parametrize("spread", [1e-2, 1e-4])
+def test_cubic_moments_on_very_uneven_steps(spread):
+    """Steps a factor 100 (10,000) apart in random order: the fixed point
+    and the doubling sweeps agree with scipy as closely as the collocation
+    solves do (6e-13 and 2e-13 relative at 10,000)."""
+    rng = np.random.default_rng(5)
+    x = np.cumsum(rng.choice([spread, 1.0], size=3000) * rng.uniform(0.5, 1.0, 3000))
+    y = np.cumsum(rng.normal(size=(3000, 2)), axis=0)
+    assert_equal_to_scipy(natural_spline(x, y, 3), scipy_spline(x, y, 3), evaluation_points(x),
+                          1e-11)
 
 
 @pytest.mark.parametrize("degree", [3, 5])

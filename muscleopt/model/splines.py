@@ -42,6 +42,9 @@ import numpy as np
 # resampling can make MAX_RESAMPLE_SIZE = 100,000 rows.
 DENSE_SOLVE_LIMIT = 350
 BANDED_SOLVE_LIMIT = 20_000
+# Cubics take the moment equations (below), whatever their size; True sends
+# them through the collocation system like other degrees (for the tests).
+_GENERIC_CUBIC = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,6 +108,9 @@ def natural_spline(x, y, degree: int) -> BSpline:
         raise ValueError(f"a natural spline of degree {k} needs at least {half} points, not {n}")
     orders = list(range(half, k))  # the derivatives that vanish at each end
     knots = np.concatenate([np.full(k + 1, x[0]), x[1:-1], np.full(k + 1, x[-1])])
+    if k == 3 and not _GENERIC_CUBIC:
+        coefficients = _natural_cubic_coefficients(x, y.reshape(n, -1))
+        return BSpline(knots, coefficients.reshape((n + 2,) + y.shape[1:]), 3, 1)
     size = n + k - 1
     trailing = y.shape[1:]
     rhs = np.zeros((size, int(np.prod(trailing, dtype=int))))
@@ -125,6 +131,72 @@ def natural_spline(x, y, degree: int) -> BSpline:
     else:
         coefficients = _lapack_banded_solve(first, values, half - 1, rhs)
     return BSpline(knots, coefficients.reshape((size,) + trailing), k, half - 1)
+
+
+def _natural_cubic_coefficients(x, y):
+    """B-spline coefficients (n + 2, C) of the natural cubic through
+    (x, y (n, C)), by the classic moment equations: the second derivatives
+    M_i at the points solve h_{i-1} M_{i-1} + 2 (h_{i-1} + h_i) M_i +
+    h_i M_{i+1} = 6 (s_i - s_{i-1}) (s_i the secants, M_0 = M_{n-1} = 0), a
+    strictly diagonally dominant tridiagonal system, solved by the Thomas
+    algorithm with no loop over rows: its pivots as a contracting fixed
+    point, its two sweeps over the data (linear recurrences whose factors
+    stay below 2/3 in size) by recursive doubling, log2 n numpy steps."""
+    n = x.size
+    h = np.diff(x)
+    secants = np.diff(y, axis=0) / h[:, None]
+    moments = np.zeros_like(y)
+    if n > 2:
+        # Unknown u is M_{u+1}: row u holds h_u, 2 (h_u + h_{u+1}), h_{u+1}.
+        coupling = h[1:-1]  # between unknowns u - 1 and u
+        diagonal = 2.0 * (h[:-1] + h[1:])
+        # The elimination's pivots p_u = diagonal_u - coupling_u^2 / p_{u-1}
+        # as a fixed point over all rows at once: p_u moves at most 1/4 of
+        # any change in p_{u-1} (p_{u-1} >= 2 h_u), so each pass cuts the
+        # error 4 times (and makes one more row exact).
+        pivots = diagonal.copy()
+        for _ in range(64):
+            updated = diagonal.copy()
+            updated[1:] -= coupling ** 2 / pivots[:-1]
+            if np.array_equal(updated, pivots):
+                break
+            pivots = updated
+        ratio = np.append(coupling / pivots[:-1], 0.0)  # c'_u
+        rhs = 6.0 * np.diff(secants, axis=0)
+        # Forward: d'_i = rhs_i / den_i - (a_i / den_i) d'_{i-1}.
+        factor = np.zeros(n - 2)
+        factor[1:] = -coupling / pivots[1:]
+        forward = _linear_recurrence(factor, rhs / pivots[:, None])
+        # Back: M_i = d'_i - c'_i M_{i+1}, run from the end.
+        moments[1:-1] = _linear_recurrence(-ratio[::-1], forward[::-1])[::-1]
+    # Each piece's Taylor coefficients at its left point, and the blossom
+    # (polar form) of the piece under each B-spline: its coefficient.
+    piece = np.clip(np.arange(n + 2) - 1, 0, n - 2)
+    slope = secants - h[:, None] * (2.0 * moments[:-1] + moments[1:]) / 6.0
+    third = (moments[1:] - moments[:-1]) / (6.0 * h[:, None])
+    knots = np.concatenate([np.full(3, x[0]), x, np.full(3, x[-1])])
+    start = x[piece]
+    d = [knots[np.arange(n + 2) + r] - start for r in (1, 2, 3)]  # t_{j+1..j+3} - x_p
+    first_sum = ((d[0] + d[1] + d[2]) / 3.0)[:, None]
+    second_sum = ((d[0] * d[1] + d[0] * d[2] + d[1] * d[2]) / 3.0)[:, None]
+    product = (d[0] * d[1] * d[2])[:, None]
+    return (y[piece] + slope[piece] * first_sum + 0.5 * moments[piece] * second_sum
+            + third[piece] * product)
+
+
+def _linear_recurrence(factor, offset):
+    """z_i = factor_i z_{i-1} + offset_i (z_{-1} = 0) along axis 0 of
+    ``offset`` (N, C), by recursive doubling: after the step of span s each
+    z holds the sum of its last 2s terms and factor the product of its 2s
+    factors."""
+    factor = factor.astype(float).copy()
+    total = offset.astype(float).copy()
+    span = 1
+    while span < factor.size:
+        total[span:] += factor[span:, None] * total[:-span]
+        factor[span:] *= factor[:-span]
+        span *= 2
+    return total
 
 
 def _conditions(knots, k, x, orders):
