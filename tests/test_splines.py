@@ -75,12 +75,10 @@ def solved_by(monkeypatch, path):
 
 
 @pytest.mark.parametrize("count", [6, 50, 700])
-@pytest.mark.parametrize("path", [DENSE, BANDED, LAPACK, MOMENTS],
-                         ids=["dense", "banded", "lapack", "moments"])
-@pytest.mark.parametrize("degree", [3, 5])
+@pytest.mark.parametrize("degree, path", [
+    (3, DENSE), (3, BANDED), (3, LAPACK), (3, MOMENTS), (5, DENSE), (5, BANDED), (5, LAPACK),
+], ids=["3-dense", "3-banded", "3-lapack", "3-moments", "5-dense", "5-banded", "5-lapack"])
 def test_natural_spline_equals_scipy_by_every_solver(monkeypatch, degree, path, count):
-    if path is MOMENTS and degree != 3:
-        pytest.skip("the moment equations are the cubic's")
     solved_by(monkeypatch, path)
     x, y = random_data(count)
     ours, theirs = natural_spline(x, y, degree), scipy_spline(x, y, degree)

@@ -14,10 +14,12 @@ as its Taylor polynomial of degree m - 1 at the nearer end, as SimTK's
 spline (OpenSim's GCVSpline) does — a line for the cubic —, where scipy's
 BSpline continues the end pieces.
 
-The conditions are ordered x_0, the left derivative rows, x_1 ... x_{n-2},
-the right derivative rows (in reverse), x_{n-1}: the matrix then has m - 1
-diagonals on each side of its main one (tridiagonal for a cubic,
-pentadiagonal for a quintic). Small systems go to LAPACK through
+A cubic's coefficients come from the classic moment equations (a
+diagonally dominant tridiagonal system, solved with no loop over rows).
+For other degrees the conditions are ordered x_0, the left derivative
+rows, x_1 ... x_{n-2}, the right derivative rows (in reverse), x_{n-1}: the
+matrix then has m - 1 diagonals on each side of its main one
+(pentadiagonal for a quintic). Small systems go to LAPACK through
 numpy.linalg.solve, larger ones to Gaussian elimination with partial
 pivoting in band storage (one Python step per row, vectorized over the
 columns of the data), and the largest (over 20,000 coefficients) to
