@@ -21,11 +21,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import make_interp_spline
 
 from muscleopt.errors import UserError
 from muscleopt.io.motion import Motion, read_motion
 from muscleopt.io.xml import child_value, document_element, parse_xml
+from muscleopt.model.splines import natural_spline
 
 
 @dataclass(frozen=True)
@@ -80,6 +80,11 @@ def read_external_loads(path, working_directory=None) -> ExternalLoads:
         raise UserError(f"{path}:{holder.sourceline}: <ExternalLoads> has no <datafile>")
     first = Path(working_directory) / datafile if working_directory is not None else None
     data = read_motion(first if first is not None and first.is_file() else path.parent / datafile)
+    repeated = np.flatnonzero(np.diff(data.time) <= 0)
+    if repeated.size:
+        row = int(repeated[0]) + 2
+        raise UserError(f"{data.file}: row {row} repeats the time {data.time[row - 1]:g} of the "
+                        "row before (ExternalForce's splines need increasing times)")
     forces = []
     objects = holder.find("objects")
     for node in (objects if objects is not None else []):
@@ -113,4 +118,4 @@ def interpolate(data: Motion, columns: tuple[int, ...], time: np.ndarray) -> np.
         return np.repeat(values, np.size(time), axis=0)
     if data.time.size < 4:
         return np.stack([np.interp(time, data.time, values[:, c]) for c in range(3)], axis=1)
-    return make_interp_spline(data.time, values, k=3, bc_type="natural", axis=0)(time)
+    return natural_spline(data.time, values, 3)(time)

@@ -32,9 +32,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from muscleopt.errors import UserError
 from muscleopt.io.motion import Motion
 from muscleopt.model.description import Model
-from scipy.interpolate import make_interp_spline
+from muscleopt.model.splines import BSpline, natural_spline
 
 _EPS = np.finfo(float).eps
 # Storage::MAX_RESAMPLE_SIZE: resample() never makes more steps than this.
@@ -100,16 +101,15 @@ def lowpass_iir(step: float, cutoff: float, signal: np.ndarray) -> np.ndarray:
     return one_pass(forward[::-1])[::-1].copy()
 
 
-def quintic_spline(time: np.ndarray, values: np.ndarray):
+def quintic_spline(time: np.ndarray, values: np.ndarray) -> BSpline:
     """GCVSplineSet(5, storage) without smoothing: the natural interpolating
     quintic (third and fourth derivatives 0 at the ends) through each column
     of ``values`` (N, C), the unique minimizer of the integral of (f^(3))^2
     as SimTK's gcvspl at zero error variance. Built as a B-spline (a banded
-    solve): the polyharmonic form of model.functions.GCVSpline loses ~1e-8
-    on hundreds of knots. Valid between the first and last time."""
-    zero = np.zeros(np.shape(values)[1:])
-    natural = [(3, zero), (4, zero)]
-    return make_interp_spline(time, values, k=5, bc_type=(natural, natural), axis=0)
+    solve, model.splines): the polyharmonic form of model.functions.GCVSpline
+    loses ~1e-8 on hundreds of knots. ``spline(t, nu)``: the nu-th derivative
+    at t (len(t), C). Valid between the first and last time."""
+    return natural_spline(time, values, 5)
 
 
 def resample(time: np.ndarray, values: np.ndarray, step: float):
@@ -146,6 +146,24 @@ def filter_motion(time: np.ndarray, values: np.ndarray, cutoff: float):
     return time, lowpass_iir(smallest, cutoff, values)
 
 
+def _check_spline_rows(motion: Motion, cutoff: float) -> None:
+    """UserError where GCVSplineSet(5, ...) cannot fit: repeated times, or
+    fewer rows (after padding) than the quintic's order, 6 (GCVSpline)."""
+    repeated = np.flatnonzero(np.diff(motion.time) <= 0)
+    if repeated.size:
+        row = int(repeated[0]) + 2
+        raise UserError(f"{motion.file or motion.name}: row {row} repeats the time "
+                        f"{motion.time[row - 1]:g} of the row before (the splines through "
+                        "a motion need increasing times)")
+    count = motion.time.size
+    splined = count + 2 * (count // 2) if cutoff >= 0 else count
+    if splined < 6:
+        padded = f" ({splined} after padding)" if cutoff >= 0 else ""
+        rows = "1 row" if count == 1 else f"{count} rows"
+        raise UserError(f"{motion.file or motion.name}: {rows}{padded}; OpenSim's "
+                        "quintic splines through a motion need at least 6")
+
+
 def coordinate_trajectories(model: Model, motion: Motion, cutoff: float = -1.0,
                             start: float = -math.inf, end: float = math.inf,
                             accelerations_from_speeds: bool = False
@@ -161,6 +179,7 @@ def coordinate_trajectories(model: Model, motion: Motion, cutoff: float = -1.0,
     differ by the spline's interpolation error (on OpenSim's subject01 walk,
     up to 1e-2 N in the pelvis residual forces)."""
     time, values = motion.time, motion.values
+    _check_spline_rows(motion, cutoff)
     if cutoff >= 0:
         time, values = filter_motion(time, values, cutoff)
     names = tuple(model.coordinates)
