@@ -297,9 +297,11 @@ def share_forces(capacities: MuscleCapacities, moments: np.ndarray,
                                                     low, high, activations[earlier[retry]])
             activations[retry[settled]] = again[settled]
             solved[retry[settled]] = True
-    if not solved.all():
-        _share_per_frame(matrix, active_moments, low, high, criterion, exponent,
-                         np.flatnonzero(~solved), activations, missing, status, feasible)
+    for f, solution, gap, word in _share_per_frame(matrix, active_moments, low, high, criterion,
+                                                   exponent, np.flatnonzero(~solved)):
+        activations[f], status[f] = solution, word
+        if gap is not None:  # the bounded muscles cannot produce the moments
+            feasible[f], missing[f] = False, gap
     forces = activations * capacities.force_per_activation + passive_forces
     return ForceSharing(capacities.time, capacities.muscles, capacities.coordinates, criterion,
                         1.0 if criterion == "activation" else exponent, activations, forces,
@@ -307,13 +309,14 @@ def share_forces(capacities: MuscleCapacities, moments: np.ndarray,
                         moment_arms=capacities.moment_arms)
 
 
-def _share_per_frame(matrix, moments, low, high, criterion, exponent, frames, activations,
-                     missing, status, feasible) -> None:
+def _share_per_frame(matrix, moments, low, high, criterion, exponent, frames):
     """The frames the batched QP left (every frame of the LP and of p != 2),
-    one at a time, written into ``activations``, ``missing``, ``status`` and
-    ``feasible``: a bounded least squares decides whether the moments are
-    reachable, then HiGHS or SLSQP (warm-started at the previous frame's
-    answer, refined to the exact QP optimum when p = 2)."""
+    one at a time: (frame, activations, missing moment or None, status). A
+    bounded least squares decides whether the moments are reachable, then
+    HiGHS or SLSQP (warm-started at the previous frame's answer, refined to
+    the exact QP optimum when p = 2)."""
+    if len(frames) == 0:
+        return
     from scipy.optimize import linprog, lsq_linear, minimize  # slow import, kept off start-up
 
     muscles = matrix.shape[2]
@@ -325,20 +328,14 @@ def _share_per_frame(matrix, moments, low, high, criterion, exponent, frames, ac
         reachable = lsq_linear(A, tau, bounds=(low, high), method="bvls", tol=1e-14)
         gap = tau - A @ reachable.x
         if np.abs(gap).max() > FEASIBILITY_TOLERANCE * scale:
-            feasible[f] = False
-            missing[f] = gap
-            activations[f] = reachable.x
-            status[f] = "infeasible"
+            yield f, reachable.x, gap, "infeasible"
             continue
         if criterion == "activation":
             result = linprog(np.ones(muscles), A_eq=A, b_eq=tau, bounds=bounds, method="highs")
-            status[f] = result.message if result.status else "optimal"
             if result.status != 0:
-                feasible[f] = False
-                activations[f] = reachable.x
-                missing[f] = gap
-                continue
-            activations[f] = result.x
+                yield f, reachable.x, gap, result.message
+            else:
+                yield f, result.x, None, "optimal"
             continue
         if guess is None:  # the least-norm activations, clipped
             guess = np.clip(np.linalg.lstsq(A, tau, rcond=None)[0], low, high)
@@ -354,13 +351,12 @@ def _share_per_frame(matrix, moments, low, high, criterion, exponent, frames, ac
                                                     solution[None])
             solution = exact[0] if settled[0] else solution
         message = "optimal" if result.success else str(result.message)
-        activations[f] = solution
         # SLSQP often ends on "Positive directional derivative for
         # linesearch" at ftol 1e-15 although it is at the optimum: the
         # KKT conditions decide.
         optimal = _first_order_optimal(A, tau, low, high, solution, exponent)
-        status[f] = ("optimal" if optimal else
-                     (message if message != "optimal" else "not optimal"))
+        yield f, solution, None, ("optimal" if optimal else
+                                  (message if message != "optimal" else "not optimal"))
         guess = solution
 
 
