@@ -51,10 +51,15 @@ def wrap_segment(wrap_object: WrapObject, method: str, p1: np.ndarray, p2: np.nd
                  single_wrap: bool = True) -> WrapResult:
     """Wrap segments p1->p2 ((N, 3), in the surface frame) over ``wrap_object``
     (its surface from muscleopt.paths.wrapping.surfaces)."""
+    return _surface(wrap_object).wrap(p1, p2, wrap_object.dimensions, wrap_object.quadrant,
+                                      method, single_wrap)
+
+
+def _surface(wrap_object: WrapObject):
     surface = wrap_surface(wrap_object.type)
     if surface is None:
         raise ValueError(f"{wrap_object.source}: unsupported wrap object type {wrap_object.type!r}")
-    return surface.wrap(p1, p2, wrap_object.dimensions, wrap_object.quadrant, method, single_wrap)
+    return surface
 
 
 @dataclass(frozen=True)
@@ -120,7 +125,8 @@ def compute_wrapped_path(points, active, wraps: Sequence[tuple[WrapObject, PathW
                    np.concatenate([active, np.zeros((P, 2 * W), bool)], axis=1))
     wrapped = np.zeros((P, W), bool)
     iterations = np.zeros(P, int)
-    ground = _GroundCache(pos, K, opensim_cache)
+    # One wrap: one pass, each wrap point located once, at its final place.
+    ground = _GroundCache(pos, K, opensim_cache and W >= 2)
     if W:
         path = _PathState(sequence=seq, position=pos, element_length=elem_len,
                           element_object=elem_obj, active=active, wraps=tuple(wraps),
@@ -132,7 +138,7 @@ def compute_wrapped_path(points, active, wraps: Sequence[tuple[WrapObject, PathW
     r2 = np.where(wrapped[..., None], pos[:, K + 1::2], np.nan) if W else np.zeros((P, 0, 3))
     wrap_length = np.where(wrapped, elem_len[:, K + 1::2], 0.0) if W else np.zeros((P, 0))
     return WrappedPath(length, wrapped, r1, r2, wrap_length, iterations, seq, pos,
-                       ground.value if opensim_cache else pos)
+                       ground.value if ground.stale else pos)
 
 
 class _GroundCache:
@@ -142,9 +148,10 @@ class _GroundCache:
     def __init__(self, pos, K, stale):
         self.pos = pos
         self.stale = stale
-        self.value = pos.copy()
-        self.cached = np.zeros(pos.shape[:2], bool)
-        self.cached[:, :K] = True
+        if stale:
+            self.value = pos.copy()
+            self.cached = np.zeros(pos.shape[:2], bool)
+            self.cached[:, :K] = True
 
     def get(self, rows, elems):
         """Ground locations of elements ``elems`` of poses ``rows`` (caching them)."""
@@ -242,8 +249,9 @@ def _apply_one(path: _PathState, wrap_index: int, rows: np.ndarray, actions: np.
     has = sub.any(axis=1) if sub.shape[1] else np.zeros(rows.size, bool)
     # No active point in the range: OpenSim returns from applyWrapObjects,
     # leaving the path as it is for this pose.
-    path.running[rows[~has]] = False
-    rows, sub = rows[has], sub[has]
+    if not has.all():
+        path.running[rows[~has]] = False
+        rows, sub = rows[has], sub[has]
     if rows.size == 0:
         return
     first = lo + np.argmax(sub, axis=1)
@@ -251,65 +259,133 @@ def _apply_one(path: _PathState, wrap_index: int, rows: np.ndarray, actions: np.
     s = seq[rows]
     start = np.argmax(s == first[:, None], axis=1)
     end = np.argmax(s == last[:, None], axis=1)
-    rot, trans = path.frames[wrap_index]
     n = rows.size
-    mandatory = np.zeros(n, bool)
-    best_status = np.zeros(n, np.int8)
-    best_path = np.zeros(n, bool)
-    best_at = np.zeros(n, int)
-    best_r1 = np.full((n, 3), np.nan)
-    best_r2 = np.full((n, 3), np.nan)
-    best_len = np.zeros(n)
-    min_change = np.full(n, np.inf)
-    for j in range(int(end.max()) if n else 0):
-        e1, e2 = s[:, j], s[:, j + 1]
-        o1, o2 = elem_obj[np.maximum(e1, 0)], elem_obj[np.maximum(e2, 0)]
-        sel = (start <= j) & (j < end) & ~mandatory & ((o1 < 0) | (o2 < 0) | (o1 != o2))
-        k = np.flatnonzero(sel)
-        if k.size == 0:
-            continue
-        poses = rows[k]
-        a, b = pos[poses, e1[k]], pos[poses, e2[k]]
-        R, t = rot[poses], trans[poses]
-        to_local = lambda x: np.einsum("nji,nj->ni", R, x - t)
-        to_world = lambda x: np.einsum("nij,nj->ni", R, x) + t
-        res = wrap_segment(wrap_object, path_wrap.method, to_local(a), to_local(b),
-                           path.single_wrap)
-        actions[poses] = res.status
-        r1, r2 = to_world(res.r1), to_world(res.r2)
-        must = res.status == MANDATORY_WRAP
-        # calcPathLengthChange (only for WRAPPED results): wrapped minus
-        # straight length of the segment, with getLocationInGround's values.
-        maybe = res.status == WRAPPED
-        change = np.full(k.size, np.nan)
-        if maybe.any():
-            km = k[maybe]
-            ga = ground.get(rows[km], e1[km])
-            gb = ground.get(rows[km], e2[km])
-            change[maybe] = (norm(ga - r1[maybe]) + res.length[maybe] + norm(gb - r2[maybe])
-                             - norm(ga - gb))
-        better = maybe & (change < min_change[k])
-        take = must | better
-        kt = k[take]
-        best_status[kt] = res.status[take]
-        best_path[kt] = res.has_path[take]
-        best_at[kt] = j + 1
-        best_r1[kt], best_r2[kt] = r1[take], r2[take]
-        best_len[kt] = res.length[take]
-        min_change[k[better]] = change[better]
-        mandatory[k[must]] = True
-    # Insert the best wrap's tangent points before the segment's second point.
-    keep = np.flatnonzero(best_path)
+    width = int(end.max())
+    if width == 0:
+        return
+    # Segment j of a pose runs from s[j] to s[j + 1]; it is tried when it lies
+    # within the range and its ends are not two points of one surface.
+    e1, e2 = s[:, :width], s[:, 1:width + 1]
+    o1, o2 = elem_obj[np.maximum(e1, 0)], elem_obj[np.maximum(e2, 0)]
+    column = np.arange(width)
+    eligible = ((start[:, None] <= column) & (column < end[:, None])
+                & ((o1 < 0) | (o2 < 0) | (o1 != o2)))
+    tried = _try_segments(path, wrap_index, rows, eligible, e1, e2)
+    if tried is None:
+        return
+    pk, pj, res, r1, r2 = tried
+    # OpenSim stops at a pose's first MANDATORY_WRAP segment: the segments
+    # after it were not tried (a batched call computed them anyway).
+    must = res.status == MANDATORY_WRAP
+    if must.any():
+        first_must = np.full(n, width)
+        np.minimum.at(first_must, pk[must], pj[must])
+        tried_here = pj <= first_must[pk]
+        if not tried_here.all():
+            pk, pj, r1, r2 = pk[tried_here], pj[tried_here], r1[tried_here], r2[tried_here]
+            res = WrapResult(res.status[tried_here], res.r1[tried_here], res.r2[tried_here],
+                             res.length[tried_here], res.has_path[tried_here])
+            must = must[tried_here]
+    status = res.status
+    # The WrapAction of a pose is its last tried segment's.
+    last_tried = np.full(n, -1)
+    np.maximum.at(last_tried, pk, np.arange(pk.size))
+    done = last_tried >= 0
+    actions[rows[done]] = status[last_tried[done]]
+    # calcPathLengthChange (only for WRAPPED results): wrapped minus
+    # straight length of the segment, with getLocationInGround's values.
+    maybe = np.flatnonzero(status == WRAPPED)
+    chosen = np.full(n, -1)
+    if maybe.size:
+        km, jm = pk[maybe], pj[maybe]
+        ga = ground.get(rows[km], e1[km, jm])
+        gb = ground.get(rows[km], e2[km, jm])
+        change = (norm(ga - r1[maybe]) + res.length[maybe] + norm(gb - r2[maybe])
+                  - norm(ga - gb))
+        # The least lengthening per pose, the first segment among equals
+        # (OpenSim's strict <; NaN never taken).
+        ok = change < np.inf
+        if ok.any():
+            c, change, km = maybe[ok], change[ok], km[ok]
+            order = np.lexsort((c, change, km))
+            c, km = c[order], km[order]
+            lead = np.ones(c.size, bool)
+            lead[1:] = km[1:] != km[:-1]
+            chosen[km[lead]] = c[lead]
+    if must.any():  # a MANDATORY_WRAP segment is taken whatever the others gave
+        mi = np.flatnonzero(must)
+        chosen[pk[mi]] = mi
+    # Insert the chosen wrap's tangent points before the segment's second point.
+    keep = np.flatnonzero(chosen >= 0)
+    c = chosen[keep]
+    wraps = res.has_path[c]
+    keep, c = keep[wraps], c[wraps]
     if keep.size == 0:
         return
     poses = rows[keep]
     w1, w2 = K + 2 * wrap_index, K + 2 * wrap_index + 1
-    seq[poses] = _insert(seq[poses], best_at[keep], w1, w2)
-    pos[poses, w1] = best_r1[keep]
-    pos[poses, w2] = best_r2[keep]
+    seq[poses] = _insert(seq[poses], pj[c] + 1, w1, w2)
+    pos[poses, w1] = r1[c]
+    pos[poses, w2] = r2[c]
     elem_len[poses, w1] = 0.0
-    elem_len[poses, w2] = best_len[keep]
+    elem_len[poses, w2] = res.length[c]
     path.wrapped[poses, wrap_index] = True
+
+
+def _try_segments(path: _PathState, wrap_index: int, rows, eligible, e1, e2):
+    """Wrap the eligible segments (n, width) of poses ``rows`` over the
+    surface: (pose k, segment j) of each tried segment in segment-major order,
+    the WrapResult, and its tangent points in the world; None if none.
+
+    A surface whose rows are independent gets every eligible segment in one
+    call (results the same bit for bit; the segments after a pose's first
+    MANDATORY_WRAP are computed but dropped by the caller). Others are called
+    segment by segment on the poses without a MANDATORY_WRAP yet, as OpenSim."""
+    wrap_object, path_wrap = path.wraps[wrap_index]
+    surface = _surface(wrap_object)
+    rot, trans = path.frames[wrap_index]
+    pos = path.position
+
+    def wrap(k, j):
+        poses = rows[k]
+        R, t = rot[poses], trans[poses]
+        a, b = pos[poses, e1[k, j]], pos[poses, e2[k, j]]
+        res = surface.wrap(_to_local(R, t, a), _to_local(R, t, b), wrap_object.dimensions,
+                           wrap_object.quadrant, path_wrap.method, path.single_wrap)
+        return res, _to_world(R, t, res.r1), _to_world(R, t, res.r2)
+
+    if surface.independent_rows:
+        pj, pk = np.nonzero(eligible.T)  # segment-major
+        if pk.size == 0:
+            return None
+        res, r1, r2 = wrap(pk, pj)
+        return pk, pj, res, r1, r2
+    parts = []
+    mandatory = np.zeros(rows.size, bool)
+    for j in range(eligible.shape[1]):
+        k = np.flatnonzero(eligible[:, j] & ~mandatory)
+        if k.size == 0:
+            continue
+        res, r1, r2 = wrap(k, np.full(k.size, j))
+        parts.append((k, np.full(k.size, j), res, r1, r2))
+        mandatory[k[res.status == MANDATORY_WRAP]] = True
+    if not parts:
+        return None
+    if len(parts) == 1:
+        return parts[0]
+    cat = lambda i: np.concatenate([p[i] for p in parts])
+    res = WrapResult(*(np.concatenate([getattr(p[2], f) for p in parts])
+                       for f in ("status", "r1", "r2", "length", "has_path")))
+    return cat(0), cat(1), res, cat(3), cat(4)
+
+
+def _to_local(R, t, x):
+    """World points x (n, 3) in the frames (R (n, 3, 3), t (n, 3))."""
+    return np.einsum("nji,nj->ni", R, x - t)
+
+
+def _to_world(R, t, x):
+    return np.einsum("nij,nj->ni", R, x) + t
 
 
 def _compact(seq, keep):
@@ -340,9 +416,9 @@ def _path_length(seq, ground, elem_len, elem_obj):
     between two consecutive points of the same wrap object."""
     P = seq.shape[0]
     rows = np.arange(P)[:, None]
-    present = seq >= 0
-    r_all = np.broadcast_to(rows, seq.shape)
-    ground.get(r_all[present], seq[present])  # every point of the path is located
+    if ground.stale:  # every point of the path is located
+        present = seq >= 0
+        ground.get(np.broadcast_to(rows, seq.shape)[present], seq[present])
     e1, e2 = seq[:, :-1], seq[:, 1:]
     ok = (e1 >= 0) & (e2 >= 0)
     i1, i2 = np.maximum(e1, 0), np.maximum(e2, 0)

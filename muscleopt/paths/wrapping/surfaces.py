@@ -9,6 +9,10 @@ A wrap function takes (p1, p2, dimensions, quadrant, method, single_wrap):
 segments p1->p2 ((N, 3), metres, in the surface frame), the surface's
 dimensions, its quadrant, the PathWrap's method ("hybrid", "midpoint",
 "axial") and whether it is the path's only wrap; it returns a WrapResult.
+``independent_rows``: each segment's result is the same bit for bit whatever
+other segments share the call, so the path may wrap all the segments of a
+pass in one call (the ellipsoid's polyline sums its pieces over the call's
+longest row: not independent; the torus is not checked).
 
 Units: metres.
 """
@@ -38,6 +42,7 @@ class WrapSurface:
     type: str  # OpenSim's class name, the XML element
     dimensions: type  # a frozen dataclass whose fields carry size_tag metadata
     wrap: Callable[..., WrapResult]
+    independent_rows: bool = False
 
     @property
     def size_tags(self) -> tuple[SizeTag, ...]:
@@ -57,8 +62,10 @@ class WrapSurface:
 
 # The registry.
 WRAP_SURFACE_REGISTRY: tuple[WrapSurface, ...] = (
-    WrapSurface("WrapCylinder", cylinder.CylinderDimensions, cylinder.wrap_segments),
-    WrapSurface("WrapSphere", sphere.SphereDimensions, sphere.wrap_segments),
+    WrapSurface("WrapCylinder", cylinder.CylinderDimensions, cylinder.wrap_segments,
+                independent_rows=True),
+    WrapSurface("WrapSphere", sphere.SphereDimensions, sphere.wrap_segments,
+                independent_rows=True),
     WrapSurface("WrapEllipsoid", ellipsoid.EllipsoidDimensions, ellipsoid.wrap_segments),
     WrapSurface("WrapTorus", torus.TorusDimensions, torus.wrap_segments),
 )
