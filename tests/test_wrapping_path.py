@@ -132,3 +132,100 @@ def test_a_single_wrap_reports_the_final_points_as_ground_locations():
     fresh = compute_wrapped_path(points, np.ones((200, 5), bool), wraps, frames,
                                  opensim_cache=False)
     assert np.array_equal(fresh.length, path.length)
+
+
+# -- against a pose-by-pose restatement of GeometryPath::applyWrapObjects -------------
+
+
+def _opensim_path_length(points, active, wraps, translations):
+    """One pose, in plain Python, as GeometryPath.cpp 4.6: computePath,
+    applyWrapObjects (passes, the swap of the first two wraps) and
+    calcLengthAfterPathComputation, with getLocationInGround's stale wrap
+    points (located once, at first use). Identity frame rotations."""
+    K, W = len(points), len(wraps)
+    path = [("point", k) for k in range(K) if active[k]]
+    place, ground, on_surface = {}, {}, {}
+
+    def ground_location(element):
+        if element[0] == "point":
+            return points[element[1]]
+        return ground.setdefault(element, place[element].copy()) if W > 1 else place[element]
+
+    def same_surface(e1, e2):
+        return (e1[0] == e2[0] == "wrap"
+                and wraps[e1[1]][0].name == wraps[e2[1]][0].name)
+
+    def length():
+        total = 0.0
+        for e1, e2 in zip(path[:-1], path[1:]):
+            if same_surface(e1, e2):
+                total += on_surface[e2[1]]
+            else:
+                total += np.linalg.norm(ground_location(e1) - ground_location(e2))
+        return total
+
+    order = list(range(W))
+    previous = np.inf
+    for pass_number in range(1 if W < 2 else 8):
+        results = [0] * W
+        for position in range(W):
+            w = order[position]
+            wrap_object, path_wrap = wraps[w]
+            path = [e for e in path if e[:2] != ("wrap", w)]
+            lo = path_wrap.range[0] - 1 if path_wrap.range[0] >= 1 else 0
+            hi = min(path_wrap.range[1] - 1 if path_wrap.range[1] >= 1 else K - 1, K - 1)
+            inside = [k for k in range(lo, hi + 1) if active[k]]
+            if not inside:
+                return length()
+            start = path.index(("point", inside[0]))
+            end = path.index(("point", inside[-1]))
+            best, least = None, np.inf
+            surface = surfaces.wrap_surface(wrap_object.type)
+            for j in range(start, end):
+                e1, e2 = path[j], path[j + 1]
+                if same_surface(e1, e2):
+                    continue
+                a = (points[e1[1]] if e1[0] == "point" else place[e1]) - translations[w]
+                b = (points[e2[1]] if e2[0] == "point" else place[e2]) - translations[w]
+                res = surface.wrap(a[None], b[None], wrap_object.dimensions,
+                                   wrap_object.quadrant, path_wrap.method, W == 1)
+                results[position] = res.status[0]
+                r1, r2 = res.r1[0] + translations[w], res.r2[0] + translations[w]
+                if res.status[0] == MANDATORY_WRAP:
+                    best = (j, res, r1, r2)
+                    break
+                if res.status[0] == WRAPPED:
+                    ga, gb = ground_location(e1), ground_location(e2)
+                    change = (np.linalg.norm(ga - r1) + res.length[0] + np.linalg.norm(gb - r2)
+                              - np.linalg.norm(ga - gb))
+                    if change < least:
+                        best, least = (j, res, r1, r2), change
+            if best is not None and best[1].has_path[0]:
+                j, res, r1, r2 = best
+                path[j + 1:j + 1] = [("wrap", w, 0), ("wrap", w, 1)]
+                place[("wrap", w, 0)], place[("wrap", w, 1)] = r1, r2
+                on_surface[w] = res.length[0]
+        current = length()
+        if abs(current - previous) < 0.0005:
+            break
+        previous = current
+        if pass_number == 0 and W > 1 and results[0] == 0 and results[1] == 1:
+            order[0], order[1] = 1, 0
+            path = [e for e in path if e[:2] != ("wrap", 0)]
+    return length()
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_lengths_are_those_of_opensims_pose_by_pose_search(case):
+    rng = np.random.default_rng(1991)
+    P, K = 120, 6
+    points = _zigzag(P, K, rng)
+    active = rng.uniform(size=(P, K)) > 0.15
+    wraps = CASES[case]
+    translations = [w.placement.translation for w, _ in wraps]
+    frames = [(np.eye(3), t) for t in translations]
+    lengths = compute_wrapped_path(points, active, wraps, frames).length
+    expected = [_opensim_path_length(points[p], active[p], wraps, translations) for p in range(P)]
+    # Only the rounding of the sums differs (and the ellipsoid's polyline
+    # grouping): any different choice of segment is millimetres.
+    assert np.allclose(lengths, expected, rtol=0, atol=1e-13)
