@@ -55,6 +55,12 @@ CASES = {
          _path_wrap("cyl")),
         (_wrap_object("sph", "WrapSphere", {"radius": 0.02}, "all", (0.0, 0.01, 0.02)),
          _path_wrap("sph"))],
+    # The second surface often holds an end point (INSIDE_RADIUS): the first two swap.
+    "swap": [
+        (_wrap_object("cyl", "WrapCylinder", {"radius": 0.012, "length": 0.2}, "+x"),
+         _path_wrap("cyl")),
+        (_wrap_object("sph", "WrapSphere", {"radius": 0.05}, "all", (0.03, 0.0, 0.0)),
+         _path_wrap("sph"))],
     "ellipsoid between cylinders": [
         (_wrap_object("cyl", "WrapCylinder", {"radius": 0.015, "length": 0.2}, "all"),
          _path_wrap("cyl")),
