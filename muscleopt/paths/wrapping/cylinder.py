@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._common import (INSIDE_RADIUS, MANDATORY_WRAP, NO_WRAP, WRAPPED, WrapResult,
-                      closest_point_on_line, cross, dot, dsign, empty_result,
-                      intersect_lines, intersect_segment_plane, nearest_on_second_line,
-                      norm, normalize_or_zero, parse_quadrant, unit_vec3, size_tag)
+from ._common import (EPS, INSIDE_RADIUS, MANDATORY_WRAP, NO_WRAP, ROUNDOFF_ERROR, WRAPPED,
+                      WrapResult, closest_point_on_line, cross, dot, dsign, empty_result,
+                      intersect_lines, intersect_segment_plane, norm, normalize_or_zero,
+                      parse_quadrant, unit_vec3, size_tag)
 
 _P0 = np.array([0.0, 0.0, -1.0])  # a point of the axis (WrapCylinder.cpp static p0)
 _DN = np.array([0.0, 0.0, 1.0])   # the axis direction (static dn)
@@ -207,17 +207,24 @@ def _spiral(p1, p2, r1, r2, long_wrap, radius, single_wrap):
 
     The axis is z, so the products with dn, the rotation about it and the
     projections on it are written out: the same operations on the
-    coordinates that take part (terms with a zero factor dropped)."""
+    coordinates that take part (terms with a zero factor dropped). The
+    sliding works on (3, m) coordinate arrays of the segments still sliding
+    (one numpy call per vector operation); a segment's values are written
+    back when it stops."""
     r1, r2 = r1.copy(), r2.copy()
-    wrap_length = _helix(r1, r2, long_wrap, radius)[2]
+    wrap_length = _helix(r1.T, r2.T, long_wrap, radius)[2]
     if single_wrap:
         return r1, r2, wrap_length
-    # The segments still sliding, as compact arrays (written back at the end
-    # of each iteration for those that stop).
     todo = np.arange(r1.shape[0])
-    a, b, long_t = r1, r2, long_wrap
-    pa, pb = p1, p2
+    a, b = r1.T.copy(), r2.T.copy()
+    pa, pb = p1.T.copy(), p2.T.copy()
+    long_t = long_wrap
     th, axial, length = _helix(a, b, long_t, radius)
+
+    def store(rows):
+        r1[todo[rows]], r2[todo[rows]] = a[:, rows].T, b[:, rows].T
+        wrap_length[todo[rows]] = length[rows]
+
     iterations = 0
     while True:
         segments = np.maximum((length / _SEGMENT).astype(np.int64), 1)
@@ -225,9 +232,11 @@ def _spiral(p1, p2, r1, r2, long_wrap, radius, single_wrap):
         if iterations >= _MAX_ITERATIONS or not keep.any():
             break
         if not keep.all():
-            todo, a, b, pa, pb, long_t = (todo[keep], a[keep], b[keep], pa[keep], pb[keep],
-                                          long_t[keep])
-            th, axial, segments = th[keep], axial[keep], segments[keep]
+            store(~keep)
+            todo, long_t, th, axial, segments, length = (todo[keep], long_t[keep], th[keep],
+                                                         axial[keep], segments[keep],
+                                                         length[keep])
+            a, b, pa, pb = a[:, keep], b[:, keep], pa[:, keep], pb[:, keep]
         t = 1.0 / segments
         sense_th = np.where(long_t, -1.0, 1.0) * th
         w1 = _rotate_up(a, sense_th * t, t * axial)
@@ -235,37 +244,104 @@ def _spiral(p1, p2, r1, r2, long_wrap, radius, single_wrap):
         # (OpenSim rotates the already adjusted r1 for the second check.)
         w2 = _rotate_up(a, sense_th * (1.0 - t), (1.0 - t) * axial)
         b, adj2 = _adjust_tangent_point(pb, b, w2)
-        r1[todo], r2[todo] = a, b
         moved = adj1 | adj2
         iterations += 1
         if not moved.any():
             break
         if not moved.all():
-            todo, a, b, pa, pb, long_t = (todo[moved], a[moved], b[moved], pa[moved],
-                                          pb[moved], long_t[moved])
+            store(~moved)
+            todo, long_t, a, b, pa, pb = (todo[moved], long_t[moved], a[:, moved], b[:, moved],
+                                          pa[:, moved], pb[:, moved])
         th, axial, length = _helix(a, b, long_t, radius)
-        wrap_length[todo] = length
+    store(slice(None))
     return r1, r2, wrap_length
 
 
 def _helix(a, b, long_wrap, radius):
-    """Angle about the axis, axial rise and helix length from a to b."""
-    axial = b[:, 2] - a[:, 2]
-    ux, uy, vx, vy = a[:, 0], a[:, 1], b[:, 0], b[:, 1]
+    """Angle about the axis, axial rise and helix length from a to b ((3, m)
+    coordinate arrays)."""
+    axial = b[2] - a[2]
+    ux, uy, vx, vy = a[0], a[1], b[0], b[1]
     th = np.arctan2(ux * vy - uy * vx, ux * vx + uy * vy)
     th = np.where(long_wrap, 2.0 * np.pi - th, th)
     return th, axial, np.sqrt((radius * th) ** 2 + axial ** 2)
 
 
 def _rotate_up(r, angle, rise):
-    """r rotated by ``angle`` about z and moved ``rise`` along it."""
+    """r ((3, m)) rotated by ``angle`` about z and moved ``rise`` along it."""
     c, s = np.cos(angle), np.sin(angle)
     out = np.empty_like(r)
-    x, y = r[:, 0], r[:, 1]
-    out[:, 0] = c * x - s * y
-    out[:, 1] = s * x + c * y
-    out[:, 2] = r[:, 2] + rise
+    x, y = r[0], r[1]
+    out[0] = c * x - s * y
+    out[1] = s * x + c * y
+    out[2] = r[2] + rise
     return out
+
+
+def _dot3(u, v):
+    """dot of (3, m) coordinate arrays, in einsum's order on (m, 3) rows
+    (_common.dot): (x + z) + y."""
+    return (u[0] * v[0] + u[2] * v[2]) + u[1] * v[1]
+
+
+def _cross3(a, b):
+    """_common.cross on (3, m) coordinate arrays (the same products)."""
+    out = np.empty_like(a)
+    np.subtract(a[1] * b[2], a[2] * b[1], out=out[0])
+    np.subtract(a[2] * b[0], a[0] * b[2], out=out[1])
+    np.subtract(a[0] * b[1], a[1] * b[0], out=out[2])
+    return out
+
+
+def _unit3(v):
+    """_common.normalize_or_zero on (3, m) coordinate arrays: (unit or zero, magnitude)."""
+    mag = np.sqrt(_dot3(v, v))
+    ok = mag >= EPS
+    if ok.all():
+        return v / mag, mag
+    unit = np.where(ok, v / np.where(ok, mag, 1.0), 0.0)
+    return unit, mag
+
+
+def _adjust_tangent_point(pt, r, w):
+    """WrapCylinder::_adjust_tangent_point on (3, m) coordinate arrays: if
+    pt->r and r->w differ in angle to the axis by more than 0.1 degree, move
+    r 1.5 times towards the point where the line pt-w crosses r's axial line."""
+    pr, _ = _unit3(r - pt)
+    rw, _ = _unit3(w - r)
+    adjust = np.abs(np.arccos(pr[2]) - np.arccos(rw[2])) > _TANGENCY_THRESHOLD
+    if not adjust.any():
+        return r, adjust
+    every = adjust.all()
+    if every:
+        ri, pti, wi = r, pt, w
+    else:
+        i = np.flatnonzero(adjust)
+        ri, pti, wi = r[:, i], pt[:, i], w[:, i]
+    # closest_point_on_line(x, r, dn): r moved along z by the z part of the
+    # unit vector to x times the distance (WrapMath's unit vector times length).
+    p1a = ri.copy()
+    unit, mag = _unit3(pti - ri)
+    p1a[2] += unit[2] * mag
+    w1a = ri.copy()
+    unit, mag = _unit3(wi - ri)
+    w1a[2] += unit[2] * mag
+    # intersect_lines(pt, w, p1a, w1a)'s point on the second line.
+    vec1, _ = _unit3(wi - pti)
+    vec2, _ = _unit3(w1a - p1a)
+    normal = _cross3(vec1, vec2)
+    denom = _dot3(normal, normal)
+    t = _dot3(p1a - pti, _cross3(vec1, normal)) / denom
+    cross_pt = p1a + t * vec2
+    parallel = np.abs(denom) <= ROUNDOFF_ERROR
+    if parallel.any():
+        cross_pt[:, parallel] = np.nan
+    moved = ri + 1.5 * (cross_pt - ri)
+    if every:
+        return moved, adjust
+    out = r.copy()
+    out[:, i] = moved
+    return out, adjust
 
 
 def _axis_point(p):
@@ -284,37 +360,3 @@ def _z_cross(v):
     out[:, 1] = v[:, 0]
     out[:, 2] = 0.0 * v[:, 1] - 0.0 * v[:, 0]
     return out
-
-
-def _on_axial_line(pt, r):
-    """closest_point_on_line(pt, r, dn) for dn = z: r moved along z by the
-    projection of pt - r, as WrapMath computes it (unit vector times length)."""
-    unit, mag = normalize_or_zero(pt - r)
-    out = r.copy()
-    out[:, 2] += unit[:, 2] * mag
-    return out
-
-
-def _adjust_tangent_point(pt, r, w):
-    """WrapCylinder::_adjust_tangent_point: if pt->r and r->w differ in angle
-    to the axis by more than 0.1 degree, move r 1.5 times towards the point
-    where the line pt-w crosses r's axial line."""
-    pr, _ = normalize_or_zero(r - pt)
-    rw, _ = normalize_or_zero(w - r)
-    adjust = np.abs(np.arccos(pr[:, 2]) - np.arccos(rw[:, 2])) > _TANGENCY_THRESHOLD
-    if not adjust.any():
-        return r, adjust
-    out = r.copy()
-    if adjust.all():
-        ri, pti, wi = r, pt, w
-    else:
-        i = np.flatnonzero(adjust)
-        ri, pti, wi = r[i], pt[i], w[i]
-    p1a = _on_axial_line(pti, ri)
-    w1a = _on_axial_line(wi, ri)
-    cross_pt = nearest_on_second_line(pti, wi, p1a, w1a)
-    moved = ri + 1.5 * (cross_pt - ri)
-    if adjust.all():
-        return moved, adjust
-    out[i] = moved
-    return out, adjust
