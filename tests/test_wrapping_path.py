@@ -235,3 +235,13 @@ def test_lengths_are_those_of_opensims_pose_by_pose_search(case):
     # Only the rounding of the sums differs (and the ellipsoid's polyline
     # grouping): any different choice of segment is millimetres.
     assert np.allclose(lengths, expected, rtol=0, atol=1e-13)
+
+
+def test_compact_moves_the_kept_entries_to_the_front_in_order():
+    from muscleopt.paths.wrapping.path import _compact
+
+    seq = np.array([[0, 1, 2, 3, -1], [4, 0, 3, 1, 2], [-1, -1, -1, -1, -1]])
+    keep = np.array([[True, False, True, True, True], [False, True, True, False, True],
+                     [True, True, True, True, True]])
+    assert _compact(seq, keep).tolist() == [[0, 2, 3, -1, -1], [0, 3, 2, -1, -1],
+                                            [-1, -1, -1, -1, -1]]

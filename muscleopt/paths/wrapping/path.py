@@ -132,8 +132,9 @@ def compute_wrapped_path(points, active, wraps: Sequence[tuple[WrapObject, PathW
                           element_object=elem_obj, active=active, wraps=tuple(wraps),
                           frames=tuple(frames), wrapped=wrapped,
                           running=np.ones(P, bool), ground=ground)
-        _apply_wraps(path, iterations)
-    length = _path_length(seq, ground, elem_len, elem_obj)
+        length = _apply_wraps(path, iterations)
+    else:
+        length = _path_length(seq, ground, elem_len, elem_obj)
     r1 = np.where(wrapped[..., None], pos[:, K::2], np.nan) if W else np.zeros((P, 0, 3))
     r2 = np.where(wrapped[..., None], pos[:, K + 1::2], np.nan) if W else np.zeros((P, 0, 3))
     wrap_length = np.where(wrapped, elem_len[:, K + 1::2], 0.0) if W else np.zeros((P, 0))
@@ -198,8 +199,10 @@ class _PathState:
         return len(self.wraps) == 1
 
 
-def _apply_wraps(path: _PathState, iterations: np.ndarray) -> None:
-    """GeometryPath::applyWrapObjects on all poses; counts the passes made."""
+def _apply_wraps(path: _PathState, iterations: np.ndarray) -> np.ndarray:
+    """GeometryPath::applyWrapObjects on all poses; counts the passes made.
+    Returns the path length (P,) after the last pass, which is the final one
+    (a pose's path changes only in a pass, and every pass ends measuring)."""
     P, K = path.active.shape
     W = len(path.wraps)
     order = np.tile(np.arange(W), (P, 1))  # wrap applied at each position of the order
@@ -222,9 +225,8 @@ def _apply_wraps(path: _PathState, iterations: np.ndarray) -> None:
             swap = running & (actions[:, 0] == NO_WRAP) & (actions[:, 1] == INSIDE_RADIUS)
             if swap.any():
                 order[swap, 0], order[swap, 1] = 1, 0
-                rows = np.flatnonzero(swap)
-                _remove_wrap(path.sequence, rows, K, 0)
-                path.wrapped[rows, 0] = False
+                _remove_wrap(path, np.flatnonzero(swap), 0)
+    return last
 
 
 def _apply_one(path: _PathState, wrap_index: int, rows: np.ndarray, actions: np.ndarray) -> None:
@@ -236,8 +238,7 @@ def _apply_one(path: _PathState, wrap_index: int, rows: np.ndarray, actions: np.
     active, ground = path.active, path.ground
     P, K = active.shape
     wrap_object, path_wrap = path.wraps[wrap_index]
-    _remove_wrap(seq, rows, K, wrap_index)
-    path.wrapped[rows, wrap_index] = False
+    _remove_wrap(path, rows, wrap_index)
     if not wrap_object.active:
         return
     # The range (1-based; < 1 means the first / last point), then the first
@@ -391,14 +392,22 @@ def _to_world(R, t, x):
 def _compact(seq, keep):
     """Move the kept entries of each row to the front, in order; pad with -1."""
     keep = keep & (seq >= 0)
-    order = np.argsort(~keep, axis=1, kind="stable")
-    out = np.take_along_axis(seq, order, axis=1)
-    return np.where(np.take_along_axis(keep, order, axis=1), out, -1)
+    out = np.full_like(seq, -1)
+    rows, columns = np.nonzero(keep)
+    out[rows, np.cumsum(keep, axis=1)[rows, columns] - 1] = seq[rows, columns]
+    return out
 
 
-def _remove_wrap(seq, rows, K, w):
-    s = seq[rows]
-    seq[rows] = _compact(s, (s != K + 2 * w) & (s != K + 2 * w + 1))
+def _remove_wrap(path: _PathState, rows: np.ndarray, w: int) -> None:
+    """Take wrap w's tangent points out of the paths of poses ``rows`` (those
+    that hold them: exactly where ``wrapped`` says so)."""
+    rows = rows[path.wrapped[rows, w]]
+    if rows.size == 0:
+        return
+    K = path.active.shape[1]
+    s = path.sequence[rows]
+    path.sequence[rows] = _compact(s, (s != K + 2 * w) & (s != K + 2 * w + 1))
+    path.wrapped[rows, w] = False
 
 
 def _insert(s, at, w1, w2):
