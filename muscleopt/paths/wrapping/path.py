@@ -428,11 +428,12 @@ def _path_length(seq, ground, elem_len, elem_obj):
     if ground.stale:  # every point of the path is located
         present = seq >= 0
         ground.get(np.broadcast_to(rows, seq.shape)[present], seq[present])
-    e1, e2 = seq[:, :-1], seq[:, 1:]
-    ok = (e1 >= 0) & (e2 >= 0)
-    i1, i2 = np.maximum(e1, 0), np.maximum(e2, 0)
-    o1, o2 = elem_obj[i1], elem_obj[i2]
+    index = np.maximum(seq, 0)
+    located = ground.get(rows, index)  # (P, E, 3), gathered once
+    ok = (seq[:, :-1] >= 0) & (seq[:, 1:] >= 0)
+    obj = elem_obj[index]
+    o1, o2 = obj[:, :-1], obj[:, 1:]
     same = (o1 >= 0) & (o1 == o2)
-    straight = norm(ground.get(rows, i1) - ground.get(rows, i2))
-    piece = np.where(same, elem_len[rows, i2], straight)
+    straight = norm(located[:, :-1] - located[:, 1:])
+    piece = np.where(same, elem_len[rows, index[:, 1:]], straight)
     return np.where(ok, piece, 0.0).sum(axis=1)
