@@ -7,7 +7,9 @@ in order, removes its two wrap points from the path, tries every segment of
 the path within its range (segments may end at other wraps' tangent points;
 not a segment between two points of its own surface), and keeps the first
 segment that must wrap (MANDATORY_WRAP) or else the one whose wrap lengthens
-the path least; its tangent points are inserted into that segment. With two
+the path least; its tangent points are inserted into that segment. (A surface
+whose rows are independent, WrapSurface.independent_rows, gets all segments of
+a pass in one call; the segments OpenSim would not have tried are dropped.) With two
 or more wraps this repeats, up to 8 times, until the length changes by less
 than 0.5 mm, swapping the first two wraps once if the first did not wrap and
 the second had an end point inside. The length is the sum of the straight
@@ -203,7 +205,7 @@ def _apply_wraps(path: _PathState, iterations: np.ndarray) -> np.ndarray:
     """GeometryPath::applyWrapObjects on all poses; counts the passes made.
     Returns the path length (P,) after the last pass, which is the final one
     (a pose's path changes only in a pass, and every pass ends measuring)."""
-    P, K = path.active.shape
+    P = path.active.shape[0]
     W = len(path.wraps)
     order = np.tile(np.arange(W), (P, 1))  # wrap applied at each position of the order
     running = path.running
