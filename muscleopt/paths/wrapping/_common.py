@@ -159,23 +159,6 @@ def intersect_lines(p1, p2, p3, p4):
     return pint1, s, pint2, t, ok
 
 
-def nearest_on_second_line(p1, p2, p3, p4):
-    """intersect_lines' pint2 alone (same operations, the rest not computed):
-    the point of line p3p4 closest to line p1p2; NaN for parallel lines.
-    (N, 3) arrays of one shape."""
-    vec1, _ = normalize_or_zero(p2 - p1)
-    vec2, _ = normalize_or_zero(p4 - p3)
-    normal = cross(vec1, vec2)
-    denom = dot(normal, normal)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = dot(p3 - p1, cross(vec1, normal)) / denom
-    pint2 = p3 + t[..., None] * vec2
-    parallel = np.abs(denom) <= ROUNDOFF_ERROR
-    if parallel.any():
-        pint2[parallel] = np.nan
-    return pint2
-
-
 LINE_EPSILON = 1e-5  # WrapMath.cpp
 
 
