@@ -315,7 +315,9 @@ def test_workers_with_dask_is_refused(cohort, tmp_path, capsys):
 
 def test_ctrl_c_keeps_finished_targets_and_lists_the_rest_as_not_run(tmp_path):
     folder = tmp_path / "cohort"
-    targets = write_cohort(folder) * 4
+    # Enough targets that the SIGINT, sent as soon as the first is written,
+    # always finds some not run (a target takes ~50 ms).
+    targets = write_cohort(folder) * 20
     out = tmp_path / "out"
     process = subprocess.Popen(
         [sys.executable, "-c", "from muscleopt.cli import console; console()", "batch",
@@ -331,7 +333,7 @@ def test_ctrl_c_keeps_finished_targets_and_lists_the_rest_as_not_run(tmp_path):
     assert process.returncode == 130, err
     assert b"interrupted" in err
     summary = pd.read_csv(out / "summary.csv", keep_default_na=False)
-    assert len(summary) == 12 and summary.status.iloc[0] == "ok"
+    assert len(summary) == len(targets) and summary.status.iloc[0] == "ok"
     assert "not_run" in set(summary.status)
     assert set(summary.status) <= {"ok", "not_run"}
     done = summary[summary.status == "ok"]
