@@ -123,11 +123,12 @@ def gait_setup(folder: Path, model: Path, work: Path, loads: bool, actuators: bo
 def inner_muscleopt(setups: list[str], results: str) -> dict:
     """In the child: the whole command's work after the imports, timed."""
     started, cpu = time.perf_counter(), time.process_time()
+    from muscleopt.cli import entry  # first, as the command: it sets BLAS threads before numpy
+
     import muscleopt.forces.setup  # noqa: F401  (what the command imports when it runs)
     import muscleopt.forces.sharing  # noqa: F401
     import muscleopt.io.files  # noqa: F401
     import muscleopt.kinematics.dynamics  # noqa: F401
-    from muscleopt.cli import entry
 
     imported, imported_cpu = time.perf_counter(), time.process_time()
     given = [argument for setup in setups for argument in ("--setup", setup)]

@@ -216,7 +216,8 @@ def _apply_wraps(path: _PathState, iterations: np.ndarray) -> np.ndarray:
         iterations[running] += 1
         actions = np.zeros((P, W), np.int8)  # WrapAction of each position's wrap, this pass
         for position in range(W):
-            for wrap_index in np.unique(order[running, position]):
+            # The wraps at this position, in order (np.unique would import numpy.ma: 20 ms).
+            for wrap_index in np.flatnonzero(np.bincount(order[running, position], minlength=W)):
                 rows = np.flatnonzero(running & (order[:, position] == wrap_index))
                 if rows.size:
                     _apply_one(path, wrap_index, rows, actions[:, position])
