@@ -282,6 +282,21 @@ def flattened_elbow(tmp_path) -> Path:
     return scaled_copy(path, path, {}, str(meshes))
 
 
+def assert_lengthranges_are_the_fit(output: Path, result):
+    """MuJoCo loads ``output`` with each optimized muscle's lengthrange at
+    LT + range * L0 of the fit; returns the loaded model."""
+    loaded = mujoco.MjModel.from_xml_path(str(output))
+    assert result.optimized
+    for m in result.optimized:
+        i = loaded.actuator(m.muscle).id
+        low, high = loaded.actuator_gainprm[i, :2]
+        np.testing.assert_allclose(loaded.actuator_lengthrange[i],
+                                   [m.tendon_slack_length + low * m.optimal_fiber_length,
+                                    m.tendon_slack_length + high * m.optimal_fiber_length],
+                                   rtol=0, atol=1e-15)
+    return loaded
+
+
 def changed_attributes(before: bytes, after: bytes, attribute: str) -> int:
     """How many values of ``attribute`` differ; everything else must be identical."""
     pattern = re.compile(rb'(\s' + attribute.encode() + rb'=")([^"]*)(")')
@@ -302,15 +317,10 @@ def test_a_scaled_elbow_gets_new_lengthranges_and_nothing_else(tmp_path):
     assert changed_attributes(before, data, "lengthrange") == 6
     output = tmp_path / "elbow_opt.xml"
     output.write_bytes(data)
-    loaded = mujoco.MjModel.from_xml_path(str(output))
+    loaded = assert_lengthranges_are_the_fit(output, result)
     old = mujoco.MjModel.from_xml_path(str(target))
     for m in result.optimized:
         i = loaded.actuator(m.muscle).id
-        low, high = loaded.actuator_gainprm[i, :2]
-        np.testing.assert_allclose(loaded.actuator_lengthrange[i],
-                                   [m.tendon_slack_length + low * m.optimal_fiber_length,
-                                    m.tendon_slack_length + high * m.optimal_fiber_length],
-                                   rtol=0, atol=1e-15)
         assert np.abs(loaded.actuator_lengthrange[i] - old.actuator_lengthrange[i]).max() > 1e-4
     # The file holds the fitted L0 and LT (to round-off).
     reread = read_model(output)
@@ -343,14 +353,7 @@ def test_the_arm_writer_replaces_inserts_and_keeps_every_other_byte(arm, tmp_pat
     assert stripped == re.sub(rb"""\s(lengthrange|force)=(["'])[^"']*\2""", b"", before)
     output = tmp_path / "arm_opt.xml"
     output.write_bytes(data)
-    loaded = mujoco.MjModel.from_xml_path(str(output))
-    for m in result.optimized:
-        i = loaded.actuator(m.muscle).id
-        low, high = loaded.actuator_gainprm[i, :2]
-        np.testing.assert_allclose(loaded.actuator_lengthrange[i],
-                                   [m.tendon_slack_length + low * m.optimal_fiber_length,
-                                    m.tendon_slack_length + high * m.optimal_fiber_length],
-                                   rtol=0, atol=1e-15)
+    loaded = assert_lengthranges_are_the_fit(output, result)
     forces = {m.muscle: m.max_isometric_force for m in result.forces.scaled}
     assert loaded.actuator_gainprm[loaded.actuator("extensor").id, 2] == pytest.approx(
         forces["extensor"], rel=1e-15)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from conftest import run_cli
-from test_mjcf import ARM, ELBOW, myo_sim_model
+from test_mjcf import ARM, ELBOW, assert_lengthranges_are_the_fit, myo_sim_model
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -33,18 +33,6 @@ def two_files(folder: Path, root: str = "mujoco") -> tuple[Path, Path]:
 def snapshot(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
             if p.is_file()}
-
-
-def assert_lengthranges_are_the_fit(output: Path, result) -> None:
-    loaded = mujoco.MjModel.from_xml_path(str(output))
-    assert result.optimized
-    for m in result.optimized:
-        i = loaded.actuator(m.muscle).id
-        low, high = loaded.actuator_gainprm[i, :2]
-        np.testing.assert_allclose(loaded.actuator_lengthrange[i],
-                                   [m.tendon_slack_length + low * m.optimal_fiber_length,
-                                    m.tendon_slack_length + high * m.optimal_fiber_length],
-                                   rtol=0, atol=1e-15)
 
 
 def test_muscles_in_an_included_file_are_written_to_an_edited_copy(tmp_path, capsys):
