@@ -202,6 +202,23 @@ def test_path_picks_the_segment_and_inserts_tangent_points():
 # -- against OpenSim on a synthetic model --------------------------------------------
 
 
+def _opensim_lengths(m, state, mus, w, pts):
+    """OpenSim's lengths of the synthetic muscle with its two points at
+    ``pts`` (n, 2, 3), and the wrap surface's frame (R, t) in ground."""
+    coords = m.getCoordinateSet()
+    expected = np.empty(len(pts))
+    for i in range(len(pts)):
+        for b in range(2):
+            for k in range(3):
+                coords.get(f"j{b}_coord_{k + 3}").setValue(state, float(pts[i, b, k]), False)
+        m.realizePosition(state)
+        expected[i] = mus.getLength(state)
+    X = w.getTransform()
+    R = np.array([[X.R().asMat33().get(i, j) for j in range(3)] for i in range(3)])
+    t = np.array([X.p().get(i) for i in range(3)])
+    return expected, R, t
+
+
 def _synthetic(osim, kind, dims, quadrant, method, extra_wrap):
     m = osim.Model()
     g = m.getGround()
@@ -260,17 +277,7 @@ def test_surface_against_opensim(kind, dims, quadrant, method, extra):
     n = 150
     rng = np.random.default_rng(11)
     pts = rng.uniform(-0.07, 0.07, (n, 2, 3))
-    coords = m.getCoordinateSet()
-    expected = np.empty(n)
-    for i in range(n):
-        for b in range(2):
-            for k in range(3):
-                coords.get(f"j{b}_coord_{k + 3}").setValue(state, float(pts[i, b, k]), False)
-        m.realizePosition(state)
-        expected[i] = mus.getLength(state)
-    X = w.getTransform()
-    R = np.array([[X.R().asMat33().get(i, j) for j in range(3)] for i in range(3)])
-    t = np.array([X.p().get(i) for i in range(3)])
+    expected, R, t = _opensim_lengths(m, state, mus, w, pts)
     wo = WrapObject("surf", kind, "ground", Transform(R, t), True, quadrant,
                     dimensions_from_tags(kind, dims), Source("test"))
     wraps = [(wo, PathWrap("surf", method, (-1, -1), Source("test")))]
@@ -307,17 +314,7 @@ def test_torus_against_opensim(dims, quadrant, extent):
     n = 300
     rng = np.random.default_rng(5)
     pts = rng.uniform(-extent, extent, (n, 2, 3))
-    coords = m.getCoordinateSet()
-    expected = np.empty(n)
-    for i in range(n):
-        for b in range(2):
-            for k in range(3):
-                coords.get(f"j{b}_coord_{k + 3}").setValue(state, float(pts[i, b, k]), False)
-        m.realizePosition(state)
-        expected[i] = mus.getLength(state)
-    X = w.getTransform()
-    R = np.array([[X.R().asMat33().get(i, j) for j in range(3)] for i in range(3)])
-    t = np.array([X.p().get(i) for i in range(3)])
+    expected, R, t = _opensim_lengths(m, state, mus, w, pts)
     wo = WrapObject("surf", "WrapTorus", "ground", Transform(R, t), True, quadrant,
                     dimensions_from_tags("WrapTorus", dims), Source("t"))
     res = compute_wrapped_path(pts, np.ones((n, 2), bool),
