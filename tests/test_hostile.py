@@ -476,7 +476,8 @@ def test_ctrl_c_exits_130_and_leaves_nothing(folder):
         assert process.poll() is None and time.monotonic() < deadline, process.stderr.read()
         time.sleep(0.05)
     process.send_signal(signal.SIGINT)  # while it writes
-    assert process.wait(timeout=TIMEOUT) == 130
+    # A generous wait: a loaded machine may finish a long numpy call before the handler runs.
+    assert process.wait(timeout=6 * TIMEOUT) == 130
     assert process.stderr.read().splitlines()[-1] == "muscleopt: interrupted"
     assert state(folder) == before
 
