@@ -43,7 +43,8 @@ from muscleopt.kinematics.skeleton import Skeleton
 from muscleopt.mechanics.inextensible_tendon import thelen_force_velocity  # noqa: F401 (API)
 from muscleopt.mechanics.muscles import MUSCLE_TYPE_REGISTRY, mechanics_of, muscle_type
 from muscleopt.mechanics.properties import number
-from muscleopt.paths.moment_arms import apply_couplers, independent_coordinates, moment_arms
+from muscleopt.paths.moment_arms import (apply_couplers, coordinate_coupling,
+                                        independent_coordinates, moment_arms)
 
 CRITERIA = ("activation-squared", "activation")
 # A frame whose moments the bounded muscles cannot reach by more than this
@@ -145,15 +146,10 @@ def _coupling(skeleton: Skeleton, values: np.ndarray) -> np.ndarray:
     names = skeleton.coordinate_names
     frames, n = values.shape
     jacobian = np.zeros((frames, n, n))
-    dependent = {c.dependent for c in skeleton.model.couplers}
-    for j, name in enumerate(names):
-        if name in dependent:
-            continue
-        step = np.zeros(n)
-        step[j] = _COUPLING_STEP
-        jacobian[:, :, j] = (apply_couplers(skeleton, values + step)
-                             - apply_couplers(skeleton, values - step)) / (2 * _COUPLING_STEP)
-        jacobian[:, j, j] = 1.0
+    independent = independent_coordinates(skeleton)
+    columns = [names.index(c) for c in independent]
+    jacobian[:, :, columns] = np.moveaxis(
+        coordinate_coupling(skeleton, values, independent, _COUPLING_STEP), 0, 2)
     return jacobian
 
 
@@ -186,15 +182,15 @@ def coupled_motion(skeleton: Skeleton, values, speeds, accelerations):
 
 def unconstrained_moments(skeleton: Skeleton, values, generalized_forces: np.ndarray,
                           coordinates) -> np.ndarray:
-    """(F, C): the moments ``coordinates`` (independent ones) must balance,
-    tau_j + sum_d (dq_d/dq_j) tau_d, from the inverse-dynamics generalized
-    forces (F, n, skeleton order) at ``values``."""
+    """(..., F, C): the moments ``coordinates`` (independent ones) must
+    balance, tau_j + sum_d (dq_d/dq_j) tau_d, from the inverse-dynamics
+    generalized forces (..., F, n, skeleton order) at ``values`` (F, n)."""
     columns = [skeleton.coordinate_names.index(c) for c in coordinates]
     forces = np.asarray(generalized_forces, dtype=float)
     if not skeleton.model.couplers:
-        return forces[:, columns]
+        return forces[..., columns]
     jacobian = _coupling(skeleton, apply_couplers(skeleton, np.asarray(values, dtype=float)))
-    return np.einsum("fkj,fk->fj", jacobian, forces)[:, columns]
+    return np.einsum("fkj,...fk->...fj", jacobian, forces)[..., columns]
 
 
 def control_limits(model, names) -> tuple[np.ndarray, np.ndarray]:
