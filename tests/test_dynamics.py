@@ -49,3 +49,25 @@ def test_wrench_generalized_forces_equal_pinocchio_rnea_with_external_forces(whe
                                   _euler_rate_maps(skeleton, coordinates), axis)
     assert np.abs(expected).max() > 10.0
     np.testing.assert_allclose(ours, expected, rtol=0, atol=1e-9 * np.abs(expected).max())
+
+
+def test_wrench_generalized_forces_of_several_sets_at_once_are_each_sets():
+    """A leading axis of wrench sets (one per actuator) gives each set's
+    generalized forces, as one call per set does."""
+    model = read_osim(SAMPLE)
+    skeleton = build_skeleton(model)
+    dynamics = build_dynamics(skeleton)
+    rng = np.random.default_rng(5)
+    count = 8
+    given = {c: rng.uniform(*model.coordinates[c].range, count)
+             for c in independent_coordinates(skeleton)}
+    coordinates = coordinate_values(skeleton, given, count)
+    sets = rng.normal(scale=20.0, size=(3, count, skeleton.pin_model.njoints, 6))
+    sets[:, :, 0] = 0.0
+    sets[0, :, 3:] = 0.0  # the sets load different joints
+    together = wrench_generalized_forces(dynamics, coordinates, sets).values
+    assert together.shape == (3, count, len(skeleton.coordinate_names))
+    for k in range(3):
+        alone = wrench_generalized_forces(dynamics, coordinates, sets[k]).values
+        assert np.abs(alone).max() > 1.0
+        np.testing.assert_allclose(together[k], alone, rtol=0, atol=1e-12 * np.abs(alone).max())

@@ -368,6 +368,7 @@ def actuator_moment_arms(dynamics, actuators, coordinates: np.ndarray, about) ->
     count = coordinates.shape[0]
     arms = np.zeros((count, len(actuators), len(about)))
     column = {c: i for i, c in enumerate(about)}
+    loaded, wrenches = [], []  # point and torque actuators: their unit wrenches
     q = placements = None
     for a, actuator in enumerate(actuators):
         if isinstance(actuator, CoordinateActuator):
@@ -401,10 +402,14 @@ def actuator_moment_arms(dynamics, actuators, coordinates: np.ndarray, about) ->
             _, origin_b = body_placement(skeleton, q, actuator.body_b, placements)
             loads = [(actuator.body_a, origin, zero, torque),
                      (actuator.body_b, origin_b, zero, -torque)]
-        wrenches = joint_wrenches(skeleton, q, loads, placements)
-        forces = wrench_generalized_forces(dynamics, coordinates, wrenches, placements)
-        # Through the couplers, as the muscles' moment arms and the moments.
-        arms[:, a, :] = unconstrained_moments(skeleton, coordinates, forces.values, about)
+        loaded.append(a)
+        wrenches.append(joint_wrenches(skeleton, q, loads, placements))
+    if loaded:
+        # All actuators' J^T w in one mapping, then through the couplers, as
+        # the muscles' moment arms and the moments.
+        forces = wrench_generalized_forces(dynamics, coordinates, np.stack(wrenches), placements)
+        arms[:, loaded, :] = np.moveaxis(
+            unconstrained_moments(skeleton, coordinates, forces.values, about), 0, 1)
     return arms
 
 

@@ -51,13 +51,14 @@ class Dynamics:
 
 @dataclass(frozen=True)
 class GeneralizedForces:
-    """``values`` (P, n_coordinates), columns in ``coordinates`` order (N m or N)."""
+    """``values`` (..., P, n_coordinates), columns in ``coordinates`` order
+    (N m or N); a leading axis holds several sets of forces at the same poses."""
 
     coordinates: tuple[str, ...]
     values: np.ndarray
 
     def of(self, coordinate: str) -> np.ndarray:
-        return self.values[:, self.coordinates.index(coordinate)]
+        return self.values[..., self.coordinates.index(coordinate)]
 
 
 def inertia_matrix(vec6: np.ndarray) -> np.ndarray:
@@ -163,8 +164,10 @@ def joint_wrenches(skeleton: Skeleton, q: np.ndarray, loads, placements=None) ->
 
 def wrench_generalized_forces(dynamics: Dynamics, coordinates: np.ndarray,
                               wrenches: np.ndarray, placements=None) -> GeneralizedForces:
-    """The generalized forces (P, n_coordinates) that joint wrenches (P,
-    njoints, 6) apply, J^T w, at coordinate values (P, n_coordinates), by
+    """The generalized forces (..., P, n_coordinates) that joint wrenches
+    (..., P, njoints, 6) apply, J^T w, at coordinate values (P, n_coordinates)
+    (a leading axis: several sets of wrenches at the same poses, e.g. one per
+    actuator, mapped with one evaluation of the axis functions), by
     virtual work: a wrench on joint j acts on every axis k from j to the
     root, u_k . (m + (o_j - o_k) x f) for a revolute axis u_k through o_k,
     u_k . f for a prismatic one (f, m in ground, m about o_j); then through
@@ -177,18 +180,20 @@ def wrench_generalized_forces(dynamics: Dynamics, coordinates: np.ndarray,
     q = configurations(skeleton, coordinates)
     rotation, translation = placements if placements is not None else joint_placements(skeleton, q)
     idx_q = skeleton.pin_model.idx_qs
-    axis_forces = np.zeros_like(q)
-    for j in np.flatnonzero(np.any(wrenches != 0.0, axis=(0, 2))):
-        force = np.einsum("pij,pj->pi", rotation[j], wrenches[:, j, :3])
-        moment = np.einsum("pij,pj->pi", rotation[j], wrenches[:, j, 3:])
+    wrenches = np.asarray(wrenches, float)
+    axis_forces = np.zeros(wrenches.shape[:-2] + (skeleton.nq,))
+    loaded = np.any(wrenches != 0.0, axis=tuple(range(wrenches.ndim - 2)) + (-1,))
+    for j in np.flatnonzero(loaded):
+        force = np.einsum("pij,...pj->...pi", rotation[j], wrenches[..., j, :3])
+        moment = np.einsum("pij,...pj->...pi", rotation[j], wrenches[..., j, 3:])
         k = int(j)
         while k > 0:
             axis = rotation[k] @ skeleton.joint_axis[k]
             if skeleton.joint_revolute[k]:
                 about = moment + np.cross(translation[j] - translation[k], force)
-                axis_forces[:, idx_q[k]] += np.einsum("pi,pi->p", axis, about)
+                axis_forces[..., idx_q[k]] += np.einsum("pi,...pi->...p", axis, about)
             else:
-                axis_forces[:, idx_q[k]] += np.einsum("pi,pi->p", axis, force)
+                axis_forces[..., idx_q[k]] += np.einsum("pi,...pi->...p", axis, force)
             k = int(skeleton.parents[k])
     return GeneralizedForces(skeleton.coordinate_names, _coordinate_forces(
         skeleton, axis_slopes(skeleton, coordinates), _euler_rate_maps(skeleton, coordinates),
@@ -263,18 +268,19 @@ def inverse_dynamics(dynamics: Dynamics, coordinates: np.ndarray, speeds: np.nda
 
 def _coordinate_forces(skeleton: Skeleton, slope: np.ndarray, spherical,
                        axis_forces: np.ndarray) -> np.ndarray:
-    """Generalized forces (P, n_coordinates) from forces on the Pinocchio
-    axes (P, nq): sum of f_i'(c) tau_i over a coordinate's axes, and E^-T
-    tau for Ball and Free joints (``spherical``: _euler_rate_maps)."""
+    """Generalized forces (..., P, n_coordinates) from forces on the
+    Pinocchio axes (..., P, nq): sum of f_i'(c) tau_i over a coordinate's
+    axes, and E^-T tau for Ball and Free joints (``spherical``:
+    _euler_rate_maps)."""
     index = {name: i for i, name in enumerate(skeleton.coordinate_names)}
-    forces = np.zeros((axis_forces.shape[0], len(skeleton.coordinate_names)))
+    forces = np.zeros(axis_forces.shape[:-1] + (len(skeleton.coordinate_names),))
     for driver in skeleton.drivers:
-        forces[:, index[driver.coordinate]] += (slope[:, driver.index]
-                                                * axis_forces[:, driver.index])
+        forces[..., index[driver.coordinate]] += (slope[:, driver.index]
+                                                  * axis_forces[..., driver.index])
     for columns, indices, matrix in spherical:
         # Power: tau_pin . e_dot = tau_u . omega, omega = E e_dot.
-        forces[:, columns] = np.linalg.solve(np.swapaxes(matrix, 1, 2),
-                                             axis_forces[:, indices][..., None])[..., 0]
+        forces[..., columns] = np.linalg.solve(np.swapaxes(matrix, 1, 2),
+                                               axis_forces[..., indices][..., None])[..., 0]
     return forces
 
 
