@@ -353,12 +353,14 @@ def check_actuators(model, actuators, where: str = "") -> None:
                                  f"is not in {model.file}", where or None)
 
 
-def actuator_moment_arms(dynamics, actuators, coordinates: np.ndarray, about) -> np.ndarray:
+def actuator_moment_arms(dynamics, actuators, coordinates: np.ndarray, about,
+                         placements=None) -> np.ndarray:
     """(P, A, C): the generalized force on each coordinate of ``about`` per
     unit actuation of each actuator, at coordinate values (P,
     n_coordinates) in the skeleton's order. CoordinateActuators are the unit
     column of their coordinate; point and torque actuators J^T of their unit
-    wrench (N m or N per N, or per N m)."""
+    wrench (N m or N per N, or per N m). ``placements``: joint_placements of
+    the configurations, when the caller has them."""
     from muscleopt.forces.sharing import unconstrained_moments
     from muscleopt.kinematics.dynamics import (body_placement, joint_wrenches,
                                                wrench_generalized_forces)
@@ -369,7 +371,7 @@ def actuator_moment_arms(dynamics, actuators, coordinates: np.ndarray, about) ->
     arms = np.zeros((count, len(actuators), len(about)))
     column = {c: i for i, c in enumerate(about)}
     loaded, wrenches = [], []  # point and torque actuators: their unit wrenches
-    q = placements = None
+    q = None
     for a, actuator in enumerate(actuators):
         if isinstance(actuator, CoordinateActuator):
             if actuator.coordinate not in column:
@@ -380,7 +382,8 @@ def actuator_moment_arms(dynamics, actuators, coordinates: np.ndarray, about) ->
             continue
         if q is None:
             q = configurations(skeleton, coordinates)
-            placements = joint_placements(skeleton, q)  # once for all actuators
+            if placements is None:
+                placements = joint_placements(skeleton, q)  # once for all actuators
         zero = np.zeros((count, 3))
         if isinstance(actuator, PointActuator):
             rotation, origin = body_placement(skeleton, q, actuator.body, placements)

@@ -166,36 +166,31 @@ def force_table(model, sharing, forces, coordinates, values, speeds, external):
     return (*labels, *external[0]), np.column_stack([table, external[1]])
 
 
-def external_force_records(skeleton, loads, time: np.ndarray, coordinates: np.ndarray):
+def external_force_records(skeleton, loads, time: np.ndarray, coordinates: np.ndarray,
+                           applied=None):
     """The columns OpenSim's ForceReporter writes for each ExternalForce
     (after the actuators in the force file): ``<body>_<name>_Fx/Fy/Fz`` the
     force in ground, ``_px/py/pz`` its point in the applied body's frame,
     ``_Tx/Ty/Tz`` the torque in ground (ExternalForce::getRecordValues).
-    Returns (labels, values (F, n))."""
-    from muscleopt.io.external_loads import interpolate
-    from muscleopt.kinematics.dynamics import body_placement
-    from muscleopt.kinematics.skeleton import configurations
+    ``applied``: muscleopt.kinematics.dynamics.applied_external_loads of the
+    same frames, when the caller has it. Returns (labels, values (F, n))."""
+    from muscleopt.kinematics.dynamics import applied_external_loads
 
-    q = configurations(skeleton, coordinates)
+    if applied is None:
+        applied = applied_external_loads(skeleton, loads, time, coordinates)
     labels, columns = [], []
-    for force in loads.forces:
+    for load in applied:
+        force = load.external
         stem = f"{force.applied_to_body}_{force.name}_"
         if force.force_columns:
-            expressed, _ = body_placement(skeleton, q, force.force_expressed_in_body)
             labels += [stem + "F" + a for a in "xyz"]
-            columns.append(np.einsum("pij,pj->pi", expressed,
-                                     interpolate(loads.data, force.force_columns, time)))
+            columns.append(load.force)
             if force.point_columns:
-                rotation, origin = body_placement(skeleton, q, force.point_expressed_in_body)
-                ground = np.einsum("pij,pj->pi", rotation,
-                                   interpolate(loads.data, force.point_columns, time)) + origin
-                applied, applied_origin = body_placement(skeleton, q, force.applied_to_body)
                 labels += [stem + "p" + a for a in "xyz"]
-                columns.append(np.einsum("pji,pj->pi", applied, ground - applied_origin))
+                columns.append(np.einsum("pji,pj->pi", load.body_rotation,
+                                         load.point - load.body_origin))
         if force.torque_columns:
-            expressed, _ = body_placement(skeleton, q, force.force_expressed_in_body)
             labels += [stem + "T" + a for a in "xyz"]
-            columns.append(np.einsum("pij,pj->pi", expressed,
-                                     interpolate(loads.data, force.torque_columns, time)))
+            columns.append(load.torque)
     values = np.concatenate(columns, axis=1) if columns else np.zeros((time.size, 0))
     return tuple(labels), values

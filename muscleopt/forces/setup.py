@@ -148,9 +148,10 @@ def static_optimization_outputs(setup: StaticOptimizationSetup, criterion: str |
     from muscleopt.io import read_osim
     from muscleopt.io.external_loads import read_external_loads
     from muscleopt.io.motion import read_motion
-    from muscleopt.kinematics.dynamics import build_dynamics, external_wrenches, inverse_dynamics
+    from muscleopt.kinematics.dynamics import (applied_external_loads, build_dynamics,
+                                               external_wrenches, inverse_dynamics)
     from muscleopt.kinematics.motion import coordinate_trajectories
-    from muscleopt.kinematics.skeleton import build_skeleton
+    from muscleopt.kinematics.skeleton import build_skeleton, configurations, joint_placements
 
     if model is None:
         model = read_osim(setup.model_file)
@@ -175,15 +176,22 @@ def static_optimization_outputs(setup: StaticOptimizationSetup, criterion: str |
                                                    trajectories.speeds[:, order],
                                                    trajectories.accelerations[:, order])
     dynamics = build_dynamics(skeleton)
+    # The skeleton's placements at the frames and the loads in ground, once
+    # for the actuators, the inverse dynamics and the force file.
+    placements = (joint_placements(skeleton, configurations(skeleton, values))
+                  if forces.actuators or loads is not None else None)
+    applied = (applied_external_loads(skeleton, loads, trajectories.time, values, placements)
+               if loads is not None else None)
     if forces.actuators:
-        arms = actuator_moment_arms(dynamics, forces.actuators, values, capacities.coordinates)
+        arms = actuator_moment_arms(dynamics, forces.actuators, values, capacities.coordinates,
+                                    placements)
         capacities = with_actuators(capacities, forces.actuators, arms, forces.order)
     if moment_table is not None:  # the external loads are in its moments already
         required = moments_from_file(moment_table, capacities.coordinates, model,
                                      trajectories.time)
     else:
-        external = (external_wrenches(dynamics, loads, trajectories.time, values)
-                    if loads is not None else None)
+        external = (external_wrenches(dynamics, loads, trajectories.time, values, placements,
+                                      applied) if loads is not None else None)
         generalized = inverse_dynamics(dynamics, values, speeds, accelerations, external)
         required = unconstrained_moments(skeleton, values, generalized.values,
                                          capacities.coordinates)
@@ -194,7 +202,7 @@ def static_optimization_outputs(setup: StaticOptimizationSetup, criterion: str |
     sharing = share_forces(capacities, required, criterion, setup.activation_exponent, passive)
     if forces.actuators:
         sharing = replace(sharing, actuators=tuple(a.name for a in forces.actuators))
-    external = (external_force_records(skeleton, loads, trajectories.time, values)
+    external = (external_force_records(skeleton, loads, trajectories.time, values, applied)
                 if loads is not None else ((), np.zeros((trajectories.time.size, 0))))
     table = force_table(model, sharing, forces, skeleton.coordinate_names, values, speeds,
                         external)

@@ -200,17 +200,32 @@ def wrench_generalized_forces(dynamics: Dynamics, coordinates: np.ndarray,
         axis_forces))
 
 
-def external_wrenches(dynamics: Dynamics, loads, time: np.ndarray,
-                      coordinates: np.ndarray, placements=None) -> np.ndarray:
+@dataclass(frozen=True)
+class AppliedForce:
+    """One ExternalForce of an ExternalLoads at every frame, in ground:
+    ``point``, ``force``, ``torque`` (P, 3) (the point is the applied body's
+    origin without point columns, the force or torque 0 without theirs),
+    and the applied body's ``body_rotation`` (P, 3, 3) and ``body_origin``
+    (P, 3)."""
+
+    external: object  # the ExternalForce description (muscleopt.io.external_loads)
+    point: np.ndarray
+    force: np.ndarray
+    torque: np.ndarray
+    body_rotation: np.ndarray
+    body_origin: np.ndarray
+
+
+def applied_external_loads(skeleton: Skeleton, loads, time: np.ndarray,
+                           coordinates: np.ndarray, placements=None) -> tuple[AppliedForce, ...]:
     """The ExternalLoads (muscleopt.io.external_loads) at ``time`` (P,) and
-    coordinate values (P, n_coordinates) as Pinocchio joint wrenches
-    (P, njoints, 6: force then moment about the joint origin, in the joint
-    frame), as OpenSim's ExternalForce.computeForce applies them.
+    coordinate values (P, n_coordinates), as OpenSim's
+    ExternalForce.computeForce applies them: the data interpolated, each
+    vector taken to ground from the body it is expressed in.
     ``placements``: joint_placements of the configurations, when the caller
     has them."""
     from muscleopt.io.external_loads import interpolate
 
-    skeleton = dynamics.skeleton
     q = configurations(skeleton, coordinates)
     count = q.shape[0]
     if placements is None:
@@ -239,8 +254,26 @@ def external_wrenches(dynamics: Dynamics, loads, time: np.ndarray,
         if force.torque_columns:
             world_torque = np.einsum("pij,pj->pi", expressed,
                                      interpolate(loads.data, force.torque_columns, time))
-        applied.append((force.applied_to_body, point, world_force, world_torque))
-    return joint_wrenches(skeleton, q, applied, placements)
+        applied.append(AppliedForce(force, point, world_force, world_torque, applied_rotation,
+                                    applied_origin))
+    return tuple(applied)
+
+
+def external_wrenches(dynamics: Dynamics, loads, time: np.ndarray,
+                      coordinates: np.ndarray, placements=None, applied=None) -> np.ndarray:
+    """The ExternalLoads at ``time`` (P,) and coordinate values (P,
+    n_coordinates) as Pinocchio joint wrenches (P, njoints, 6: force then
+    moment about the joint origin, in the joint frame). ``placements``: as
+    for :func:`applied_external_loads`; ``applied``: its result, when the
+    caller has it."""
+    skeleton = dynamics.skeleton
+    q = configurations(skeleton, coordinates)
+    if placements is None:
+        placements = joint_placements(skeleton, q)
+    if applied is None:
+        applied = applied_external_loads(skeleton, loads, time, coordinates, placements)
+    return joint_wrenches(skeleton, q, [(a.external.applied_to_body, a.point, a.force, a.torque)
+                                        for a in applied], placements)
 
 
 def inverse_dynamics(dynamics: Dynamics, coordinates: np.ndarray, speeds: np.ndarray,
