@@ -19,17 +19,22 @@ from muscleopt.paths.moment_arms import independent_coordinates
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_models" / "leg_reference.osim"
 
 
+def random_poses(path, count, rng):
+    """The model's skeleton, its dynamics and ``count`` uniform random poses
+    over the independent coordinates' ranges."""
+    model = read_osim(path)
+    skeleton = build_skeleton(model)
+    given = {c: rng.uniform(*model.coordinates[c].range, count)
+             for c in independent_coordinates(skeleton)}
+    return skeleton, build_dynamics(skeleton), coordinate_values(skeleton, given, count)
+
+
 @pytest.mark.parametrize("where", ["sample", "gait2392_thelen2003muscle.osim"])
 def test_wrench_generalized_forces_equal_pinocchio_rnea_with_external_forces(where):
     path = SAMPLE if where == "sample" else shared_model("opensim-models/" + where)
-    model = read_osim(path)
-    skeleton = build_skeleton(model)
-    dynamics = build_dynamics(skeleton)
     rng = np.random.default_rng(11)
     count = 12
-    given = {c: rng.uniform(*model.coordinates[c].range, count)
-             for c in independent_coordinates(skeleton)}
-    coordinates = coordinate_values(skeleton, given, count)
+    skeleton, dynamics, coordinates = random_poses(path, count, rng)
     njoints = skeleton.pin_model.njoints
     wrenches = rng.normal(scale=50.0, size=(count, njoints, 6))
     wrenches[:, 0] = 0.0
@@ -54,14 +59,9 @@ def test_wrench_generalized_forces_equal_pinocchio_rnea_with_external_forces(whe
 def test_wrench_generalized_forces_of_several_sets_at_once_are_each_sets():
     """A leading axis of wrench sets (one per actuator) gives each set's
     generalized forces, as one call per set does."""
-    model = read_osim(SAMPLE)
-    skeleton = build_skeleton(model)
-    dynamics = build_dynamics(skeleton)
     rng = np.random.default_rng(5)
     count = 8
-    given = {c: rng.uniform(*model.coordinates[c].range, count)
-             for c in independent_coordinates(skeleton)}
-    coordinates = coordinate_values(skeleton, given, count)
+    skeleton, dynamics, coordinates = random_poses(SAMPLE, count, rng)
     sets = rng.normal(scale=20.0, size=(3, count, skeleton.pin_model.njoints, 6))
     sets[:, :, 0] = 0.0
     sets[0, :, 3:] = 0.0  # the sets load different joints
