@@ -48,6 +48,7 @@ def forces(setup_files, results_dir, criterion, passive, actuator_files, reserve
     from muscleopt.forces.setup import (read_static_optimization_setup,
                                         static_optimization_outputs)
     from muscleopt.forces.storage import activation_bytes, force_bytes
+    from muscleopt.io import read_osim
     from muscleopt.io.files import check_outputs, write_all_atomically
 
     for path in (*setup_files, *actuator_files, *([moments_file] if moments_file else [])):
@@ -58,6 +59,9 @@ def forces(setup_files, results_dir, criterion, passive, actuator_files, reserve
         raise UserError(f"{moments_file}: --moments holds one trial's moments; give one --setup "
                         f"with it (got {len(setup_files)})")
     if plots_folder is not None:
+        from muscleopt.assess.plots import png_bytes
+        from muscleopt.forces.plots import FILE_NAMES, figures
+
         if plots_folder.exists() and not plots_folder.is_dir():
             raise UserError(f"{plots_folder}: --plots must be a folder, and this is a file")
         if not (plots_folder.parent if str(plots_folder.parent) else Path(".")).is_dir():
@@ -75,8 +79,6 @@ def forces(setup_files, results_dir, criterion, passive, actuator_files, reserve
         checked.extend((where, path) for path in outputs)
         plots = None
         if plots_folder is not None:
-            from muscleopt.forces.plots import FILE_NAMES
-
             plots = plots_folder / setup.name if several else plots_folder
             if plots.exists() and not plots.is_dir():
                 raise UserError(f"{plots}: --plots needs a folder here, and this is a file")
@@ -90,8 +92,6 @@ def forces(setup_files, results_dir, criterion, passive, actuator_files, reserve
     for setup, outputs, plots in jobs:
         model_file = Path(setup.model_file).resolve()
         if model_file not in models:
-            from muscleopt.io import read_osim
-
             models[model_file] = read_osim(setup.model_file)
         sharing, table = static_optimization_outputs(setup, criterion, actuator_files, reserves,
                                                      moments_file, passive, models[model_file])
@@ -106,9 +106,6 @@ def forces(setup_files, results_dir, criterion, passive, actuator_files, reserve
                      (outputs[1], force_bytes(sharing, table, setup.output_precision))]
         written = f"{outputs[0]} and {outputs[1]}"
         if plots is not None:
-            from muscleopt.assess.plots import png_bytes
-            from muscleopt.forces.plots import figures
-
             drawn = [(plots / name, png_bytes(make())) for name, make in figures(sharing)]
             contents += drawn
             folders.append(plots)
