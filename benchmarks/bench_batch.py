@@ -73,8 +73,8 @@ def _worker_peak_mib() -> float:
 
 
 def run_configuration(configuration: str, work: Path, count: int, n_eval: int) -> dict:
-    from muscleopt.batch import jobs_from_targets, run_cohort
-    from muscleopt.cache import cached_plan
+    from muscleopt.cohort.batch import jobs_from_targets, run_cohort
+    from muscleopt.cohort.cache import cached_plan
     from muscleopt.io.xml import write_all_atomically
     from muscleopt.mapping.settings import ScaleSettings
 

@@ -1,7 +1,7 @@
 """MuJoCo (MJCF) end to end (issue 16): MyoSuite's MyoLeg, 80 muscles, scaled at N=10.
 
 The reference is MyoLeg from the installed myo-sim package (a top level of our own that
-includes its files, benchmarks/scale_mjcf.py); the target is its scaled copy, each body
+includes its files, tools/scale_mjcf.py); the target is its scaled copy, each body
 with its own factors (sx, sy, sz) drawn in [0.9, 1.15] (seeded: the same target on every
 run), written as one file. Then, in separate processes of the `muscleopt` CLI:
 
@@ -12,7 +12,7 @@ run), written as one file. Then, in separate processes of the `muscleopt` CLI:
    reference and
    (a) muscleopt's OUT,
    (b) the target with MuJoCo's own lengthrange, recomputed by mj_setLengthRange on the
-       target (muscleopt.io.mjcf_lengthrange; muscles where MuJoCo's run does not
+       target (muscleopt.io.formats.mjcf_lengthrange; muscles where MuJoCo's run does not
        converge keep the target's value and are counted apart),
    (c) the target as written: its lengthrange times the Scale tool's length ratio at
        qpos0.
@@ -39,8 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import scale_mjcf  # noqa: E402  (a script beside this one)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+import scale_mjcf  # noqa: E402  (the MJCF model generator, in tools/)
 
 GOAL_SECONDS = 10.0
 FACTOR_RANGE = (0.9, 1.15)
@@ -107,7 +107,7 @@ def main(argv=None) -> int:
     parser.add_argument("--json", action="store_true")
     arguments = parser.parse_args(argv)
 
-    from muscleopt.io.mjcf_lengthrange import compute_length_ranges, muscle_actuators
+    from muscleopt.io.formats.mjcf_lengthrange import compute_length_ranges, muscle_actuators
 
     with tempfile.TemporaryDirectory(prefix="bench_mjcf_") as temporary:
         folder = arguments.keep or Path(temporary)

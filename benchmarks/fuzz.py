@@ -177,7 +177,7 @@ def check(path: Path, rng: np.random.Generator, wrapped: bool = False,
           equilibrium: bool = False, poses: int = 4) -> Outcome:
     """Read the model at ``path`` and use it as ``inspect`` and ``sample`` do."""
     from muscleopt.errors import UserError
-    from muscleopt.inspect import describe, describe_text
+    from muscleopt.mapping.inspection import describe, describe_text
     from muscleopt.io import read_osim
     from muscleopt.kinematics.skeleton import build_skeleton, coordinate_values
     from muscleopt.paths.length import musculotendon_lengths

@@ -30,7 +30,7 @@ def escape_pattern(name: str) -> str:
 
 def sweep_file(path: Path, n_eval: int, max_coordinates: int | None, tolerance: float) -> dict:
     from muscleopt.errors import UserError
-    from muscleopt.inspect import describe
+    from muscleopt.mapping.inspection import describe
     from muscleopt.io.models import read_model
     from muscleopt.kinematics.skeleton import build_skeleton
     from muscleopt.mapping.coordinates import spanned_coordinates

@@ -11,3 +11,6 @@ ROUNDOFF_ERROR = 2e-13
 # No value in a model (metres, radians, newtons) is this large; larger ones are
 # mistakes, and would overflow the geometry into inf and NaN.
 MAX_MAGNITUDE = 1e10
+# Poses per block of kinematics (paths, sampling, moment arms): bounds the
+# (joints x poses x 3 x 3) arrays.
+CHUNK = 4096

@@ -14,18 +14,23 @@ SHARED_MODELS = Path(os.environ.get("MUSCLEOPT_SHARED_MODELS", REPO.parent / "sh
 SAMPLE_MODELS = REPO / "sample_models"
 
 
-def sample_generator(name: str):
-    """A script of sample_models/ (e.g. "make_sample_urdf"), imported once."""
+def _script(folder: str, name: str):
+    """A script of the repository's ``folder`` (sample_models, tools), imported once."""
     import importlib.util
     import sys
 
     if name in sys.modules:
         return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, SAMPLE_MODELS / f"{name}.py")
+    spec = importlib.util.spec_from_file_location(name, REPO / folder / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
     spec.loader.exec_module(module)
     return module
+
+
+def sample_generator(name: str):
+    """A script of sample_models/ (e.g. "make_sample_urdf"), imported once."""
+    return _script("sample_models", name)
 
 
 # Models one folder deeper, in the real-model comparisons where they work
@@ -98,18 +103,9 @@ def mujoco_or_skip():
     return mujoco
 
 
-def benchmark_script(name: str):
-    """A script of benchmarks/ (e.g. "scale_mjcf"), imported once."""
-    import importlib.util
-    import sys
-
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, REPO / "benchmarks" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
+def tool_script(name: str):
+    """A script of tools/ (e.g. "scale_mjcf", the MJCF model generator), imported once."""
+    return _script("tools", name)
 
 
 def myosim_model(relative: str) -> Path:
@@ -117,7 +113,7 @@ def myosim_model(relative: str) -> Path:
     "legacy/elbow/myoelbow_2dof6muscles.xml"; skips without mujoco or myo-sim."""
     mujoco_or_skip()
     try:
-        models = benchmark_script("scale_mjcf").myosim_models_dir()
+        models = tool_script("scale_mjcf").myosim_models_dir()
     except ImportError:
         pytest.skip("myo-sim is not installed (pip install -e '.[test]'): MyoSuite's models")
     path = models / relative
@@ -131,7 +127,7 @@ def myosuite_models(tmp_path_factory):
     """Top-level files for MyoSuite's MyoLeg (80 muscles) and MyoArm (63), written once:
     {"myolegs": Path, "myoarm": Path} (benchmarks/scale_mjcf.write_myosuite_top_level)."""
     myosim_model("leg/assets/myolegs_chain.xml")
-    scale_mjcf = benchmark_script("scale_mjcf")
+    scale_mjcf = tool_script("scale_mjcf")
     folder = tmp_path_factory.mktemp("myosuite")
     return {name: scale_mjcf.write_myosuite_top_level(name, folder)
             for name in scale_mjcf.MYOSUITE_MODELS}

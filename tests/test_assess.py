@@ -419,8 +419,8 @@ def test_a_breached_gate_exits_1_even_quiet(capsys):
 
 def test_assess_and_batch_share_one_definition_of_the_mapping_gates(capsys):
     """The same options, help and validation in both commands; --help says exit 1."""
-    from muscleopt.assess_cli import assess
-    from muscleopt.batch_cli import batch
+    from muscleopt.cli.assess import assess
+    from muscleopt.cli.batch import batch
 
     def gate(command, name):
         return next(p for p in command.params if p.name == name)
@@ -439,8 +439,8 @@ def test_assess_and_batch_share_one_definition_of_the_mapping_gates(capsys):
 def test_assess_and_scale_share_the_definitions_of_their_common_options():
     """--sampling, --max-poses, --muscles-file and --reference-muscles-file are
     scale's (one definition in cli_options; --muscles-file repeats in assess)."""
-    from muscleopt.assess_cli import assess
-    from muscleopt.cli import scale_command
+    from muscleopt.cli.assess import assess
+    from muscleopt.cli.scale import scale_command
 
     def option(command, name):
         return next(p for p in command.params if p.name == name)

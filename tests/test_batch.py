@@ -179,7 +179,7 @@ def test_manifest_ids_outputs_and_unknown_columns(cohort, tmp_path, capsys):
     summary = pd.read_csv(out / "summary.csv").set_index("id")
     assert list(summary.index) == ["S01", "medium", "tall"]
     assert summary.target["S01"] == str(tmp_path / "models" / "short.osim")
-    from muscleopt.batch import jobs_from_manifest
+    from muscleopt.cohort.batch import jobs_from_manifest
     jobs = jobs_from_manifest(manifest, str(out))
     assert (jobs[0].height, jobs[0].mass, jobs[2].height, jobs[2].mass) == (1.62, 58.0, 1.91, None)
 
@@ -273,7 +273,7 @@ def test_globs_are_expanded_and_ids_made_unique(cohort, tmp_path, capsys):
 
 def test_a_crashed_worker_fails_its_target_alone(cohort, monkeypatch):
     """A worker process that dies takes only its target down; the pool goes on."""
-    import muscleopt.batch as batch
+    import muscleopt.cohort.batch as batch
     from muscleopt.mapping.scale import plan_reference
 
     real = batch.process_target
@@ -373,7 +373,7 @@ def test_dask_cluster_gives_the_same_files(cohort, dask_cluster, tmp_path, capsy
 def test_dask_library_yields_results_as_they_complete(cohort, dask_cluster):
     from distributed import Client
 
-    from muscleopt.batch import jobs_from_targets, run_cohort
+    from muscleopt.cohort.batch import jobs_from_targets, run_cohort
     from muscleopt.mapping.scale import plan_reference
 
     good, (broken, _) = cohort
@@ -478,7 +478,7 @@ def test_ids_that_differ_only_in_case_do_not_share_files(tmp_path):
     """On macOS and Windows, Sub_opt.osim and sub_opt.osim are one file: the
     second target would silently replace the first's outputs. Stems are made
     unique ignoring case; explicit ids that differ only in case are refused."""
-    from muscleopt.batch import jobs_from_manifest, jobs_from_targets, unique_ids
+    from muscleopt.cohort.batch import jobs_from_manifest, jobs_from_targets, unique_ids
     from muscleopt.errors import UserError
 
     assert unique_ids(["Sub", "sub", "SUB", "other"]) == ["Sub", "sub-2", "SUB-3", "other"]
@@ -495,7 +495,7 @@ def test_junit_file_stays_xml_whatever_the_messages_and_names_hold():
     """A target's name or error message may hold characters XML 1.0 cannot
     (a file name with an escape character, a control byte quoted from a
     broken file): the JUnit file must still parse, or CI loses every result."""
-    from muscleopt.batch import FAILED, OK, Job, Outcome, junit_bytes
+    from muscleopt.cohort.batch import FAILED, OK, Job, Outcome, junit_bytes
 
     job = Job("a\x1bb", "in\x01put.osim", "o.osim", "r.csv")
     outcomes = [Outcome(job, FAILED, "bad byte \x00 and \x0c in the file\nline two", 1.0),
@@ -513,7 +513,7 @@ def test_a_file_another_run_writes_meanwhile_is_not_replaced_without_force(
     another run puts at a target's output name in the meantime is not
     replaced without --force (that target fails, saying so); the others are
     written."""
-    import muscleopt.batch as batch_module
+    import muscleopt.cohort.batch as batch_module
 
     good, _ = cohort
     out = tmp_path / "out"

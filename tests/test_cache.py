@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from conftest import SAMPLE_MODELS, shared_model
-from muscleopt import cache
+from muscleopt.cohort import cache
 from muscleopt.cli import entry
 from muscleopt.mapping import scale as scale_module
 from muscleopt.mapping.scale import map_onto
 from muscleopt.mapping.settings import ScaleSettings
-from muscleopt.report import report_bytes
+from muscleopt.mapping.report import report_bytes
 
 LEG_REFERENCE, LEG_TARGET = SAMPLE_MODELS / "leg_reference.osim", SAMPLE_MODELS / "leg_target.osim"
 ARM_REFERENCE, ARM_TARGET = SAMPLE_MODELS / "arm_reference.urdf", SAMPLE_MODELS / "arm_target.urdf"

@@ -12,7 +12,7 @@ from conftest import opensim_or_skip, shared_model
 from muscleopt.cli import entry
 from muscleopt.errors import ModelError, UnsupportedError
 from muscleopt.io import read_osim
-from muscleopt.io.osim import OsimReader, normalize_component_path
+from muscleopt.io.formats.osim import OsimReader, normalize_component_path
 from muscleopt.io.xml import NAME_COLON, display_tag, parse_xml_bytes
 from muscleopt.kinematics.skeleton import build_skeleton, coordinate_values
 from muscleopt.mapping.scale import scale

@@ -449,12 +449,12 @@ def test_bad_poses(capsys, tmp_path, content, expected):
 # -- internal errors and the command line ---------------------------------------------------------
 
 def test_internal_error_is_short_and_debug_shows_it(capsys, monkeypatch):
-    import muscleopt.inspect
+    import muscleopt.mapping.inspection
 
     def broken(model):
         raise RuntimeError("something inside broke")
 
-    monkeypatch.setattr(muscleopt.inspect, "describe", broken)
+    monkeypatch.setattr(muscleopt.mapping.inspection, "describe", broken)
     message = one_line_error(capsys, "inspect", REFERENCE, code=1)
     assert message == ("muscleopt: internal error: RuntimeError: something inside broke "
                        "(run with --debug for the traceback)")

@@ -9,7 +9,8 @@ import pytest
 from conftest import opensim_or_skip, shared_model
 from muscleopt.errors import UserError
 from muscleopt.io import read_osim
-from muscleopt.io.external_loads import interpolate, read_external_loads
+from muscleopt.io.external_loads import read_external_loads
+from muscleopt.model.external_loads import interpolate
 from muscleopt.io.motion import Motion, read_motion
 from muscleopt.kinematics.dynamics import build_dynamics, external_wrenches, inverse_dynamics
 from muscleopt.kinematics.motion import coordinate_trajectories

@@ -91,7 +91,7 @@ def test_gcv_spline_without_smoothing_equals_opensim(half_order):
 
 
 def test_gcv_spline_is_read_from_osim_xml(tmp_path):
-    from muscleopt.io.osim import OsimReader
+    from muscleopt.io.formats.osim import OsimReader
     from lxml import etree
     node = etree.fromstring("<GCVSpline name='f'><half_order>3</half_order>"
                             f"<x>{' '.join(map(str, X))}</x><y>{' '.join(map(str, Y))}</y>"

@@ -161,7 +161,7 @@ def test_sample_memory_is_flat_and_rows_are_streamed(folder):
     import pandas as pd
     from muscleopt.io.models import read_model
     from muscleopt.io.tables import read_poses
-    from muscleopt.sample import sample_model
+    from muscleopt.mapping.sample import sample_model
     model = read_model(LEG_REFERENCE)
     poses = read_poses(folder / "poses_1000.csv", model)
     expected = sample_model(model, poses, muscles=["vas_lat_r", "semimem_r"])
@@ -174,9 +174,9 @@ def test_sample_writes_chunk_by_chunk(folder):
     import io
     from muscleopt.io.models import read_model
     from muscleopt.io.tables import read_poses
-    from muscleopt.sample import write_sample_csv
+    from muscleopt.mapping.sample import write_sample_csv
 
-    import muscleopt.sample as sample
+    import muscleopt.mapping.sample as sample
     model = read_model(LEG_REFERENCE)
     poses = read_poses(make.poses_rows(folder, 10_000), model)
     writes = []
@@ -387,7 +387,7 @@ def test_poses_sample_what_the_file_says(folder):
     """Knee 3, hip 4 would be the old misreading of '1,2,3,4'; here knee -1, hip 0.2 exactly."""
     import numpy as np
     from muscleopt.io.models import read_model
-    from muscleopt.sample import sample_model
+    from muscleopt.mapping.sample import sample_model
     poses = folder / "poses.csv"
     poses.write_text("knee_angle_r,hip_flexion_r\n-1,0.2\n")
     assert muscleopt("-q", "sample", LEG_REFERENCE, "--poses", poses, "-o", "s.csv",

@@ -12,7 +12,7 @@ from muscleopt.mechanics.millard_curves import (fiber_active_force_length_curve,
                                                 fiber_force_velocity_curve, tendon_force_length_curve)
 
 osim = pytest.importorskip("opensim", reason="OpenSim's Python API is needed for these tests")
-read_osim = pytest.importorskip("muscleopt.io.osim", reason="the .osim reader is needed").read_osim
+read_osim = pytest.importorskip("muscleopt.io.formats.osim", reason="the .osim reader is needed").read_osim
 
 if not SHARED.is_dir():
     pytest.skip(f"shared models not found at {SHARED}", allow_module_level=True)

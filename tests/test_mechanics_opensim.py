@@ -25,7 +25,7 @@ from muscleopt.mechanics import Status, equilibrate_mechanics, mechanics_of
 from muscleopt.paths.length import musculotendon_lengths
 
 osim = pytest.importorskip("opensim", reason="OpenSim's Python API is needed for these tests")
-read_osim = pytest.importorskip("muscleopt.io.osim", reason="the .osim reader is needed").read_osim
+read_osim = pytest.importorskip("muscleopt.io.formats.osim", reason="the .osim reader is needed").read_osim
 from opensim_poses import random_independent_values  # noqa: E402
 
 if not SHARED.is_dir():

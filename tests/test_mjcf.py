@@ -241,7 +241,7 @@ def test_the_arm_reads_lengthranges_from_class_element_and_mujoco(arm):
 
 @pytest.mark.parametrize("which, n_eval", [("arm", 8), (ELBOW, 10), (LEGS, 4)])
 def test_a_self_map_returns_every_lengthrange(which, n_eval, arm):
-    from muscleopt.io.mjcf_write import lengthrange_text
+    from muscleopt.io.formats.mjcf_write import lengthrange_text
     from muscleopt.mapping.scale import scale
 
     path = arm if which == "arm" else myo_sim_model(which)
@@ -498,7 +498,7 @@ def test_moment_arms_are_mujocos_actuator_moment_along_the_coupler(arm, rng):
 
 
 def test_the_plan_cache_key_covers_included_files(tmp_path):
-    from muscleopt.cache import plan_key
+    from muscleopt.cohort.cache import plan_key
     from muscleopt.mapping.settings import ScaleSettings
 
     (tmp_path / "parts").mkdir()

@@ -98,7 +98,7 @@ def test_an_output_outside_the_targets_folder_is_refused_in_one_line(tmp_path, c
 
 def test_an_existing_copy_is_refused_without_force_and_replaced_with_it(tmp_path, capsys,
                                                                         monkeypatch):
-    import muscleopt.cache
+    import muscleopt.cohort.cache
 
     top, included = two_files(tmp_path)
     copy = tmp_path / "parts" / "arm_opt_muscles.xml"
@@ -106,7 +106,7 @@ def test_an_existing_copy_is_refused_without_force_and_replaced_with_it(tmp_path
     before = snapshot(tmp_path)
     args = ["scale", top, top, "-o", tmp_path / "arm_opt.xml", "--n-eval", "3", "-q"]
     with monkeypatch.context() as patch:  # refused before the fit
-        patch.setattr(muscleopt.cache, "cached_plan", lambda *a, **k: pytest.fail("fitted"))
+        patch.setattr(muscleopt.cohort.cache, "cached_plan", lambda *a, **k: pytest.fail("fitted"))
         code, _, err = run_cli(capsys, *args)
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and "arm_opt_muscles.xml" in err and "exists" in err

@@ -1,4 +1,4 @@
-"""muscleopt.io.mjcf_lengthrange: MuJoCo's own mj_setLengthRange, recomputed (issue 16's
+"""muscleopt.io.formats.mjcf_lengthrange: MuJoCo's own mj_setLengthRange, recomputed (issue 16's
 baseline), on MyoSuite's models."""
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 from conftest import mujoco_or_skip, myosim_model
 from muscleopt.errors import ModelError, UserError
-from muscleopt.io.mjcf_lengthrange import compute_length_ranges, muscle_actuators
+from muscleopt.io.formats.mjcf_lengthrange import compute_length_ranges, muscle_actuators
 
 ELBOW = "legacy/elbow/myoelbow_2dof6muscles.xml"
 

@@ -11,9 +11,9 @@ from lxml import etree
 
 from conftest import SAMPLE_MODELS
 from muscleopt.errors import ModelError
-from muscleopt.io import osim as osim_reader
-from muscleopt.io import urdf as urdf_reader
-from muscleopt.io.urdf_schema import XSD
+from muscleopt.io.formats import osim as osim_reader
+from muscleopt.io.formats import urdf as urdf_reader
+from muscleopt.io.formats.urdf_schema import XSD
 from muscleopt.mechanics import MUSCLE_TYPE_REGISTRY, SUPPORTED_TYPES, muscle_type
 from muscleopt.model.description import Source, Transform, WrapObject
 from muscleopt.paths.wrapping import (NO_WRAP, WRAP_SURFACE_REGISTRY, dimensions_from_tags,

@@ -290,7 +290,7 @@ def test_rajagopal_glmax1_residual_is_opensims_far_side_wrap(tmp_path):
     from muscleopt.mapping.fit import fit_parameters
     from muscleopt.mapping.scale import plan_reference
     from muscleopt.mapping.settings import ScaleSettings
-    from muscleopt.sample import sample_model
+    from muscleopt.mapping.sample import sample_model
 
     opensim = opensim_or_skip()
     source = shared_model("opensim-models/Rajagopal2016.osim")

@@ -1,11 +1,11 @@
-"""benchmarks/scale_mjcf.py: scaled copies of MyoSuite's MJCF models (issue 16's targets),
+"""tools/scale_mjcf.py: scaled copies of MyoSuite's MJCF models (issue 16's targets),
 checked against what MuJoCo compiles from them."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from conftest import benchmark_script, mujoco_or_skip, myosim_model
+from conftest import tool_script, mujoco_or_skip, myosim_model
 
 ELBOW = "legacy/elbow/myoelbow_2dof6muscles.xml"
 OSL = "legacy/osl/myolegs_osl.xml"
@@ -14,7 +14,7 @@ OSL = "legacy/osl/myolegs_osl.xml"
 @pytest.fixture(scope="module")
 def scale_mjcf():
     mujoco_or_skip()
-    return benchmark_script("scale_mjcf")
+    return tool_script("scale_mjcf")
 
 
 def model_path(name, myosuite_models):

@@ -22,7 +22,7 @@ from muscleopt.mapping import scale as scale_module
 from muscleopt.mapping.fit import fit_parameters
 from muscleopt.mapping.scale import plan_reference, scale
 from muscleopt.mechanics import equilibrate
-from muscleopt.sample import sample_model
+from muscleopt.mapping.sample import sample_model
 
 REFERENCE = SAMPLE_MODELS / "leg_reference.osim"
 TARGET = SAMPLE_MODELS / "leg_target.osim"

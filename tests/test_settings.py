@@ -7,7 +7,7 @@ import pytest
 
 from muscleopt.cli import entry
 from muscleopt.errors import UserError
-from muscleopt.io.setup import read_setup
+from muscleopt.mapping.setup import read_setup
 from muscleopt.mapping.scale import plan_reference
 from muscleopt.mapping.settings import ScaleSettings, SettingError, pattern_list, resolve_settings
 from conftest import SAMPLE_MODELS

@@ -9,7 +9,7 @@ import pytest
 from conftest import SAMPLE_MODELS, shared_model
 from muscleopt.cli import entry
 from muscleopt.io import read_osim
-from muscleopt.io.setup import read_setup
+from muscleopt.mapping.setup import read_setup
 
 SETUP = """<?xml version="1.0" encoding="UTF-8" ?>
 <OpenSimDocument Version="30000">
@@ -145,7 +145,7 @@ def test_a_setup_without_the_pose_design_runs_the_defaults(tmp_path):
 def test_a_setup_has_an_element_for_every_setting():
     """A setting added to ScaleSettings must be given an element (else
     --write-setup would drop it and `run` would not reproduce `scale`)."""
-    from muscleopt.io.setup import ELEMENTS
+    from muscleopt.mapping.setup import ELEMENTS
     from muscleopt.mapping.settings import ScaleSettings
 
     assert set(ELEMENTS) == set(ScaleSettings.names())

@@ -19,10 +19,7 @@ from muscleopt.model import splines
 from muscleopt.model.splines import natural_spline
 
 # The collocation solvers (cubics too), and the cubics' moment equations.
-DENSE = {"DENSE_SOLVE_LIMIT": 10**9, "BANDED_SOLVE_LIMIT": 10**9, "_GENERIC_CUBIC": True}
-BANDED = {"DENSE_SOLVE_LIMIT": 0, "BANDED_SOLVE_LIMIT": 10**9, "_GENERIC_CUBIC": True}
-LAPACK = {"DENSE_SOLVE_LIMIT": 0, "BANDED_SOLVE_LIMIT": 0, "_GENERIC_CUBIC": True}
-MOMENTS = {"_GENERIC_CUBIC": False}
+DENSE, BANDED, LAPACK, MOMENTS = "dense", "banded", "lapack", "moments"
 
 
 def scipy_spline(x, y, degree):
@@ -69,19 +66,13 @@ def assert_equal_to_scipy(ours, theirs, points, rtol):
         assert error.max() < rtol, (nu, error.max())
 
 
-def solved_by(monkeypatch, path):
-    for name, value in path.items():
-        monkeypatch.setattr(splines, name, value)
-
-
 @pytest.mark.parametrize("count", [6, 50, 700])
 @pytest.mark.parametrize("degree, path", [
     (3, DENSE), (3, BANDED), (3, LAPACK), (3, MOMENTS), (5, DENSE), (5, BANDED), (5, LAPACK),
 ], ids=["3-dense", "3-banded", "3-lapack", "3-moments", "5-dense", "5-banded", "5-lapack"])
-def test_natural_spline_equals_scipy_by_every_solver(monkeypatch, degree, path, count):
-    solved_by(monkeypatch, path)
+def test_natural_spline_equals_scipy_by_every_solver(degree, path, count):
     x, y = random_data(count)
-    ours, theirs = natural_spline(x, y, degree), scipy_spline(x, y, degree)
+    ours, theirs = natural_spline(x, y, degree, solver=path), scipy_spline(x, y, degree)
     np.testing.assert_array_equal(ours.knots, theirs.t)
     np.testing.assert_allclose(ours.coefficients, theirs.c, rtol=0,
                                atol=1e-11 * np.abs(theirs.c).max())
@@ -246,8 +237,8 @@ def test_the_motion_and_load_paths_import_no_scipy():
     code = """
 import sys
 import numpy as np
-from muscleopt.io.motion import Motion
-from muscleopt.io.external_loads import interpolate
+from muscleopt.model.motion import Motion
+from muscleopt.model.external_loads import interpolate
 from muscleopt.kinematics.motion import filter_motion, quintic_spline
 time = np.round(np.linspace(0.0, 1.2, 121), 4)
 values = np.sin(np.outer(time, np.arange(1.0, 11.0)))
@@ -263,3 +254,10 @@ print(sorted(m for m in sys.modules if m == "scipy" or m.startswith("scipy.")))
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True)
     assert done.stdout.strip() == "[]", done.stdout
+
+
+def test_an_unknown_solver_or_moments_for_a_quintic_is_refused():
+    x, y = random_data(8)
+    for degree, solver in ((3, "cholesky"), (5, "moments")):
+        with pytest.raises(ValueError, match="solver"):
+            natural_spline(x, y, degree, solver=solver)

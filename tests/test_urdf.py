@@ -18,8 +18,8 @@ from opensim_poses import opensim_at_poses, random_independent_values
 from muscleopt.errors import ModelError, UnsupportedError
 from muscleopt.io import read_osim
 from muscleopt.io.models import read_model
-from muscleopt.io.urdf import read_urdf
-from muscleopt.io.urdf_schema import XSD, schema
+from muscleopt.io.formats.urdf import read_urdf
+from muscleopt.io.formats.urdf_schema import XSD, schema
 from muscleopt.kinematics.skeleton import (body_placements, build_skeleton, configurations,
                                            coordinate_values)
 from muscleopt.mapping.scale import scale
@@ -220,7 +220,7 @@ def test_schema_compiles_and_validates_the_samples():
     for which in ("reference", "target"):
         root = etree.parse(str(SAMPLE_MODELS / f"arm_{which}.urdf")).getroot()
         assert schema().validate(root.find("muscles")), schema().error_log
-    printed = subprocess.run([sys.executable, "-m", "muscleopt.io.urdf_schema"], capture_output=True,
+    printed = subprocess.run([sys.executable, "-m", "muscleopt.io.formats.urdf_schema"], capture_output=True,
                              text=True, cwd=REPO, check=True).stdout
     assert printed == XSD
 

@@ -11,7 +11,7 @@ import pytest
 
 from conftest import SAMPLE_MODELS, sample_generator
 from muscleopt.cli import entry
-from muscleopt.io.urdf import read_urdf
+from muscleopt.io.formats.urdf import read_urdf
 
 REFERENCE = SAMPLE_MODELS / "arm_reference.urdf"
 TARGET = SAMPLE_MODELS / "arm_target.urdf"

@@ -90,9 +90,9 @@ def sample(path: Path, n_poses: int = N_POSES, seed: int = SEED) -> Sampled:
     # Descriptions: the project's reader when it exists and agrees, else OpenSim's API.
     described = None
     try:
-        from muscleopt.io.osim import read_osim
+        from muscleopt.io.formats.osim import read_osim
         described = read_osim(str(path))
-        source = "muscleopt.io.osim.read_osim"
+        source = "muscleopt.io.formats.osim.read_osim"
     except Exception:
         source = "OpenSim API"
     bodies = [model.getGround()] + [model.getBodySet().get(i)

@@ -19,7 +19,7 @@ from muscleopt.cli import entry
 from muscleopt.errors import ModelError, UserError
 from muscleopt.io.formats import FORMATS, default_output_path, format_of_file
 from muscleopt.io.models import read_model
-from muscleopt.io.urdf import read_urdf
+from muscleopt.io.formats.urdf import read_urdf
 from muscleopt.io.writers import write_parameters
 from muscleopt.io.xml_edit import scan, write_child_values
 

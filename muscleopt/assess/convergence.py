@@ -20,7 +20,8 @@ import pandas as pd
 
 from muscleopt.assess.metrics import ASSESSED, _load, assess_model, assessment_plan
 from muscleopt.errors import UserError
-from muscleopt.mapping.scale import OPTIMIZED, map_onto, plan_reference
+from muscleopt.mapping.result import OPTIMIZED
+from muscleopt.mapping.scale import map_onto, plan_reference
 from muscleopt.mapping.settings import ScaleSettings, resolve_settings
 
 QUANTITIES = ("optimal_fiber_length", "tendon_slack_length", "rmse")

@@ -8,7 +8,7 @@ def __getattr__(name: str):
     # Imported on first use: `muscleopt --help` and a refused output need neither
     # numpy nor Pinocchio.
     if name == "read_osim":
-        from muscleopt.io.osim import read_osim
+        from muscleopt.io.formats.osim import read_osim
         return read_osim
     if name == "read_model":
         from muscleopt.io.models import read_model

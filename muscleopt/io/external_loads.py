@@ -17,33 +17,15 @@ Units: N, m, N m, s.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from muscleopt.errors import UserError
-from muscleopt.io.motion import Motion, read_motion
+from muscleopt.io.motion import read_motion
 from muscleopt.io.xml import child_value, document_element, parse_xml
-from muscleopt.model.splines import natural_spline
-
-
-@dataclass(frozen=True)
-class ExternalForce:
-    name: str
-    applied_to_body: str
-    force_expressed_in_body: str
-    point_expressed_in_body: str
-    force_columns: tuple[int, ...]   # 3 column indices of the data, or ()
-    point_columns: tuple[int, ...]
-    torque_columns: tuple[int, ...]
-
-
-@dataclass(frozen=True)
-class ExternalLoads:
-    file: str
-    data: Motion
-    forces: tuple[ExternalForce, ...]
+from muscleopt.model.external_loads import ExternalForce, ExternalLoads
+from muscleopt.model.motion import Motion
 
 
 def _columns(data: Motion, identifier: str | None, what: str, where: str) -> tuple[int, ...]:
@@ -109,13 +91,3 @@ def read_external_loads(path, working_directory=None) -> ExternalLoads:
             _columns(data, point_id if force_id else None, "point_identifier", where),
             _columns(data, torque_id, "torque_identifier", where)))
     return ExternalLoads(str(path), data, tuple(forces))
-
-
-def interpolate(data: Motion, columns: tuple[int, ...], time: np.ndarray) -> np.ndarray:
-    """The columns at ``time`` (N, 3), interpolated as ExternalForce does."""
-    values = data.values[:, list(columns)]
-    if data.time.size == 1:
-        return np.repeat(values, np.size(time), axis=0)
-    if data.time.size < 4:
-        return np.stack([np.interp(time, data.time, values[:, c]) for c in range(3)], axis=1)
-    return natural_spline(data.time, values, 3)(time)

@@ -16,29 +16,12 @@ Units: seconds; coordinates as in the file (see ``in_degrees``).
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 
 from muscleopt.errors import UserError
-
-
-@dataclass(frozen=True)
-class Motion:
-    """A table over time: ``time`` (N,), ``values`` (N, C), ``labels`` (C,)."""
-
-    name: str
-    time: np.ndarray
-    labels: tuple[str, ...]
-    values: np.ndarray
-    in_degrees: bool = False
-    header: Mapping[str, str] = field(default_factory=dict)
-    file: str = ""
-
-    def column(self, label: str) -> np.ndarray:
-        return self.values[:, self.labels.index(label)]
+from muscleopt.model.motion import Motion
 
 
 def coordinate_label(label: str) -> str:

@@ -18,7 +18,7 @@ def included_outputs(model: Model, output) -> dict:
     ``output`` (MJCF models whose muscles live in included files); refuses in
     one line an output those copies cannot be written for."""
     if model.format == "mjcf":
-        from muscleopt.io.mjcf_write import mjcf_included_outputs
+        from muscleopt.io.formats.mjcf_write import mjcf_included_outputs
         return mjcf_included_outputs(model, output)
     return {}
 
@@ -28,6 +28,6 @@ def write_parameter_files(model: Model, values: Mapping[str, Mapping[str, float]
     """(path, bytes) of every file of the output model: ``output`` first,
     then the copies of included files (``included_outputs``)."""
     if model.format == "mjcf":
-        from muscleopt.io.mjcf_write import write_mjcf_files
+        from muscleopt.io.formats.mjcf_write import write_mjcf_files
         return write_mjcf_files(model, values, output)
     return [(output, write_parameters(model, values))]

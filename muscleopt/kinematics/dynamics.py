@@ -224,7 +224,7 @@ def applied_external_loads(skeleton: Skeleton, loads, time: np.ndarray,
     vector taken to ground from the body it is expressed in.
     ``placements``: joint_placements of the configurations, when the caller
     has them."""
-    from muscleopt.io.external_loads import interpolate
+    from muscleopt.model.external_loads import interpolate
 
     q = configurations(skeleton, coordinates)
     count = q.shape[0]

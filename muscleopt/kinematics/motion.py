@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from muscleopt.errors import UserError
-from muscleopt.io.motion import Motion
+from muscleopt.model.motion import Motion
 from muscleopt.model.description import Model
 from muscleopt.model.splines import BSpline, natural_spline
 

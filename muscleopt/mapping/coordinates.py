@@ -18,6 +18,7 @@ import numpy as np
 
 from muscleopt.kinematics.skeleton import Skeleton, coordinate_values
 from muscleopt.model.description import Model, Muscle
+from muscleopt.paths.coordinates import path_coordinates
 from muscleopt.paths.length import musculotendon_lengths
 
 # A coordinate that changes the length by less than this over its range is
@@ -33,53 +34,6 @@ class SpannedCoordinates:
     muscle: str
     coordinates: tuple[str, ...]  # independent, unlocked, confirmed
     skipped: tuple[tuple[str, str], ...]  # (coordinate, reason)
-
-
-def _ancestors(model: Model, body: str) -> list[str]:
-    chain = [body]
-    while chain[-1] != model.ground:
-        joint = model.joint_of_body(chain[-1])
-        if joint is None:
-            break
-        chain.append(joint.parent.body)
-    return chain
-
-
-def joints_between(model: Model, bodies) -> list[str]:
-    """Joints on the tree paths joining ``bodies`` (in the given order) through
-    their lowest common ancestor."""
-    chains = {body: _ancestors(model, body) for body in dict.fromkeys(bodies)}
-    common = set.intersection(*(set(chain) for chain in chains.values()))
-    joints: list[str] = []
-    for chain in chains.values():
-        for body in chain:
-            if body in common:
-                break
-            joint = model.joint_of_body(body)
-            if joint is not None and joint.name not in joints:
-                joints.append(joint.name)
-    return joints
-
-
-def path_coordinates(model: Model, muscle: Muscle) -> list[str]:
-    """The coordinates (dependent ones as they are) that can move the
-    muscle's path: those of the joints between the bodies it touches (through
-    their lowest common ancestor), distal joints first as the published tool
-    lists them, then those of its conditional and moving path points."""
-    # Insertion first, so that joints come distal first.
-    bodies = [point.frame.body for point in reversed(muscle.path)]
-    bodies += [model.wrap_objects[w.wrap_object].body for w in muscle.wraps]
-    joints = {joint.name: joint for joint in model.joints}
-    raw: list[str] = []
-    for joint_name in joints_between(model, bodies):
-        raw.extend(joints[joint_name].coordinates)
-    for point in muscle.path:
-        if point.coordinate:
-            raw.append(point.coordinate)
-        for entry in point.location_functions or ():
-            if entry and entry[0]:
-                raw.append(entry[0])
-    return raw
 
 
 def candidate_coordinates(model: Model, muscle: Muscle) -> tuple[list[str], list[tuple[str, str]]]:

@@ -183,8 +183,6 @@ def force_scaling(result, settings: ForceSettings) -> ForceScaling:
     """The maximum isometric force of each muscle of ``result`` (a
     ScaleResult) under ``settings``; its reference and target give F_ref,
     l_o,ref and the target's values before, its fit l_o,new."""
-    from muscleopt.mapping.scale import OPTIMIZED
-
     ratio = settings.ratio()
     sigma = settings.specific_tension
     entries = []
@@ -199,7 +197,7 @@ def force_scaling(result, settings: ForceSettings) -> ForceScaling:
         common = dict(muscle=muscle.muscle,
                       reference_max_isometric_force=reference.max_isometric_force,
                       max_isometric_force_before=before, volume_before=volume_before)
-        if not settings.enabled or muscle.status != OPTIMIZED:
+        if not settings.enabled or not muscle.is_optimized:
             reason = ""
             if settings.enabled:
                 reason = (f"max_isometric_force kept: the muscle was {muscle.status} by the "

@@ -17,12 +17,11 @@ from typing import Iterable
 
 import numpy as np
 
+from muscleopt.constants import CHUNK
 from muscleopt.kinematics.skeleton import Skeleton, coordinate_values
 from muscleopt.mapping.design import PoseDesign
 from muscleopt.paths.length import musculotendon_lengths
 
-# Poses per block of kinematics: bounds the (joints x poses x 3 x 3) arrays.
-CHUNK = 4096
 # Poses per equilibrium solve: bounds the solver's temporaries. Fixed (not a
 # parameter) because the solver's warm start depends on the block's lengths:
 # the equilibria are then a function of the design alone.

@@ -221,7 +221,7 @@ MUSCLE_TYPE_REGISTRY: tuple[MuscleType, ...] = (
     # A URDF <Muscle> names no OpenSim type: the dimensionless Hill model after Zajac (1989).
     MuscleType("Hill", _hill, element="Muscle", opensim=False,
                inextensible_tendon=inextensible_tendon.hill),
-    # MJCF <muscle> (muscleopt.io.mjcf): L0 and LT from range and lengthrange.
+    # MJCF <muscle> (muscleopt.io.formats.mjcf): L0 and LT from range and lengthrange.
     MuscleType("MuJoCoMuscle", mujoco_muscle.build, opensim=False, signed_tendon_length=True,
                urdf=False),
 )

@@ -44,9 +44,9 @@ import numpy as np
 # resampling can make MAX_RESAMPLE_SIZE = 100,000 rows.
 DENSE_SOLVE_LIMIT = 350
 BANDED_SOLVE_LIMIT = 20_000
-# Cubics take the moment equations (below), whatever their size; True sends
-# them through the collocation system like other degrees (for the tests).
-_GENERIC_CUBIC = False
+# natural_spline's solver: "auto" (cubics by the moment equations below,
+# whatever their size; other degrees by size, as above), or one named.
+SOLVERS = ("auto", "moments", "dense", "banded", "lapack")
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,14 +90,19 @@ class BSpline:
         return total
 
 
-def natural_spline(x, y, degree: int) -> BSpline:
+def natural_spline(x, y, degree: int, solver: str = "auto") -> BSpline:
     """The natural interpolating spline of odd ``degree`` = 2m - 1 through
     (x_i, y_i) along axis 0 of ``y`` (n, ...). ``x`` strictly increasing,
-    n >= max(2, m); ValueError otherwise."""
+    n >= max(2, m); ValueError otherwise. ``solver`` (one of SOLVERS) picks
+    how the coefficients are solved for: every one gives the same spline to
+    rounding ("moments" is for cubics only)."""
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
     if degree < 1 or degree % 2 == 0:
         raise ValueError(f"a natural spline has odd degree, not {degree}")
+    if solver not in SOLVERS or (solver == "moments" and degree != 3):
+        raise ValueError(f"natural_spline: solver {solver!r} is not one of {SOLVERS} "
+                         "(moments for cubics only)")
     if x.ndim != 1 or x.size < 2 or y.shape[:1] != x.shape:
         raise ValueError(f"natural_spline needs x (n,), n >= 2, and y (n, ...); got x "
                          f"{x.shape}, y {y.shape}")
@@ -110,7 +115,7 @@ def natural_spline(x, y, degree: int) -> BSpline:
         raise ValueError(f"a natural spline of degree {k} needs at least {half} points, not {n}")
     orders = list(range(half, k))  # the derivatives that vanish at each end
     knots = np.concatenate([np.full(k + 1, x[0]), x[1:-1], np.full(k + 1, x[-1])])
-    if k == 3 and not _GENERIC_CUBIC:
+    if k == 3 and solver in ("auto", "moments"):
         coefficients = _natural_cubic_coefficients(x, y.reshape(n, -1))
         return BSpline(knots, coefficients.reshape((n + 2,) + y.shape[1:]), 3, 1)
     size = n + k - 1
@@ -124,11 +129,14 @@ def natural_spline(x, y, degree: int) -> BSpline:
     rhs[lead:lead + n - 2] = flat[1:-1]
     rhs[-1] = flat[-1]
     first, values = _conditions(knots, k, x, orders)
-    if size <= DENSE_SOLVE_LIMIT:
+    if solver == "auto":
+        solver = ("dense" if size <= DENSE_SOLVE_LIMIT else
+                  "banded" if size <= BANDED_SOLVE_LIMIT else "lapack")
+    if solver == "dense":
         matrix = np.zeros((size, size))
         matrix[np.arange(size)[:, None], first[:, None] + np.arange(k + 1)] = values
         coefficients = np.linalg.solve(matrix, rhs)
-    elif size <= BANDED_SOLVE_LIMIT:
+    elif solver == "banded":
         coefficients = _banded_solve(first, values, half - 1, rhs)
     else:
         coefficients = _lapack_banded_solve(first, values, half - 1, rhs)

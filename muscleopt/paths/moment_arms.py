@@ -43,8 +43,8 @@ import numpy as np
 
 from muscleopt.kinematics.skeleton import (Skeleton, ancestor_joints, axis_slopes,
                                            bodies_on_joints, configurations, joint_placements)
-from muscleopt.mapping.coordinates import path_coordinates
-from muscleopt.mapping.sampling import CHUNK
+from muscleopt.paths.coordinates import path_coordinates
+from muscleopt.constants import CHUNK
 from muscleopt.paths.length import path_points, straight_path_length, wrap_frame
 from muscleopt.paths.wrapping.path import compute_wrapped_path
 

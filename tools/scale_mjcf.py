@@ -40,8 +40,8 @@ Lengths are in metres, angles as the model's `<compiler angle>` says.
 Also writes small top-level files for MyoSuite's MyoLeg and MyoArm (installed from the
 `myo-sim` package) that `<include>` their assets, tendons, muscles and chain by path.
 
-    python benchmarks/scale_mjcf.py MODEL.xml OUT_FOLDER --factor 1.1
-    python benchmarks/scale_mjcf.py --myolegs OUT_FOLDER          # writes the top level only
+    python tools/scale_mjcf.py MODEL.xml OUT_FOLDER --factor 1.1
+    python tools/scale_mjcf.py --myolegs OUT_FOLDER          # writes the top level only
 """
 from __future__ import annotations
 

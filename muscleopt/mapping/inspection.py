@@ -1,7 +1,8 @@
 """A model's muscles and coordinates as plain data, and as text."""
 from __future__ import annotations
 
-from muscleopt.mapping.coordinates import candidate_coordinates, joints_between
+from muscleopt.mapping.coordinates import candidate_coordinates
+from muscleopt.model.topology import joints_between
 from muscleopt.model.description import Model
 
 

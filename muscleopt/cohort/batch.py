@@ -23,7 +23,8 @@ from dataclasses import dataclass, field
 from typing import Iterable, Iterator, Sequence
 
 from muscleopt.errors import UserError
-from muscleopt.mapping.scale import ReferencePlan, ScaleResult, map_onto, require_optimized
+from muscleopt.mapping.result import ScaleResult
+from muscleopt.mapping.scale import ReferencePlan, map_onto, require_optimized
 
 OK, FAILED, GATE, NOT_RUN = "ok", "failed", "gate", "not_run"
 FALLBACKS = ("nnls", "tendon_fraction")
@@ -110,7 +111,7 @@ def _with_assessment(metrics: Metrics, plan: ReferencePlan, result: ScaleResult,
 def process_target(plan: ReferencePlan, job: Job) -> TargetResult:
     """Scale one target onto the plan; any error becomes a failed result."""
     from muscleopt.io.models import read_model
-    from muscleopt.report import report_bytes
+    from muscleopt.mapping.report import report_bytes
 
     started = time.perf_counter()
     try:

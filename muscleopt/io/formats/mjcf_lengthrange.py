@@ -24,7 +24,7 @@ import numpy as np
 from muscleopt.errors import ModelError, UserError
 
 def _mujoco(what) -> Any:
-    from muscleopt.io.mjcf import import_mujoco
+    from muscleopt.io.formats.mjcf import import_mujoco
     return import_mujoco(what, "MuJoCo's length ranges need")
 
 

@@ -2,14 +2,14 @@
 
 The same ``<muscles>`` element is either embedded in a URDF (a child of
 ``<robot>``, which URDF parsers ignore) or the root of a separate muscles
-file. The schema checks structure and value syntax; muscleopt.io.urdf then
+file. The schema checks structure and value syntax; muscleopt.io.formats.urdf then
 checks what a schema cannot (links, joints, wrap objects and coordinates that
 exist; the required muscle properties; unique names). docs/urdf-muscles.md
 documents both.
 
 Print the schema, e.g. to validate files with other tools::
 
-    python -m muscleopt.io.urdf_schema > urdf_muscles.xsd
+    python -m muscleopt.io.formats.urdf_schema > urdf_muscles.xsd
 """
 from __future__ import annotations
 

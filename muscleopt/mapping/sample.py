@@ -8,9 +8,9 @@ from typing import BinaryIO, Iterator
 
 import numpy as np
 
+from muscleopt.constants import CHUNK
 from muscleopt.errors import UserError
 from muscleopt.kinematics.skeleton import build_skeleton, coordinate_values
-from muscleopt.mapping.sampling import CHUNK
 from muscleopt.mapping.selection import select_names
 from muscleopt.mapping.settings import activation_value
 from muscleopt.model.description import Model

@@ -24,7 +24,7 @@ whose axis is the Pinocchio joint's motion subspace:
 ``floating`` and ``planar`` joints are not supported. The default pose is
 zero unless a ``<Coordinate>`` element gives a ``default_value``.
 
-The muscles are a ``<muscles>`` document (schema: muscleopt.io.urdf_schema,
+The muscles are a ``<muscles>`` document (schema: muscleopt.io.formats.urdf_schema,
 docs/urdf-muscles.md) embedded under ``<robot>`` (Pinocchio/urdfdom ignore
 it) or in a separate file given as ``muscles``. Muscles, wrap objects and
 path points mirror OpenSim's elements, so ``Muscle.properties`` holds what
@@ -50,8 +50,8 @@ import numpy as np
 
 from muscleopt.constants import MAX_MAGNITUDE
 from muscleopt.errors import ModelError, UnsupportedError, UserError
-from muscleopt.io.osim import OsimReader
-from muscleopt.io.urdf_schema import MUSCLE_TYPES, schema
+from muscleopt.io.formats.osim import OsimReader
+from muscleopt.io.formats.urdf_schema import MUSCLE_TYPES, schema
 from muscleopt.io.xml import parse_xml
 from muscleopt.io.xml_edit import write_child_values
 from muscleopt.mechanics.muscles import muscle_type_of_element

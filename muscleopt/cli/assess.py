@@ -8,8 +8,9 @@ from pathlib import Path
 
 import click
 
-from muscleopt.cli_options import (EXIT_GATE, design_options, mapping_gate_options,
-                                   muscles_file_option, reference_muscles_file_option)
+from muscleopt.cli.options import (EXIT_GATE, check_model_suffix, design_options,
+                                   mapping_gate_options, muscles_file_option,
+                                   reference_muscles_file_option)
 from muscleopt.errors import UserError
 
 # The option each ScaleSettings field is given with here.
@@ -181,8 +182,7 @@ def assess(obj, reference, models, n_error, sampling, max_poses, activation, mus
     inputs = [reference, reference_muscles_file, *models, *muscles_files]
     check_outputs([("--report", report), ("--write-baseline", write_baseline)], inputs, force)
     if write_baseline is not None:  # written in the format of the first MODEL's edited file
-        from muscleopt.cli import _check_model_suffix
-        _check_model_suffix(write_baseline, muscles_files[0] or models[0], "--write-baseline")
+        check_model_suffix(write_baseline, muscles_files[0] or models[0], "--write-baseline")
     if plots_folder is not None:
         if plots_folder.exists() and not plots_folder.is_dir():
             raise UserError(f"{plots_folder}: --plots must be a folder, and this is a file")

@@ -35,34 +35,34 @@ class ModelFormat:
 
 
 def _read_osim(path, muscles_file=None) -> Model:
-    from muscleopt.io.osim import read_osim
+    from muscleopt.io.formats.osim import read_osim
     if muscles_file is not None:
         raise UserError(f"{path}: --muscles-file applies to URDF models only")
     return read_osim(path)
 
 
 def _write_osim(model: Model, values) -> bytes:
-    from muscleopt.io.osim_write import write_osim_model
+    from muscleopt.io.formats.osim_write import write_osim_model
     return write_osim_model(model, values)
 
 
 def _read_urdf(path, muscles_file=None) -> Model:
-    from muscleopt.io.urdf import read_urdf
+    from muscleopt.io.formats.urdf import read_urdf
     return read_urdf(path, muscles_file)
 
 
 def _write_urdf(model: Model, values) -> bytes:
-    from muscleopt.io.urdf import write_urdf_parameters
+    from muscleopt.io.formats.urdf import write_urdf_parameters
     return write_urdf_parameters(model, values)
 
 
 def _read_mjcf(path, muscles_file=None) -> Model:
-    from muscleopt.io.mjcf import read_mjcf
+    from muscleopt.io.formats.mjcf import read_mjcf
     return read_mjcf(path, muscles_file)
 
 
 def _write_mjcf(model: Model, values) -> bytes:
-    from muscleopt.io.mjcf_write import write_mjcf_parameters
+    from muscleopt.io.formats.mjcf_write import write_mjcf_parameters
     return write_mjcf_parameters(model, values)
 
 
@@ -96,7 +96,7 @@ def format_of_file(path) -> ModelFormat:
     suffix = Path(path).suffix.lower()
     candidates = [entry for entry in FORMATS if suffix in entry.suffixes]
     if len(candidates) > 1:
-        from muscleopt.io.mjcf import root_element
+        from muscleopt.io.formats.mjcf import root_element
         root = root_element(path)
         chosen = [entry for entry in candidates if root in entry.root_elements]
         candidates = chosen or [entry for entry in candidates if not entry.root_elements]

@@ -79,7 +79,7 @@ def _file_digest(path) -> str:
 
 def _included_files(reference) -> list:
     """The files the reference includes (MJCF <include>), which the plan depends on too."""
-    from muscleopt.io.mjcf import included_files
+    from muscleopt.io.formats.mjcf import included_files
     return included_files(reference)
 
 

@@ -1,9 +1,4 @@
-"""The ``batch`` and ``cache`` commands (registered on the CLI's group in
-muscleopt.cli) and the cache options ``scale`` shares.
-
-This module imports muscleopt.cli only inside the commands, so either
-module may be imported first.
-"""
+"""The `muscleopt batch` command: a cohort of targets scaled from one reference."""
 from __future__ import annotations
 
 import json
@@ -14,30 +9,13 @@ from pathlib import Path
 
 import click
 
-from muscleopt.cli_options import (EXIT_GATE, mapping_gate_options,
+from muscleopt.cli.options import (EXIT_GATE, EXIT_INTERRUPTED, FORCE_OPTIONS, cache_folder,
+                                   cache_options, mapping_gate_options, parse_range,
                                    reference_muscles_file_option, reference_subject_options,
-                                   sampling_options)
+                                   sampling_options, scale_settings)
+from muscleopt.cli.progress import Progress
 
 EXIT_GATE_OR_FAILED = EXIT_GATE  # a failed target, like a breached gate, is a result
-EXIT_INTERRUPTED = 130
-
-
-def cache_options(function):
-    """--cache DIR / --no-cache: where reference plans are kept."""
-    function = click.option("--no-cache", is_flag=True,
-                            help="Neither read nor store the reference plan in the cache.")(function)
-    return click.option("--cache", "cache_dir", type=click.Path(path_type=Path), default=None,
-                        help="Folder of cached reference plans (default: the user's cache "
-                             "directory, e.g. ~/.cache/muscleopt).")(function)
-
-
-def cache_folder(cache_dir, no_cache):
-    """The cache folder the options ask for, None without a cache."""
-    from muscleopt.cache import default_cache_dir
-
-    if no_cache:
-        return None
-    return cache_dir if cache_dir is not None else default_cache_dir()
 
 
 def _check_number(name, value):
@@ -51,7 +29,6 @@ def _with_force_scaling(jobs, manifest, method, reference_height, reference_mass
                         specific_tension):
     """Each job with its subject's ForceSettings (height and mass from the
     manifest); a subject without the values its method needs is a usage error."""
-    from muscleopt.cli import FORCE_OPTIONS
     from muscleopt.errors import UserError
     from muscleopt.mapping.force import ForceSettings, MissingSettingError, used_by
     from muscleopt.mapping.settings import SettingError
@@ -141,9 +118,8 @@ def batch(obj, reference, targets, manifest, out_dir, n_eval, min_increment, sam
       muscleopt batch reference.osim --manifest cohort.csv --out-dir optimized \\
           --dask tcp://scheduler:8786
     """
-    from muscleopt import batch as cohort
-    from muscleopt.cache import cached_plan
-    from muscleopt.cli import Progress, _parse_range, scale_settings
+    from muscleopt.cohort import batch as cohort
+    from muscleopt.cohort.cache import cached_plan
     from muscleopt.errors import UserError
     from muscleopt.io.files import check_outputs, write_all_atomically
     from muscleopt.mapping.settings import pattern_list
@@ -152,7 +128,7 @@ def batch(obj, reference, targets, manifest, out_dir, n_eval, min_increment, sam
     settings = scale_settings(
         n_eval=n_eval, sampling=sampling,
         max_poses=max_poses,
-        activation=activation, fiber_range=_parse_range(fiber_range),
+        activation=activation, fiber_range=parse_range(fiber_range),
         min_increment_degrees=min_increment,
         muscles=pattern_list(muscle_patterns), coordinates=pattern_list(coordinate_patterns))
     _check_number("--max-rmse-mm", max_rmse_mm)
@@ -289,50 +265,3 @@ def _json_value(value):
     if value == "" or (isinstance(value, float) and not math.isfinite(value)):
         return None
     return value
-
-
-@click.group()
-def cache():
-    """Inspect or empty the cache of reference plans.
-
-    \b
-    Examples:
-      muscleopt cache info
-      muscleopt cache clear --cache /scratch/muscleopt-cache
-    """
-
-
-@cache.command()
-@click.option("--cache", "cache_dir", type=click.Path(path_type=Path), default=None,
-              help="The cache folder (default: the user's cache directory).")
-@click.option("--format", "output_format", type=click.Choice(["text", "json"]), default="text")
-def info(cache_dir, output_format):
-    """The cache's folder, entries and size."""
-    from muscleopt.cache import cache_info
-
-    described = cache_info(cache_folder(cache_dir, False))
-    if output_format == "json":
-        click.echo(json.dumps(described, indent=2))
-        return
-    count = len(described["entries"])
-    click.echo(f"{described['directory']}: {count} {'entry' if count == 1 else 'entries'}, "
-               f"{described['bytes'] / 1e6:.1f} MB")
-    for entry in described["entries"]:
-        if "corrupt" in entry:
-            click.echo(f"  {entry['file']}: corrupt ({entry['corrupt']})")
-            continue
-        settings = ", ".join(f"{k}={v}" for k, v in (entry.get("settings") or {}).items()
-                             if v is not None)
-        click.echo(f"  {entry['reference']} ({entry['muscles']} muscles; {settings}) "
-                   f"{entry['bytes'] / 1e6:.1f} MB, {entry['created']}")
-
-
-@cache.command()
-@click.option("--cache", "cache_dir", type=click.Path(path_type=Path), default=None,
-              help="The cache folder (default: the user's cache directory).")
-def clear(cache_dir):
-    """Remove every cached reference plan."""
-    from muscleopt.cache import clear_cache
-
-    folder = cache_folder(cache_dir, False)
-    click.echo(f"removed {clear_cache(folder)} entries from {folder}", err=True)

@@ -484,7 +484,7 @@ class _Shift(Function):
 def _with_held_joint_notes(muscles, joints, wrap_objects):
     """Each muscle whose path crosses a ball or free joint says so (the
     report's warnings): those joints are not sampled."""
-    from muscleopt.mapping.coordinates import joints_between
+    from muscleopt.model.topology import joints_between
 
     held = {j.name: j.type for j in joints if j.type in ("ball", "free")}
     if not held:
