@@ -8,6 +8,7 @@ import pandas as pd
 import pytest
 
 from conftest import shared_model
+from muscleopt import __version__
 from muscleopt.cli import entry
 
 GAIT = "opensim-models/gait10dof18musc.osim"
@@ -45,15 +46,21 @@ def test_scale_writes_model_report_and_changes_only_two_values(tmp_path, capsys)
     assert written.tendon_slack_length == pytest.approx(row.tendon_slack_length, rel=1e-12)
 
 
-def test_scale_json_report_and_default_output_name(tmp_path, capsys):
+def test_scale_json_report_and_default_output_name(tmp_path, capsys, monkeypatch):
+    """The default output goes into the current folder, not next to the target."""
     reference = shared_model(GAIT)
-    target = tmp_path / "subject.osim"
+    target = tmp_path / "models" / "subject.osim"
+    target.parent.mkdir()
     target.write_bytes(shared_model(SUBJECT).read_bytes())
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
     report = tmp_path / "report.json"
     code, out, err = run(capsys, "-q", "scale", reference, target, "--n-eval", "3", "--report",
                          report, "--muscles", "soleus_*,tib_ant_r")
     assert code == 0, err
-    assert (tmp_path / "subject_opt_N3.osim").exists()
+    assert sorted(p.name for p in work.iterdir()) == ["subject_opt_N3.osim"]
+    assert sorted(p.name for p in target.parent.iterdir()) == ["subject.osim"]
     document = json.loads(report.read_text())
     assert sorted(m["muscle"] for m in document["muscles"]) == ["soleus_l", "soleus_r", "tib_ant_r"]
     assert all(m["status"] == "optimized" for m in document["muscles"])
@@ -178,3 +185,33 @@ def test_the_command_line_runs_blas_on_one_thread_unless_told(given, expected):
     done = subprocess.run([sys.executable, "-c", script, expected], capture_output=True,
                           text=True, timeout=60, env=env)
     assert done.returncode == 0 and done.stdout.strip() == expected, done.stderr
+
+
+@pytest.mark.parametrize("command", [
+    ["scale"], ["run"], ["sample"], ["inspect"], ["assess"], ["batch"], ["forces"],
+    ["cache"], ["cache", "info"], ["cache", "clear"]], ids=" ".join)
+def test_global_options_are_accepted_after_every_command(capsys, command):
+    """-q, -v, --debug and --version go before or after any command, as the
+    README says."""
+    code = entry([*command, "-q", "-v", "--debug", "--version"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert captured.out.strip() == f"muscleopt, version {__version__}"
+
+
+def test_a_bare_muscleopt_prints_its_help(capsys):
+    code = entry([])
+    captured = capsys.readouterr()
+    assert code == 0 and captured.err == ""
+    assert captured.out.startswith("Usage: muscleopt") and "Commands:" in captured.out
+
+
+def test_cache_clear_is_quiet_with_q(capsys, tmp_path):
+    from muscleopt.cohort.cache import default_cache_dir
+
+    folder = default_cache_dir()  # conftest gives every test its own
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / ("plan-" + "0" * 64 + ".npz")).write_bytes(b"x")
+    assert entry(["cache", "clear", "-q"]) == 0
+    assert capsys.readouterr().err == ""
+    assert not any(folder.iterdir())

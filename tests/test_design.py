@@ -5,6 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -277,14 +278,19 @@ def test_design_label_names_the_designs_used():
     # the knee and ankle groups (3 and 9) keep their grids.
     (("--max-poses", "26"), "leg_opt_N3_S16.osim"),
 ])
-def test_the_default_output_is_named_by_the_designs_used(tmp_path, capsys, options, name):
+def test_the_default_output_is_named_by_the_designs_used(tmp_path, capsys, monkeypatch, options,
+                                                         name):
     target = tmp_path / "leg.osim"
     target.write_bytes(TARGET.read_bytes())
     report = tmp_path / "report.csv"
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)  # the default output goes into the current folder
     code = entry(["-q", "scale", str(REFERENCE), str(target), "--n-eval", "3",
                   "--report", str(report), *options])
     assert code == 0, capsys.readouterr().err
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([name, "leg.osim", "report.csv"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["leg.osim", "report.csv", "work"]
+    assert [p.name for p in work.iterdir()] == [name]
     kinds = set(pd.read_csv(report).sampling)
     assert ("N3" in name) == ("grid" in kinds) and ("_S" in name) == ("sobol" in kinds)
 
@@ -298,9 +304,10 @@ def test_an_existing_default_output_is_refused_before_any_sampling(tmp_path, cap
     target.write_bytes(TARGET.read_bytes())
     options = ["scale", str(REFERENCE), str(target), "--n-eval", "3", "--sampling", "sobol",
                "--max-poses", "64"]
+    monkeypatch.chdir(tmp_path)
     if cached:
         assert entry(["-q", *options, "-o", str(tmp_path / "first.osim")]) == 0
-    existing = tmp_path / "leg_opt_S64.osim"
+    existing = Path("leg_opt_S64.osim")
     existing.write_text("mine")
 
     def refused(*args, **kwargs):

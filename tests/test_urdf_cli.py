@@ -49,6 +49,28 @@ def test_scale_sample_pair_end_to_end(tmp_path, capfd):
     assert "Error" not in captured.err  # nothing from urdfdom
 
 
+def test_urdf_files_named_xml_go_by_their_root_element(tmp_path, capfd):
+    """ref.xml and target.xml holding URDF (<robot>) are URDF, as a model
+    with any other suffix goes by its root element: the values equal those
+    of the .urdf files, and the output is URDF."""
+    reference, target = tmp_path / "ref.xml", tmp_path / "target.xml"
+    reference.write_bytes(REFERENCE.read_bytes())
+    target.write_bytes(TARGET.read_bytes())
+    reports = tmp_path / "xml.csv", tmp_path / "urdf.csv"
+    assert entry(["-q", "scale", str(reference), str(target), "-o", str(tmp_path / "opt.xml"),
+                  "--report", str(reports[0]), "--n-eval", "4"]) == 0, capfd.readouterr().err
+    assert entry(["-q", "scale", str(REFERENCE), str(TARGET), "-o", str(tmp_path / "opt.urdf"),
+                  "--report", str(reports[1]), "--n-eval", "4"]) == 0, capfd.readouterr().err
+    a, b = pd.read_csv(reports[0]), pd.read_csv(reports[1])
+    assert (a[list(TAGS)] == b[list(TAGS)]).all().all()
+    assert (tmp_path / "opt.xml").read_bytes() == (tmp_path / "opt.urdf").read_bytes()
+    other = tmp_path / "arm.model"
+    other.write_bytes(REFERENCE.read_bytes())
+    assert entry(["inspect", str(other)]) == 0
+    out = capfd.readouterr().out
+    assert "urdf version 1" in out and "9 muscles" in out
+
+
 def test_scale_with_muscles_files_writes_the_muscles_file(tmp_path):
     """With --muscles-file the values live in the muscles file: scale writes
     that file (to -o), only the two values per muscle changed; the URDF is

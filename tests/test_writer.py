@@ -441,11 +441,17 @@ def test_utf16_files_are_refused_with_a_reason(tmp_path):
 # -- the format registry --------------------------------------------------------------------
 
 def test_default_output_names():
-    assert default_output_path(Path("d/leg.osim")) == Path("d/leg_opt_N10.osim")
-    assert default_output_path(Path("d/arm.urdf"), None, "N5") == Path("d/arm_opt_N5.urdf")
+    """In the current folder; next to the edited file when it must sit there."""
+    assert default_output_path(Path("d/leg.osim")) == Path("leg_opt_N10.osim")
+    assert default_output_path(Path("d/arm.urdf"), None, "N5") == Path("arm_opt_N5.urdf")
     assert default_output_path(Path("d/arm.urdf"), Path("e/m.xml"), "S4096") == \
-        Path("e/m_opt_S4096.xml")
-    with pytest.raises(UserError, match=r"x.stl: unknown model format \(expected .osim or .urdf\)"):
+        Path("m_opt_S4096.xml")
+    assert default_output_path(Path("d/arm.urdf"), Path("e/m.xml"), "N5", beside_target=True) == \
+        Path("e/m_opt_N5.xml")
+    assert default_output_path(Path("d/leg.osim"), beside_target=True) == Path("d/leg_opt_N10.osim")
+    with pytest.raises(UserError, match=r"x.stl: unknown model format \(expected a name ending in "
+                                        r"\.osim or \.xml or \.urdf, or a root element "
+                                        r"<OpenSimDocument> or <robot> or <mujoco>\)"):
         default_output_path(Path("x.stl"), None, "N10")
 
 

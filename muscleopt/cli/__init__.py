@@ -23,7 +23,8 @@ from muscleopt.cli.options import (EXIT_INTERNAL_ERROR, EXIT_INTERRUPTED,  # noq
 from muscleopt.errors import UserError  # noqa: E402
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(context_settings={"help_option_names": ["-h", "--help"]},
+             invoke_without_command=True, no_args_is_help=False)
 @click.version_option(__version__, prog_name="muscleopt")
 @click.option("-q", "--quiet", is_flag=True, help="Print no messages, only results.")
 @click.option("-v", "--verbose", is_flag=True, help="Print more detail.")
@@ -40,6 +41,9 @@ def main(context, quiet, verbose, debug):
       muscleopt sample MODEL.osim --poses POSES.csv -o LENGTHS.csv
     """
     context.obj = Context(quiet, verbose, debug)
+    if context.invoked_subcommand is None:
+        # A bare `muscleopt` asks what there is: the help, on stdout, exit 0.
+        click.echo(context.get_help())
 
 
 # One module a command, each registered here.

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from pathlib import Path
 
 import click
 
 from muscleopt.cli.options import (EXIT_GATE, check_model_suffix, design_options,
-                                   mapping_gate_options, muscles_file_option,
+                                   global_options, mapping_gate_options, muscles_file_option,
                                    reference_muscles_file_option)
 from muscleopt.errors import UserError
 
@@ -98,6 +99,7 @@ def report_bytes(assessment, path: Path, convergence=None) -> bytes:
 
 @click.command(name="assess", short_help="How closely models track the reference's normalized "
                                          "fiber lengths (the paper's metrics, plots).")
+@global_options
 @click.argument("reference", type=click.Path(path_type=Path))
 @click.argument("models", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--n-error", type=int, default=10, show_default=True,
@@ -156,6 +158,7 @@ def assess(obj, reference, models, n_error, sampling, max_poses, activation, mus
     from muscleopt.io.files import check_outputs, write_all_atomically
     from muscleopt.io.models import read_model
 
+    started = time.perf_counter()
     quiet = getattr(obj, "quiet", False)
 
     def info(message: str) -> None:
@@ -237,7 +240,7 @@ def assess(obj, reference, models, n_error, sampling, max_poses, activation, mus
     if written:
         info("wrote " + ", ".join(written))
     info(f"assessed {len(assessment.models)} models at N_error = {n_error} "
-         f"in {assessment.seconds:.2f} s")
+         f"in {time.perf_counter() - started:.2f} s")
 
     failures = gate_failures(frame, max_rmse=max_rmse,
                              max_mean_error_percent=max_mean_error_percent)

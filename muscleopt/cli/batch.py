@@ -10,7 +10,8 @@ from pathlib import Path
 import click
 
 from muscleopt.cli.options import (EXIT_GATE, EXIT_INTERRUPTED, FORCE_OPTIONS, cache_folder,
-                                   cache_options, mapping_gate_options, parse_range,
+                                   cache_options, global_options, mapping_gate_options,
+                                   parse_range,
                                    reference_muscles_file_option, reference_subject_options,
                                    sampling_options, scale_settings)
 from muscleopt.cli.progress import Progress
@@ -59,6 +60,7 @@ def _with_force_scaling(jobs, manifest, method, reference_height, reference_mass
 
 
 @click.command()
+@global_options
 @click.argument("reference", type=click.Path(path_type=Path))
 @click.argument("targets", nargs=-1, type=click.Path(path_type=Path))
 @click.option("--manifest", type=click.Path(path_type=Path), default=None,

@@ -6,10 +6,11 @@ from pathlib import Path
 
 import click
 
-from muscleopt.cli.options import cache_folder
+from muscleopt.cli.options import cache_folder, global_options
 
 
 @click.group()
+@global_options
 def cache():
     """Inspect or empty the cache of reference plans.
 
@@ -21,6 +22,7 @@ def cache():
 
 
 @cache.command()
+@global_options
 @click.option("--cache", "cache_dir", type=click.Path(path_type=Path), default=None,
               help="The cache folder (default: the user's cache directory).")
 @click.option("--format", "output_format", type=click.Choice(["text", "json"]), default="text")
@@ -46,11 +48,13 @@ def info(cache_dir, output_format):
 
 
 @cache.command()
+@global_options
 @click.option("--cache", "cache_dir", type=click.Path(path_type=Path), default=None,
               help="The cache folder (default: the user's cache directory).")
-def clear(cache_dir):
+@click.pass_obj
+def clear(obj, cache_dir):
     """Remove every cached reference plan."""
     from muscleopt.cohort.cache import clear_cache
 
     folder = cache_folder(cache_dir, False)
-    click.echo(f"removed {clear_cache(folder)} entries from {folder}", err=True)
+    obj.info(f"removed {clear_cache(folder)} entries from {folder}")

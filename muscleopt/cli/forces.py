@@ -7,10 +7,12 @@ from pathlib import Path
 
 import click
 
+from muscleopt.cli.options import global_options
 from muscleopt.errors import UserError
 
 
 @click.command("forces")
+@global_options
 @click.option("--setup", "setup_files", required=True, multiple=True,
               type=click.Path(dir_okay=False),
               help="OpenSim AnalyzeTool setup with a StaticOptimization analysis; repeatable "
@@ -41,8 +43,9 @@ from muscleopt.errors import UserError
                    "(made if missing; its parent must exist); with several setups, into a "
                    "folder per setup name inside it.")
 @click.option("--force", is_flag=True, help="Overwrite existing outputs.")
-def forces(setup_files, results_dir, criterion, passive, actuator_files, reserves, moments_file,
-           plots_folder, force):
+@click.pass_obj
+def forces(obj, setup_files, results_dir, criterion, passive, actuator_files, reserves,
+           moments_file, plots_folder, force):
     """Muscle activations and forces that produce the motion's joint moments
     (OpenSim's static optimization), written as OpenSim writes them."""
     from muscleopt.forces.setup import (read_static_optimization_setup,
@@ -115,5 +118,6 @@ def forces(setup_files, results_dir, criterion, passive, actuator_files, reserve
     for folder in dict.fromkeys([plots_folder] + folders if folders else []):
         folder.mkdir(exist_ok=True)  # only now: a refused or failed run leaves no folder
     write_all_atomically(contents, force=force)
-    for line in lines:
-        click.echo(line)
+    if not obj.quiet:
+        for line in lines:
+            click.echo(line)

@@ -109,7 +109,9 @@ class Context:
 
 
 def global_options(command):
-    """-q/-v/--debug accepted after the command too (``muscleopt scale A B -q``)."""
+    """--version, -q/-v/--debug accepted after the command too (``muscleopt scale A B -q``)."""
+    from muscleopt import __version__
+
     def flag(attribute):
         def callback(context, parameter, value):
             if value:
@@ -121,7 +123,7 @@ def global_options(command):
                                    (("--debug",), "debug", "Show the traceback of internal errors.")):
         command = click.option(*names, attribute + "_", is_flag=True, expose_value=False,
                                callback=flag(attribute), help=text)(command)
-    return command
+    return click.version_option(__version__, prog_name="muscleopt")(command)
 
 
 def parse_range(text: str | None):

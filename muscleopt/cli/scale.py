@@ -23,7 +23,7 @@ def run_scale(obj, reference, target, settings, *, output, report, force, output
     from muscleopt.io.formats import default_output_path
     from muscleopt.io.formats.mjcf import included_files
     from muscleopt.io.models import read_model
-    from muscleopt.io.writers import included_outputs
+    from muscleopt.io.writers import included_outputs, written_beside_target
     from muscleopt.mapping.design import design_label
     from muscleopt.mapping.scale import map_onto, require_optimized
     from muscleopt.mapping.report import check_report_path, report_bytes, report_records, summary_text
@@ -50,7 +50,8 @@ def run_scale(obj, reference, target, settings, *, output, report, force, output
         before any sampling), and checked as the other outputs."""
         nonlocal output
         output = default_output_path(target, muscles_file,
-                                     design_label(designs.values(), settings.n_eval))
+                                     design_label(designs.values(), settings.n_eval),
+                                     beside_target=written_beside_target(target_model))
         refuse(output, target_model)
 
     refuse(output)
@@ -99,8 +100,9 @@ def run_scale(obj, reference, target, settings, *, output, report, force, output
 @click.argument("reference", type=click.Path(path_type=Path))
 @click.argument("target", type=click.Path(path_type=Path))
 @click.option("-o", "--output", type=click.Path(path_type=Path), default=None,
-              help="Optimized model (default: <target stem>_opt_N<N> next to the target; "
-                   "_opt_S<P> for Sobol designs of P poses, _opt_N<N>_S<P> for both).")
+              help="Optimized model (default: <target stem>_opt_N<N> in the current folder; "
+                   "_opt_S<P> for Sobol designs of P poses, _opt_N<N>_S<P> for both; next to "
+                   "the target for an MJCF model whose muscles live in included files).")
 @click.option("--report", type=click.Path(path_type=Path), default=None,
               help="Per-muscle report, .csv or .json.")
 @sampling_options

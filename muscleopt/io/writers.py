@@ -23,6 +23,16 @@ def included_outputs(model: Model, output) -> dict:
     return {}
 
 
+def written_beside_target(model: Model) -> bool:
+    """Whether the output must sit next to the target: an MJCF model whose
+    muscles live in included files (their copies' includes resolve from the
+    output's folder)."""
+    if model.format == "mjcf":
+        from muscleopt.io.formats.mjcf_write import muscles_in_included_files
+        return muscles_in_included_files(model)
+    return False
+
+
 def write_parameter_files(model: Model, values: Mapping[str, Mapping[str, float]],
                           output) -> list:
     """(path, bytes) of every file of the output model: ``output`` first,

@@ -29,8 +29,8 @@ class ModelFormat:
     # The file whose copy receives the new values: the target itself, or a
     # sidecar file (the URDF's muscles file) when one is given.
     edited_file: Callable[[Path, Path | None], Path]
-    # When several formats share a suffix (.xml), the root element of the
-    # file decides; a format without root elements takes the rest.
+    # The root elements of its files: when several formats share a suffix
+    # (.xml), or the suffix is none of theirs, the file's root element decides.
     root_elements: tuple[str, ...] = ()
 
 
@@ -74,32 +74,38 @@ def _sidecar_or_target(target: Path, muscles_file: Path | None) -> Path:
     return muscles_file if muscles_file is not None else target
 
 
+# The first format of a suffix reads such files whose root element is no
+# format's (OpenSim's reader then says what the file is not).
 FORMATS: tuple[ModelFormat, ...] = (
     ModelFormat("OpenSim", (".osim", ".xml"), ("osim3", "osim4"), _read_osim, _write_osim,
-                _the_target),
-    ModelFormat("URDF with muscles", (".urdf",), ("urdf",), _read_urdf, _write_urdf,
-                _sidecar_or_target),
+                _the_target, root_elements=("OpenSimDocument",)),
+    ModelFormat("URDF with muscles", (".urdf", ".xml"), ("urdf",), _read_urdf, _write_urdf,
+                _sidecar_or_target, root_elements=("robot",)),
     ModelFormat("MuJoCo (MJCF)", (".xml",), ("mjcf",), _read_mjcf, _write_mjcf, _the_target,
                 root_elements=("mujoco",)),
 )
 
 
 def _expected() -> str:
-    suffixes = [s for f in FORMATS for s in f.suffixes if s != ".xml"]
-    return " or ".join(suffixes)
+    suffixes = list(dict.fromkeys(s for f in FORMATS for s in f.suffixes))
+    roots = [f"<{root}>" for f in FORMATS for root in f.root_elements]
+    return f"a name ending in {' or '.join(suffixes)}, or a root element {' or '.join(roots)}"
 
 
 def format_of_file(path) -> ModelFormat:
-    """The format of a model file, by its name's suffix; among the formats
-    sharing a suffix, by the file's root element (read cheaply, without a
-    parse: <mujoco> is MJCF, anything else OpenSim's)."""
+    """The format of a model file, by its name's suffix; where formats share
+    the suffix (.xml) or none has it, by the file's root element (read
+    cheaply, without a parse): <OpenSimDocument> OpenSim, <robot> URDF,
+    <mujoco> MJCF."""
     suffix = Path(path).suffix.lower()
     candidates = [entry for entry in FORMATS if suffix in entry.suffixes]
-    if len(candidates) > 1:
-        from muscleopt.io.formats.mjcf import root_element
-        root = root_element(path)
-        chosen = [entry for entry in candidates if root in entry.root_elements]
-        candidates = chosen or [entry for entry in candidates if not entry.root_elements]
+    if len(candidates) == 1:
+        return candidates[0]
+    from muscleopt.io.formats.mjcf import root_element
+    root = root_element(path)
+    chosen = [entry for entry in (candidates or FORMATS) if root in entry.root_elements]
+    if chosen:
+        return chosen[0]
     if candidates:
         return candidates[0]
     raise UserError(f"{path}: unknown model format (expected {_expected()})")
@@ -113,13 +119,17 @@ def format_of_model(model: Model) -> ModelFormat:
     raise UserError(f"{model.file}: cannot write models of format {model.format}")
 
 
-def default_output_path(target, muscles_file=None, designs: str = "N10") -> Path:
+def default_output_path(target, muscles_file=None, designs: str = "N10",
+                        beside_target: bool = False) -> Path:
     """Where ``scale`` writes the optimized model when not told:
-    ``<stem>_opt_<designs><suffix>`` next to the edited file (the target, or
-    the sidecar muscles file when the format keeps muscles in one);
-    ``designs`` says how the poses were chosen
+    ``<stem>_opt_<designs><suffix>`` of the edited file (the target, or the
+    sidecar muscles file when the format keeps muscles in one), in the
+    current folder, or next to the edited file with ``beside_target`` (an
+    MJCF model whose muscles live in included files: its copies must resolve
+    their includes from there); ``designs`` says how the poses were chosen
     (``muscleopt.mapping.design.design_label``: N10, S65536, N10_S65536)."""
     target = Path(target)
     edited = format_of_file(target).edited_file(
         target, None if muscles_file is None else Path(muscles_file))
-    return edited.with_name(f"{edited.stem}_opt_{designs}{edited.suffix}")
+    name = f"{edited.stem}_opt_{designs}{edited.suffix}"
+    return edited.with_name(name) if beside_target else Path(name)

@@ -198,6 +198,11 @@ def _copied(model: Model):
     return top, tree, owner, [path for path in tree if path in copied]
 
 
+def muscles_in_included_files(model: Model) -> bool:
+    """Whether some of the model's muscle actuators live in included files."""
+    return bool(_copied(model)[3])
+
+
 def mjcf_included_outputs(model: Model, output) -> dict[Path, Path]:
     """{included file: its copy} for the files ``write_mjcf_files`` writes
     besides ``output`` (empty when the model's muscles are all in its own
