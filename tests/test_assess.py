@@ -339,7 +339,7 @@ def test_parameter_and_fiber_length_figures_show_what_they_say(leg_assessment):
     assert axes.get_xlabel().endswith("[deg]") and axes.get_ylabel() == "normalized fiber length [-]"
     assert "RMSE" in axes.get_title(loc="left")
     labels = [line.get_label() for line in axes.get_lines()]
-    assert labels == ["leg_target.osim", "scaletool:leg_target.osim", "reference"]
+    assert labels == ["leg_target.osim", "Scale tool baseline (leg_target.osim)", "reference"]
     used = leg_assessment.models[0].muscle("soleus_r").used
     assert axes.get_lines()[-1].get_xydata().shape[0] == np.count_nonzero(used)
     several = fiber_length_figure(leg_assessment, "glut_med_r").axes[0]
@@ -358,6 +358,10 @@ def test_convergence_figure_and_the_list_of_figures(leg_assessment):
     muscle_lines = [line for line in figure.axes[0].get_lines() if line.get_gid()]
     assert [line.get_gid() for line in muscle_lines] == list(profile.muscles)
     assert np.array_equal(muscle_lines[0].get_ydata(), profile.changes["optimal_fiber_length"][0])
+    # One colour a muscle (not all grey), and each muscle named in the legend.
+    assert len({line.get_color() for line in muscle_lines}) == len(profile.muscles)
+    legend = figure.axes[-1].get_legend()
+    assert [t.get_text() for t in legend.get_texts()] == list(profile.muscles)
     names = [name for name, _ in figures(leg_assessment, profile)]
     assert names[:2] == ["summary.png", "parameter_changes.png"] and names[-1] == "convergence.png"
     assert len(names) == 2 + 13 + 1

@@ -279,3 +279,20 @@ def test_weak_muscles_warn_and_shade_the_frames_they_cannot_balance(capsys, tmp_
     for figure in (activation_figure(sharing), force_figure(sharing)):
         bands = [p for p in figure.axes[0].patches if p.get_gid() == "infeasible"]
         assert bands and f"{count} infeasible" in figure.get_suptitle()
+
+
+def test_small_activations_are_not_squashed_and_the_first_colours_differ():
+    """An axis from 0 to the data's top (not to 1 when every activation is
+    below 0.2), and the first six line colours far apart (arm26's TRIlong and
+    TRImed were alike)."""
+    import matplotlib.colors
+
+    from muscleopt.forces.plots import LINE_COLOURS
+
+    sharing = synthetic_sharing(muscles=6)
+    sharing.activations[:] = np.clip(sharing.activations, 0.0, 0.19)
+    axes = activation_figure(sharing).axes[0]
+    assert axes.get_ylim()[0] == 0.0 and axes.get_ylim()[1] < 0.25
+    rgb = np.array([matplotlib.colors.to_rgb(c) for c in LINE_COLOURS[:6]])
+    distance = np.linalg.norm(rgb[:, None] - rgb[None], axis=2)[np.triu_indices(6, 1)]
+    assert distance.min() > 0.29

@@ -11,6 +11,7 @@ from __future__ import annotations
 import io
 import math
 import re
+import textwrap
 
 import numpy as np
 
@@ -44,6 +45,22 @@ def _styled(function):
 
 def colour(index: int) -> str:
     return MODEL_COLOURS[index % len(MODEL_COLOURS)]
+
+
+# Distinct colours for many lines (a convergence profile's muscles): tab20's hues.
+MUSCLE_COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
+                  "#7f7f7f", "#bcbd22", "#17becf", "#aec7e8", "#ffbb78", "#98df8a", "#ff9896",
+                  "#c5b0d5", "#c49c94", "#f7b6d2", "#c7c7c7", "#dbdb8d", "#9edae5"]
+# Up to this many muscles are named in a convergence figure's legend.
+MAX_LEGEND_MUSCLES = 20
+BASELINE_PREFIX = "scaletool:"
+
+
+def display_name(model_name: str) -> str:
+    """A model's name as a legend shows it: the Scale-tool baseline said in words."""
+    if model_name.startswith(BASELINE_PREFIX):
+        return f"Scale tool baseline ({model_name[len(BASELINE_PREFIX):]})"
+    return model_name
 
 
 def _coordinate_label(reference, name: str) -> tuple[str, float]:
@@ -81,22 +98,24 @@ def fiber_length_figure(assessment, muscle: str):
     else:
         order = np.argsort(first.reference_fiber_length[used], kind="stable")
         x = np.arange(1, order.size + 1)
-        axes.set_xlabel(f"pose, ordered by the reference's value ({' × '.join(first.coordinates)})")
+        # Wrapped: a muscle over many coordinates would push the label off the figure.
+        axes.set_xlabel(textwrap.fill(f"pose, ordered by the reference's value "
+                                      f"({' × '.join(first.coordinates)})", 90))
     reference = first.reference_fiber_length[used][order]
     titles = [muscle]
     for i, model, a in entries:
         values = a.model_fiber_length[used][order]
         if single:
-            axes.plot(x, values, color=colour(i), linewidth=1.1, label=model.name)
+            axes.plot(x, values, color=colour(i), linewidth=1.1, label=display_name(model.name))
         else:
             # Many poses: the model's values as dots, their spread along the
             # ordering (10th to 90th percentile of a moving window) as a band.
             axes.plot(x, values, ".", color=colour(i), markersize=2.5, alpha=0.45,
-                      label=model.name)
+                      label=display_name(model.name))
             low, high = _moving_band(values)
             axes.fill_between(x, low, high, color=colour(i), alpha=0.25, linewidth=0)
         if a.metrics is not None:
-            titles.append(f"RMSE {a.metrics.rmse:.4f}  {model.name}")
+            titles.append(f"RMSE {a.metrics.rmse:.4f}  {display_name(model.name)}")
     axes.plot(x, reference, color=REFERENCE_COLOUR, linewidth=1.6, label="reference", zorder=5)
     axes.set_ylabel("normalized fiber length [-]")
     axes.set_title("\n".join(titles), loc="left")
@@ -139,7 +158,7 @@ def _grouped_bars(axes, assessment, names, value, error=None):
             heights.append(value(muscle) if muscle is not None else math.nan)
             errors.append(error(muscle) if (error and muscle is not None) else math.nan)
         offset = (i - (count - 1) / 2) * width
-        axes.bar(positions + offset, heights, width, color=colour(i), label=model.name,
+        axes.bar(positions + offset, heights, width, color=colour(i), label=display_name(model.name),
                  yerr=errors if error else None, capsize=1.5 if error else 0,
                  error_kw={"elinewidth": 0.7, "ecolor": "0.25"})
     axes.set_xticks(positions, names, rotation=60, ha="right", rotation_mode="anchor")
@@ -205,8 +224,11 @@ def convergence_figure(result):
     later = np.asarray(result.n_evals[1:])
     for axes, quantity in zip(panels, QUANTITIES):
         changes = result.changes[quantity]
+        named = len(result.muscles) <= MAX_LEGEND_MUSCLES
         for i, name in enumerate(result.muscles):
-            axes.plot(later, changes[i], color="0.35", linewidth=0.8, alpha=0.8, gid=name)
+            axes.plot(later, changes[i], color=MUSCLE_COLOURS[i % len(MUSCLE_COLOURS)],
+                      linewidth=1.0, alpha=0.9, gid=name,
+                      label=name if named and axes is panels[-1] else None)
         axes.axhline(result.tolerance, color="#D55E00", linestyle="--", linewidth=1.0,
                      label=f"tolerance {result.tolerance:g} %")
         if result.n_eval_converged is not None:
@@ -222,6 +244,12 @@ def convergence_figure(result):
         axes.set_ylim(bottom=0)
     panels[0].set_ylabel("change from previous n_eval [%]")
     panels[0].legend(loc="upper right", frameon=False)
+    if len(result.muscles) and len(result.muscles) <= MAX_LEGEND_MUSCLES:
+        # One colour a muscle, named once, beside the last panel.
+        panels[-1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), frameon=False,
+                          ncols=1 if len(result.muscles) <= 10 else 2, borderaxespad=0.0,
+                          handles=[line for line in panels[-1].get_lines()
+                                   if line.get_gid() in result.muscles])
     return figure
 
 

@@ -19,10 +19,11 @@ import numpy as np
 from muscleopt.assess.plots import STYLE
 
 MAX_LINES_PER_PANEL = 10
-# Colour-blind safer qualitative colours; past ten lines in a panel the
-# line style changes too.
-LINE_COLOURS = ["#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#000000",
-                "#F0E442", "#999999", "#882255"]
+# Colour-blind safer qualitative colours, ordered so that the first six (a
+# small model's panel, arm26's) are far apart: sky blue (like blue) and
+# vermillion (like orange) come later; past ten lines the line style changes too.
+LINE_COLOURS = ["#0072B2", "#E69F00", "#009E73", "#CC79A7", "#000000", "#999999", "#56B4E9",
+                "#D55E00", "#882255", "#F0E442"]
 LINE_STYLES = ["-", "--", ":", "-."]
 INFEASIBLE_COLOUR = "#D55E00"
 OTHER_GROUP = "other"
@@ -114,8 +115,8 @@ def _over_time(sharing, values: np.ndarray, quantity: str, unit: str, groups=Non
             shown = values[:, [index[name] for name in members]]
             if not actuator_panel and y_floor is not None and \
                     np.nanmin(shown, initial=0.0) >= y_floor:
-                # Activations from 0 to at least 1, forces from 0: comparable
-                # panels (not when an actuator's control goes negative).
+                # From 0 to the data's top (activations of 0.01-0.2 are not
+                # squashed under an axis to 1; not when a control goes negative).
                 low, high = axes.get_ylim()
                 axes.set_ylim(y_floor, max(high, y_ceiling) if y_ceiling is not None else high)
             axes.set_title(title, loc="left")
@@ -157,7 +158,7 @@ def activation_figure(sharing, groups=None):
     """Activations over time, one panel per group of ``groups`` (default
     ``muscle_groups(sharing)``), infeasible frames shaded."""
     return _over_time(sharing, np.asarray(sharing.activations), "activation", "-", groups,
-                      y_floor=0.0, y_ceiling=1.0)
+                      y_floor=0.0)
 
 
 def force_figure(sharing, groups=None):
