@@ -22,8 +22,8 @@ MAX_LINES_PER_PANEL = 10
 # Colour-blind safer qualitative colours, ordered so that the first six (a
 # small model's panel, arm26's) are far apart: sky blue (like blue) and
 # vermillion (like orange) come later; past ten lines the line style changes too.
-LINE_COLOURS = ["#0072B2", "#E69F00", "#009E73", "#CC79A7", "#000000", "#999999", "#56B4E9",
-                "#D55E00", "#882255", "#F0E442"]
+LINE_COLOURS = ["#0072B2", "#E69F00", "#009E73", "#CC79A7", "#000000", "#882255", "#56B4E9",
+                "#D55E00", "#999999", "#F0E442"]
 LINE_STYLES = ["-", "--", ":", "-."]
 INFEASIBLE_COLOUR = "#D55E00"
 OTHER_GROUP = "other"
