@@ -134,7 +134,14 @@ def test_a_target_over_a_gate_is_gate_and_the_others_ok(cohort, tmp_path, capsys
     changes = summary[["max_abs_change_percent_optimal_fiber_length",
                        "max_abs_change_percent_tendon_slack_length"]].astype(float)
     assert changes.loc["tall"].max() > 20 and changes.loc[["short", "medium"]].max().max() < 20
-    assert re.fullmatch(r"\|change of l_[os]\| [\d.]+ % > 20 %(; .*)?", summary.message["tall"])
+    # The message names the muscle that changes most (as the report shows it).
+    match = re.fullmatch(r"(\w+): \|change of l_([os])\| ([\d.]+) % > 20 %(; .*)?",
+                         summary.message["tall"])
+    assert match, summary.message["tall"]
+    report = pd.read_csv(out / "tall_report.csv").set_index("muscle")
+    column = {"o": "optimal_fiber_length", "s": "tendon_slack_length"}[match.group(2)]
+    changes_tall = report[f"{column}_change_percent"].abs()
+    assert match.group(1) == changes_tall.idxmax()
     # Over a gate still writes its files: they are valid results, only not accepted.
     assert (out / "tall_opt.osim").exists()
     suite, cases = junit_cases(junit)
@@ -450,6 +457,12 @@ def test_assess_gates_fail_a_poor_mapping(cohort, tmp_path, capsys):
         expected = "gate" if worst[name] > limit else "ok"
         assert gated.status[name] == expected, (name, gated.message[name])
     assert "normalized fiber length rmse" in gated.message[worst.idxmax()]
+    # The summary and the message name the worst muscle.
+    muscle = gated.worst_fiber_rmse_muscle[worst.idxmax()]
+    assert gated.message[worst.idxmax()].startswith(f"{muscle}: ")
+    assessed = assess_models(REFERENCE, [tmp_path / "gated" / f"{worst.idxmax()}_opt.osim"],
+                             n_error=int(N_EVAL)).report()
+    assert muscle == assessed.set_index("muscle").rmse.idxmax()
 
 
 def test_a_target_nothing_could_be_optimized_in_fails_as_scale_refuses_it(tmp_path, capsys):

@@ -59,6 +59,14 @@ class Metrics:
     # optimized model against the reference (muscleopt.assess), over the assessed muscles.
     worst_fiber_rmse: float = math.nan
     worst_mean_error_percent: float = math.nan
+    # The muscle behind each worst value ("" when there is none), and the skipped ones:
+    # a gate's message names them.
+    worst_rmse_muscle: str = ""
+    max_change_muscle_optimal_fiber_length: str = ""
+    max_change_muscle_tendon_slack_length: str = ""
+    worst_fiber_rmse_muscle: str = ""
+    worst_mean_error_muscle: str = ""
+    skipped_muscles: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -76,21 +84,34 @@ class TargetResult:
     metrics: Metrics | None = None
 
 
-def metrics_of(result: ScaleResult) -> Metrics:
-    def largest(values):
-        values = [abs(v) for v in values if math.isfinite(v)]
-        return max(values) if values else math.nan
+def _largest(values: dict[str, float]) -> tuple[float, str]:
+    """The largest |value| and its muscle; (NaN, "") when none is finite."""
+    finite = {name: abs(v) for name, v in values.items() if math.isfinite(v)}
+    if not finite:
+        return math.nan, ""
+    name = max(finite, key=finite.get)
+    return finite[name], name
 
+
+def metrics_of(result: ScaleResult) -> Metrics:
     optimized = result.optimized
     change = lambda after, before: 100.0 * (after - before) / before if before else math.nan
+    rmse, rmse_muscle = _largest({m.muscle: 1000.0 * m.fit.rmse for m in optimized})
+    fiber, fiber_muscle = _largest({m.muscle: change(m.optimal_fiber_length,
+                                                     m.target_optimal_fiber_length_before)
+                                    for m in optimized})
+    tendon, tendon_muscle = _largest({m.muscle: change(m.tendon_slack_length,
+                                                       m.target_tendon_slack_length_before)
+                                      for m in optimized})
     return Metrics(
         optimized=len(optimized), skipped=len(result.muscles) - len(optimized),
         fallbacks={method: sum(1 for m in optimized if m.method == method) for method in FALLBACKS},
-        worst_rmse_mm=largest(1000.0 * m.fit.rmse for m in optimized),
-        max_change_percent_optimal_fiber_length=largest(
-            change(m.optimal_fiber_length, m.target_optimal_fiber_length_before) for m in optimized),
-        max_change_percent_tendon_slack_length=largest(
-            change(m.tendon_slack_length, m.target_tendon_slack_length_before) for m in optimized))
+        worst_rmse_mm=rmse, worst_rmse_muscle=rmse_muscle,
+        max_change_percent_optimal_fiber_length=fiber,
+        max_change_muscle_optimal_fiber_length=fiber_muscle,
+        max_change_percent_tendon_slack_length=tendon,
+        max_change_muscle_tendon_slack_length=tendon_muscle,
+        skipped_muscles=tuple(m.muscle for m in result.muscles if not m.is_optimized))
 
 
 def _with_assessment(metrics: Metrics, plan: ReferencePlan, result: ScaleResult,
@@ -103,9 +124,10 @@ def _with_assessment(metrics: Metrics, plan: ReferencePlan, result: ScaleResult,
 
     frame = assess_models(plan, [result.optimized_model()], names=[job.id]).report()
     assessed = frame[frame.status == ASSESSED]
-    worst = lambda column: float(assessed[column].max()) if len(assessed) else math.nan
-    return replace(metrics, worst_fiber_rmse=worst("rmse"),
-                   worst_mean_error_percent=worst("mean_error_percent"))
+    rmse, rmse_muscle = _largest(dict(zip(assessed.muscle, assessed.rmse)))
+    error, error_muscle = _largest(dict(zip(assessed.muscle, assessed.mean_error_percent)))
+    return replace(metrics, worst_fiber_rmse=rmse, worst_fiber_rmse_muscle=rmse_muscle,
+                   worst_mean_error_percent=error, worst_mean_error_muscle=error_muscle)
 
 
 def process_target(plan: ReferencePlan, job: Job) -> TargetResult:
@@ -153,25 +175,34 @@ def gate_breaches(metrics: Metrics, gates: Gates) -> list[str]:
     """The gates the numbers breach, in words (empty: none)."""
     breaches = []
     if gates.max_rmse_mm is not None and metrics.worst_rmse_mm > gates.max_rmse_mm:
-        breaches.append(f"rmse {metrics.worst_rmse_mm:.3g} mm > {gates.max_rmse_mm:g} mm")
+        breaches.append(f"{metrics.worst_rmse_muscle}: rmse {metrics.worst_rmse_mm:.3g} mm > "
+                        f"{gates.max_rmse_mm:g} mm")
     if gates.max_change_percent is not None:
-        for label, value in (("l_o", metrics.max_change_percent_optimal_fiber_length),
-                             ("l_s", metrics.max_change_percent_tendon_slack_length)):
+        for label, value, muscle in (
+                ("l_o", metrics.max_change_percent_optimal_fiber_length,
+                 metrics.max_change_muscle_optimal_fiber_length),
+                ("l_s", metrics.max_change_percent_tendon_slack_length,
+                 metrics.max_change_muscle_tendon_slack_length)):
             if value > gates.max_change_percent:
-                breaches.append(f"|change of {label}| {value:.3g} % > {gates.max_change_percent:g} %")
+                breaches.append(f"{muscle}: |change of {label}| {value:.3g} % > "
+                                f"{gates.max_change_percent:g} %")
     if gates.fail_on_skip and metrics.skipped:
-        breaches.append(f"{metrics.skipped} muscles skipped")
+        shown = ", ".join(metrics.skipped_muscles[:5]) + (
+            ", ..." if len(metrics.skipped_muscles) > 5 else "")
+        breaches.append(f"{metrics.skipped} muscles skipped ({shown})")
     if gates.fail_on_fallback:
         for method, count in metrics.fallbacks.items():
             if count:
                 breaches.append(f"{count} muscles through the {method} fallback")
     # NaN (nothing could be assessed) breaches an assessment gate: nothing shows it passes.
     if gates.max_fiber_rmse is not None and not metrics.worst_fiber_rmse <= gates.max_fiber_rmse:
-        breaches.append(f"normalized fiber length rmse {metrics.worst_fiber_rmse:.3g} > "
+        breaches.append(f"{metrics.worst_fiber_rmse_muscle or 'no muscle assessed'}: normalized "
+                        f"fiber length rmse {metrics.worst_fiber_rmse:.3g} > "
                         f"{gates.max_fiber_rmse:g}")
     if (gates.max_mean_error_percent is not None
             and not metrics.worst_mean_error_percent <= gates.max_mean_error_percent):
-        breaches.append(f"mean fiber length error {metrics.worst_mean_error_percent:.3g} % > "
+        breaches.append(f"{metrics.worst_mean_error_muscle or 'no muscle assessed'}: mean fiber "
+                        f"length error {metrics.worst_mean_error_percent:.3g} % > "
                         f"{gates.max_mean_error_percent:g} %")
     return breaches
 
@@ -449,9 +480,10 @@ def _check_output_format(manifest: str, line: int, output: str, edited: str) -> 
 
 SUMMARY_COLUMNS = (
     "id", "target", "output", "report", "status", "muscles_optimized", "muscles_skipped",
-    *(f"fallback_{method}" for method in FALLBACKS), "worst_rmse_mm",
+    *(f"fallback_{method}" for method in FALLBACKS), "worst_rmse_mm", "worst_rmse_muscle",
     "max_abs_change_percent_optimal_fiber_length", "max_abs_change_percent_tendon_slack_length",
-    "worst_fiber_rmse", "worst_mean_error_percent", "seconds", "message")
+    "worst_fiber_rmse", "worst_fiber_rmse_muscle", "worst_mean_error_percent",
+    "worst_mean_error_muscle", "seconds", "message")
 
 
 @dataclass(frozen=True)
@@ -485,6 +517,9 @@ def summary_row(outcome: Outcome) -> dict:
     if metrics is not None:
         row.update(muscles_optimized=metrics.optimized, muscles_skipped=metrics.skipped,
                    worst_rmse_mm=metrics.worst_rmse_mm,
+                   worst_rmse_muscle=metrics.worst_rmse_muscle,
+                   worst_fiber_rmse_muscle=metrics.worst_fiber_rmse_muscle,
+                   worst_mean_error_muscle=metrics.worst_mean_error_muscle,
                    max_abs_change_percent_optimal_fiber_length=(
                        metrics.max_change_percent_optimal_fiber_length),
                    max_abs_change_percent_tendon_slack_length=(
