@@ -449,6 +449,10 @@ def test_cli_verbose_prints_the_warnings_and_quiet_prints_nothing(tmp_path, caps
                         "the reference's [-2.0944, 0.174533]; the reference's is sampled"]
     code, out, err = run(capsys, *args)
     assert code == 0 and "warning" not in err and "2 of 2 muscles optimized" in out
+    # Without -v the table's notes say it, muscle first.
+    assert out.splitlines()[-2:] == [
+        "notes:", "  vas_lat_r: knee_angle_r: target range [-2, 0.2] differs from the "
+        "reference's [-2.0944, 0.174533]; the reference's is sampled"]
     code, out, err = run(capsys, "-q", *args)
     assert code == 0 and out == "" and err == ""
     assert (tmp_path / "out.osim").exists()
@@ -587,3 +591,16 @@ def test_a_skip_reason_names_only_the_minimum_when_the_range_drops_nothing(tmp_p
     # The range drops a pose below 0.5 too (0.245), but none that the 0.5 rule keeps.
     assert np.count_nonzero(fiber < 0.3) == 1 and np.all(fiber[fiber > 0.5] < 2.0)
     assert muscle.reason == "only 1 poses with normalized fiber length above 0.5"
+
+
+def test_the_summary_notes_are_bounded():
+    from types import SimpleNamespace
+
+    from muscleopt.mapping.report import notes_lines
+
+    result = SimpleNamespace(muscles=[SimpleNamespace(muscle=f"m{i}", warnings=("w1", "w2"))
+                                      for i in range(15)])
+    lines = notes_lines(result, limit=20)
+    assert lines[0] == "notes:" and lines[1] == "  m0: w1" and len(lines) == 22
+    assert lines[-1] == "  ... and 10 more (the report's warnings column)"
+    assert notes_lines(SimpleNamespace(muscles=[SimpleNamespace(muscle="a", warnings=())])) == []

@@ -152,4 +152,20 @@ def summary_text(result) -> str:
     lines.append(f"{optimized} of {len(frame)} muscles optimized in {result.seconds:.2f} s"
                  + (f"; maximum isometric force scaled by {result.forces.settings.method}"
                     if with_force else ""))
-    return "\n".join(lines)
+    return "\n".join(lines + notes_lines(result))
+
+
+# Notes shown under the summary table; the rest are in the report's warnings column.
+MAX_NOTES = 20
+
+
+def notes_lines(result, limit: int = MAX_NOTES) -> list[str]:
+    """The muscles' warnings (dropped poses and why, fallbacks, ill-conditioned
+    systems, ranges that differ), one line each, muscle first."""
+    notes = [f"  {m.muscle}: {warning}" for m in result.muscles for warning in m.warnings]
+    if not notes:
+        return []
+    shown = notes[:limit]
+    if len(notes) > limit:
+        shown.append(f"  ... and {len(notes) - limit} more (the report's warnings column)")
+    return ["notes:", *shown]
