@@ -161,12 +161,16 @@ def test_scale_many_samples_the_reference_once_and_equals_scale():
 
 
 def test_progress_counts_up_to_its_total_once():
+    from muscleopt.mapping.scale import PROGRESS_STEPS
+
     path = shared_model("opensim-models/gait10dof18musc.osim")
     calls = []
     scale(path, path, n_eval=3, progress=lambda done, total: calls.append((done, total)))
     done = [d for d, _ in calls]
     assert done == sorted(done) and len({t for _, t in calls}) == 1
-    assert calls[-1][0] == calls[-1][1] == 2 * 18
+    assert calls[-1][0] == calls[-1][1] == 2 * PROGRESS_STEPS
+    # Both halves report along the way: the reference's spans and samples, then each fit.
+    assert len(calls) >= 2 * 18 and calls[0][0] < PROGRESS_STEPS // 2
 
 
 def test_arnold_onto_lhdl_equals_the_algorithm_through_opensim():

@@ -25,7 +25,7 @@ def run_scale(obj, reference, target, settings, *, output, report, force, output
     from muscleopt.io.models import read_model
     from muscleopt.io.writers import included_outputs, written_beside_target
     from muscleopt.mapping.design import design_label
-    from muscleopt.mapping.scale import map_onto, require_optimized
+    from muscleopt.mapping.scale import map_onto, progress_half, require_optimized
     from muscleopt.mapping.report import check_report_path, report_bytes, report_records, summary_text
 
     def refuse(output, target_model=None):
@@ -58,7 +58,7 @@ def run_scale(obj, reference, target, settings, *, output, report, force, output
     if report is not None:
         check_report_path(report)
     progress = Progress(not obj.quiet, "scaling")
-    halves = lambda offset: lambda done, total: progress(offset * total + done, 2 * total)
+    halves = lambda offset: progress_half(progress, offset)
     try:
         target_model = read_model(target, muscles_file)
         if output is not None:

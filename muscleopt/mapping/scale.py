@@ -61,7 +61,8 @@ def plan_reference(reference, settings: ScaleSettings | None = None, *,
                    | None = None, **options) -> ReferencePlan:
     """Sample and equilibrate the reference's muscles. ``settings`` (or
     keyword ``options``, ScaleSettings fields, applied over it) as for
-    ``scale``; ``progress(done, total)`` counts sampled muscles;
+    ``scale``; ``progress(done, total)`` counts the muscles whose spanned
+    coordinates are known, then those sampled (so a long first step shows too);
     ``designs_known(designs)`` is called once the pose designs are chosen,
     before any sampling (the CLI names its default output by them)."""
     started = time.perf_counter()
@@ -74,7 +75,11 @@ def plan_reference(reference, settings: ScaleSettings | None = None, *,
         restrict = set(select_names(list(model.coordinates), settings.coordinates, "coordinate",
                                     where))
     skeleton = build_skeleton(model)
-    spans = {name: spanned_coordinates(skeleton, name, restrict) for name in chosen}
+    spans = {}
+    for name in chosen:
+        spans[name] = spanned_coordinates(skeleton, name, restrict)
+        if progress is not None:
+            progress(len(spans), 2 * len(chosen))
     groups: dict[tuple[str, ...], list[str]] = {}
     for name in chosen:
         if spans[name].coordinates:
@@ -88,12 +93,12 @@ def plan_reference(reference, settings: ScaleSettings | None = None, *,
     if designs_known is not None:
         designs_known(designs)
     samples = {}
-    total = sum(len(names) for names in groups.values())
     for coordinate_names, names in groups.items():
         samples.update(sample_reference(skeleton, designs[coordinate_names], names,
                                         settings.activation, settings.fiber_range))
-        if progress is not None:
-            progress(len(samples), total)
+        if progress is not None:  # muscles without a span count as sampled
+            progress(2 * len(chosen) - sum(len(n) for n in groups.values()) + len(samples),
+                     2 * len(chosen))
     return ReferencePlan(model, settings, tuple(chosen), spans,
                          {k: tuple(v) for k, v in groups.items()}, designs, samples,
                          time.perf_counter() - started)
@@ -199,6 +204,18 @@ def immovable_coordinates(model: Model, coordinates: Sequence[str], where: str) 
     return "; ".join(said)
 
 
+# Steps of each half of a scale's progress (the reference's plan, then the target's fit).
+PROGRESS_STEPS = 1000
+
+
+def progress_half(progress: Callable[[int, int], None], offset: int):
+    """A ``progress(done, total)`` for one half of a run (``offset`` 0: the
+    reference's plan, 1: the target's fit) that reports to ``progress`` on
+    one scale of 2 * PROGRESS_STEPS, whatever each half counts."""
+    return lambda done, total: progress(
+        round(PROGRESS_STEPS * (offset + (done / total if total else 1.0))), 2 * PROGRESS_STEPS)
+
+
 def scale(reference, target, settings: ScaleSettings | None = None, *,
           progress: Callable[[int, int], None] | None = None, **options) -> ScaleResult:
     """Map the reference's muscle operating ranges onto the target.
@@ -208,11 +225,8 @@ def scale(reference, target, settings: ScaleSettings | None = None, *,
     ``min_increment`` in radians, ``sampling`` grid | sobol | auto and its
     pose budget ``max_poses``, ...); ``progress(done, total)`` is called
     as muscles complete."""
-    # Progress over both halves: sampling the reference, then fitting the target.
     def halves(offset):
-        if progress is None:
-            return None
-        return lambda done, total: progress(offset * total + done, 2 * total)
+        return None if progress is None else progress_half(progress, offset)
 
     plan = plan_reference(reference, resolve_settings(settings, options), progress=halves(0))
     return map_onto(plan, target, halves(1))
