@@ -241,6 +241,12 @@ def run_local(plan: ReferencePlan, jobs: Sequence[Job], workers: int | None = No
     pool. Closing the generator (or Ctrl-C) cancels the jobs not yet started
     and waits for the running ones."""
     workers = max(1, min(workers or default_workers(), len(jobs) or 1))
+    if len(jobs) >= 4 * workers:
+        # Worth numba's ~1 s start-up (a Rajagopal target's wraps: 0.4 s -> 0.05 s);
+        # loaded before the fork, the workers inherit it.
+        from muscleopt.paths.wrapping import load_compiled_kernels
+
+        load_compiled_kernels()
     order = {id(job): index for index, job in enumerate(jobs)}
     pending = list(jobs)
     while pending:

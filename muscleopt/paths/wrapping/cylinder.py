@@ -18,6 +18,7 @@ from ._common import (EPS, INSIDE_RADIUS, MANDATORY_WRAP, NO_WRAP, ROUNDOFF_ERRO
                       WrapResult, closest_point_on_line, cross, dot, dsign, empty_result,
                       intersect_lines, intersect_segment_plane, norm, normalize_or_zero,
                       parse_quadrant, unit_vec3, size_tag)
+from ._compiled import kernel_module
 
 _P0 = np.array([0.0, 0.0, -1.0])  # a point of the axis (WrapCylinder.cpp static p0)
 _DN = np.array([0.0, 0.0, 1.0])   # the axis direction (static dn)
@@ -56,6 +57,12 @@ def wrap_cylinder(p1, p2, radius: float, length: float, quadrant: str = "all",
 def _wrap(p1, p2, radius, length, axis, sign, single_wrap) -> WrapResult:
     n = p1.shape[0]
     out = empty_result(n)
+    compiled = kernel_module("_cylinder_kernel")
+    if compiled is not None:  # the same arithmetic segment by segment (_cylinder_kernel.py)
+        compiled.wrap_cylinder_rows(np.ascontiguousarray(p1), np.ascontiguousarray(p2), radius,
+                                    length, axis, sign, bool(single_wrap), out["status"],
+                                    out["r1"], out["r2"], out["length"], out["has_path"])
+        return WrapResult(**out)
     with np.errstate(invalid="ignore", divide="ignore"):
         _compute(p1, p2, radius, length, axis, sign, single_wrap, out)
     return WrapResult(**out)

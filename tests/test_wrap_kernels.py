@@ -1,0 +1,124 @@
+"""The compiled wrap kernels (numba, muscleopt/paths/wrapping/_compiled.py) give
+the numpy code's results bit for bit, and load only where they pay: a plain
+`scale` never imports numba."""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import shared_model
+from muscleopt.paths.wrapping import _compiled, cylinder
+
+numba = pytest.importorskip("numba", reason="numba is not installed: only the numpy path runs")
+
+ROOT = Path(__file__).resolve().parents[1]
+FIELDS = ("status", "r1", "r2", "length", "has_path")
+
+
+def same_results(a, b) -> list[str]:
+    """The fields of two WrapResults that differ in any bit (NaN equal to NaN)."""
+    differ = [f for f in FIELDS if not np.array_equal(getattr(a, f), getattr(b, f),
+                                                      equal_nan=f in ("r1", "r2", "length"))]
+    signs = [f for f in ("r1", "r2", "length")
+             if not np.array_equal(np.signbit(getattr(a, f)), np.signbit(getattr(b, f)))]
+    return differ + signs
+
+
+def cylinder_segments(seed: int, count: int = 4000, spread: float = 0.08):
+    """Random segments around a cylinder of radius 0.03, with degenerate rows:
+    parallel to the axis, zero and negative-zero coordinates, end points equal,
+    an end point on the surface."""
+    rng = np.random.default_rng(seed)
+    p1 = rng.normal(size=(count, 3)) * spread
+    p2 = rng.normal(size=(count, 3)) * spread
+    p1[:200, :2] = p2[:200, :2]
+    p1[200:400, 0] = 0.0
+    p1[400:600, 1] = -0.0
+    p2[600:800] = p1[600:800]
+    p1[800:1000, :2] = [0.03, 0.0]
+    return p1, p2
+
+
+@pytest.mark.parametrize("quadrant", ["all", "x", "-x", "y", "-y", "z", "-z"])
+@pytest.mark.parametrize("single_wrap", [True, False])
+def test_the_compiled_cylinder_is_the_numpy_cylinder_bit_for_bit(monkeypatch, quadrant,
+                                                                   single_wrap):
+    wrapped = sliding = 0
+    for seed, radius in ((1, 0.03), (2, 0.01)):
+        p1, p2 = cylinder_segments(seed)
+        monkeypatch.setenv(_compiled.POLICY_VARIABLE, "numpy")
+        theirs = cylinder.wrap_cylinder(p1, p2, radius, 0.2, quadrant, single_wrap)
+        monkeypatch.setenv(_compiled.POLICY_VARIABLE, "compiled")
+        ours = cylinder.wrap_cylinder(p1, p2, radius, 0.2, quadrant, single_wrap)
+        assert same_results(theirs, ours) == [], (seed, radius)
+        wrapped += int(ours.wrapped.sum())
+        sliding += int((ours.has_path & (ours.length >= 2 * cylinder._SEGMENT)).sum())
+    # The cases the comparison covers: wraps, and (several wraps) sliding.
+    assert wrapped > 500 and sliding > 300
+    assert set(np.unique(theirs.status)) >= {0, 1, 3}
+
+
+def test_the_kernel_is_used_as_the_policy_says(monkeypatch):
+    monkeypatch.setenv(_compiled.POLICY_VARIABLE, "numpy")
+    assert _compiled.kernel_module("_cylinder_kernel") is None
+    assert not _compiled.load_compiled_kernels()
+    monkeypatch.setenv(_compiled.POLICY_VARIABLE, "compiled")
+    assert _compiled.kernel_module("_cylinder_kernel") is not None
+    monkeypatch.setenv(_compiled.POLICY_VARIABLE, "auto")  # numba is imported by now
+    assert _compiled.kernel_module("_cylinder_kernel") is not None
+
+
+def test_rajagopal_lengths_are_the_same_with_the_compiled_kernels(monkeypatch):
+    """Every muscle of a model full of cylinders (several wraps per path: the
+    sliding), at random poses."""
+    from muscleopt.io.osim import read_osim
+    from muscleopt.kinematics.skeleton import build_skeleton, coordinate_values
+    from muscleopt.paths.length import musculotendon_lengths
+    from muscleopt.paths.moment_arms import independent_coordinates
+
+    model = read_osim(shared_model("opensim-models/Rajagopal2016.osim"))
+    skeleton = build_skeleton(model)
+    rng = np.random.default_rng(29)
+    given = {c: rng.uniform(*model.coordinates[c].range, 300)
+             for c in independent_coordinates(skeleton)}
+    coordinates = coordinate_values(skeleton, given, 300)
+    monkeypatch.setenv(_compiled.POLICY_VARIABLE, "numpy")
+    theirs = musculotendon_lengths(skeleton, coordinates)
+    monkeypatch.setenv(_compiled.POLICY_VARIABLE, "compiled")
+    ours = musculotendon_lengths(skeleton, coordinates)
+    assert theirs.keys() == ours.keys()
+    differ = [m for m in theirs if not np.array_equal(theirs[m], ours[m])]
+    assert differ == []
+
+
+def run_python(code: str, **env) -> str:
+    import os
+
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT), **env})
+    assert done.returncode == 0, done.stderr
+    return done.stdout.strip()
+
+
+def test_a_plain_scale_of_wrapped_models_imports_no_numba(tmp_path):
+    """The sample models wrap over cylinders: the default policy keeps numpy
+    (numba's start-up is ~1 s of CPU)."""
+    sample = ROOT / "sample_models"
+    code = ("import sys\nfrom muscleopt.cli import console\n"
+            f"sys.argv = ['muscleopt', '-q', 'scale', {str(sample / 'leg_reference.osim')!r}, "
+            f"{str(sample / 'leg_target.osim')!r}, '-o', {str(tmp_path / 'out.osim')!r}]\n"
+            "try:\n    console()\nexcept SystemExit as stop:\n    assert not stop.code, stop.code\n"
+            "print('numba' in sys.modules)\n")
+    assert run_python(code, MUSCLEOPT_WRAP_KERNELS="auto") == "False"
+
+
+def test_loading_the_kernels_makes_auto_use_them():
+    code = ("from muscleopt.paths.wrapping import _compiled, load_compiled_kernels\n"
+            "before = _compiled.kernel_module('_cylinder_kernel') is None\n"
+            "print(before, load_compiled_kernels(), "
+            "_compiled.kernel_module('_cylinder_kernel') is not None)\n")
+    assert run_python(code, MUSCLEOPT_WRAP_KERNELS="auto") == "True True True"
