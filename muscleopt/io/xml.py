@@ -95,6 +95,9 @@ def value_text(element, file: str | None = None) -> str | None:
     0.1); None when it has none. Text split by a comment is refused, as
     OpenSim refuses it (Simbody's ``Xml::Element::getValue``: "is not a value
     element")."""
+    if len(element) == 0:  # no child nodes (comments included): the usual value element
+        text = element.text
+        return text.strip() or None if text is not None else None
     pieces = text_nodes(element)
     if len(pieces) > 1:
         raise ModelError("its text is split by a comment or processing instruction into "

@@ -115,6 +115,10 @@ class OsimReader:
         return kind(message, self.path, source.line, source.element)
 
     def child(self, element, tag: str):
+        if tag.isidentifier():
+            # lxml's find of a plain name: the first child element so named, no
+            # Python loop (a name with '.' or '-' would be a path expression).
+            return element.find(tag)
         for node in element:
             if node.tag == tag:
                 return node
@@ -149,9 +153,11 @@ class OsimReader:
         return self.check_numbers(node, values)
 
     def check_numbers(self, node, values: np.ndarray) -> np.ndarray:
-        if not np.all(np.isfinite(values)):
+        # A few numbers an element: Python's loop costs less than numpy's reductions.
+        numbers = values.ravel().tolist()
+        if not all(map(math.isfinite, numbers)):
             raise self.error(node, f"<{node.tag}> holds a value that is not finite")
-        if np.any(np.abs(values) > MAX_MAGNITUDE):
+        if max(map(abs, numbers), default=0.0) > MAX_MAGNITUDE:
             raise self.error(node, f"<{node.tag}> holds a value larger than {MAX_MAGNITUDE:g} "
                              "in magnitude")
         return values
