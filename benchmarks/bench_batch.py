@@ -7,7 +7,10 @@ Scale tool scales a model (Model::scale with a ScaleSet): every segment
 scaled non-uniformly, per axis, by factors drawn in [0.88, 1.12] (fixed
 seed). They are kept in the work folder and reused when present.
 
-Prints targets per minute, the reference step cold (sample, equilibrate,
+Prints targets per minute (wall time), the CPU seconds per target (the
+process and its reaped workers: local configurations) and the targets per
+minute that CPU allows on idle cores (workers x 60 / CPU per target: the
+number to compare on a shared machine), the reference step cold (sample, equilibrate,
 store in the cache) and from the cache, and the peak resident memory per
 worker. Each configuration runs in its own process, so its memory is its
 own. Run:
@@ -72,6 +75,12 @@ def _worker_peak_mib() -> float:
     return peak_mib()
 
 
+def cpu_seconds() -> float:
+    """User + system CPU of this process and its reaped children (the local workers)."""
+    return sum(r.ru_utime + r.ru_stime for r in (resource.getrusage(resource.RUSAGE_SELF),
+                                                 resource.getrusage(resource.RUSAGE_CHILDREN)))
+
+
 def run_configuration(configuration: str, work: Path, count: int, n_eval: int) -> dict:
     from muscleopt.cohort.batch import jobs_from_targets, run_cohort
     from muscleopt.cohort.cache import cached_plan
@@ -97,7 +106,7 @@ def run_configuration(configuration: str, work: Path, count: int, n_eval: int) -
                                dashboard_address=None, host="127.0.0.1")
         client = Client(cluster)
     workers = 1 if configuration == "local1" else 2
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), cpu_seconds()
     statuses = []
     for result in run_cohort(plan, jobs, workers=workers, client=client):
         statuses.append(result.status)
@@ -105,6 +114,7 @@ def run_configuration(configuration: str, work: Path, count: int, n_eval: int) -
             write_all_atomically([(result.job.output, result.model),
                                   (result.job.report, result.report)])
     seconds = time.perf_counter() - started
+    cpu = cpu_seconds() - cpu  # the workers' CPU once they are reaped (local pools)
     if client is not None:
         worker_peak = max(client.run(_worker_peak_mib).values())
         client.close()
@@ -113,6 +123,10 @@ def run_configuration(configuration: str, work: Path, count: int, n_eval: int) -
         worker_peak = peak_mib(resource.RUSAGE_CHILDREN)
     return {"configuration": configuration, "targets": len(jobs), "ok": statuses.count("ok"),
             "seconds": seconds, "targets_per_minute": 60 * len(jobs) / seconds,
+            "cpu_per_target": cpu / len(jobs) if client is None else None,
+            # On idle cores each worker has one to itself: targets/min from CPU alone.
+            "cpu_targets_per_minute": (60 * workers * len(jobs) / cpu if client is None
+                                       else None),
             "reference_cold_s": cold, "reference_cached_s": warm,
             "client_peak_mib": peak_mib(), "worker_peak_mib": worker_peak}
 
@@ -135,7 +149,8 @@ def main() -> None:
     print(f"{args.targets} scaled copies of {REFERENCE.name} in {args.work / 'cohort'} "
           f"({time.perf_counter() - started:.0f} s)", flush=True)
     print(f"{'configuration':<14} {'targets':>7} {'ok':>4} {'time [s]':>9} {'targets/min':>12} "
-          f"{'ref cold [s]':>13} {'ref cached [s]':>15} {'worker MiB':>11}")
+          f"{'ref cold [s]':>13} {'ref cached [s]':>15} {'worker MiB':>11} "
+          f"{'CPU/target [s]':>15} {'from CPU: /min':>15}")
     environment = {**os.environ, "PYTHONPATH": str(REPO)}
     for configuration in args.configuration or ["local1", "local2", "dask2"]:
         output = subprocess.run(
@@ -145,7 +160,13 @@ def main() -> None:
         r = json.loads(output.strip().splitlines()[-1])
         print(f"{r['configuration']:<14} {r['targets']:>7} {r['ok']:>4} {r['seconds']:>9.1f} "
               f"{r['targets_per_minute']:>12.1f} {r['reference_cold_s']:>13.2f} "
-              f"{r['reference_cached_s']:>15.3f} {r['worker_peak_mib']:>11.0f}", flush=True)
+              f"{r['reference_cached_s']:>15.3f} {r['worker_peak_mib']:>11.0f} "
+              f"{_optional(r['cpu_per_target'], '15.3f')} "
+              f"{_optional(r['cpu_targets_per_minute'], '15.0f')}", flush=True)
+
+
+def _optional(value, spec: str) -> str:
+    return format(value, spec) if value is not None else format("-", f">{spec.split('.')[0]}")
 
 
 if __name__ == "__main__":

@@ -1,4 +1,6 @@
-"""Per-call speed of the ellipsoid wrap (muscleopt.paths.wrapping.wrap_ellipsoid).
+"""Per-call speed of the wrap surfaces, and of wrapped musculotendon lengths.
+
+Ellipsoid (default; muscleopt.paths.wrapping.wrap_ellipsoid):
 
 Segments whose straight line crosses an elongated ellipsoid (radii like the
 Arnold 2010 model's), N per call, for each wrap method; prints the best of
@@ -7,14 +9,26 @@ wrapping package kept in DIR (e.g. the previous implementation) on the same
 segments and prints its time and the largest difference of r1, r2 and length.
 
     .venv/bin/python benchmarks/bench_wrapping.py [--n 1000] [--compare /tmp/old/wrapping]
+
+``--cylinder``: the cylinder's µs per segment (one and several wraps in the
+path: the tangent-point sliding), numpy code and compiled kernel (numba,
+issue 29) on the same segments, checked equal bit for bit. ``--lengths``:
+Rajagopal2016's musculotendon lengths at random poses (the muscles with wrap
+objects), CPU µs per muscle-pose, both ways. CPU time (process_time), best of
+--reps; the compiled kernel's start-up (numba's import and cache load) is
+printed on its own.
+
+    .venv/bin/python benchmarks/bench_wrapping.py --cylinder --lengths [--poses 2000]
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import time
 import types
+from pathlib import Path
 
 import numpy as np
 
@@ -63,12 +77,98 @@ def max_difference(a, b) -> float:
     return worst
 
 
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "models"
+POLICY = "MUSCLEOPT_WRAP_KERNELS"
+
+
+def with_policy(policy: str, fn, *args):
+    os.environ[POLICY] = policy
+    try:
+        return fn(*args)
+    finally:
+        del os.environ[POLICY]
+
+
+def best_cpu(policy: str, fn, args, reps: int) -> float:
+    """Best CPU seconds of fn(*args) over reps, under a kernel policy."""
+    return with_policy(policy, lambda: min(_cpu(fn, args) for _ in range(reps)))
+
+
+def _cpu(fn, args) -> float:
+    started = time.process_time()
+    fn(*args)
+    return time.process_time() - started
+
+
+def start_compiled() -> None:
+    from muscleopt.paths.wrapping import load_compiled_kernels
+
+    started = time.process_time()
+    if not load_compiled_kernels():
+        sys.exit("numba is not installed: no compiled kernel to measure")
+    print(f"compiled kernels' start-up (numba import, cache load): "
+          f"{time.process_time() - started:.2f} s CPU")
+
+
+def bench_cylinder(n: int, reps: int) -> None:
+    from muscleopt.paths.wrapping.cylinder import wrap_cylinder
+
+    rng = np.random.default_rng(29)
+    p1, p2 = rng.normal(size=(n, 3)) * 0.08, rng.normal(size=(n, 3)) * 0.08
+    for single in (True, False):
+        call = (p1, p2, 0.03, 0.2, "x", single)
+        a = with_policy("numpy", wrap_cylinder, *call)
+        b = with_policy("compiled", wrap_cylinder, *call)
+        same = max_difference(a, b) == 0.0
+        slow, fast = (best_cpu(p, wrap_cylinder, call, reps) for p in ("numpy", "compiled"))
+        print(f"cylinder {'one wrap ' if single else 'several '} N={n} wrapped="
+              f"{int(a.wrapped.sum()):6d}  numpy {slow / n * 1e6:6.2f} us/segment  compiled "
+              f"{fast / n * 1e6:6.3f} us/segment  ({slow / fast:5.1f}x, same bits: {same})")
+
+
+def bench_lengths(poses: int, reps: int) -> None:
+    from muscleopt.io.osim import read_osim
+    from muscleopt.kinematics.skeleton import build_skeleton, coordinate_values
+    from muscleopt.paths.length import musculotendon_lengths
+    from muscleopt.paths.moment_arms import independent_coordinates
+
+    path = SHARED / "opensim-models" / "Rajagopal2016.osim"
+    if not path.exists():
+        sys.exit(f"{path} is not here")
+    model = read_osim(path)
+    skeleton = build_skeleton(model)
+    rng = np.random.default_rng(29)
+    given = {c: rng.uniform(*model.coordinates[c].range, poses)
+             for c in independent_coordinates(skeleton)}
+    coordinates = coordinate_values(skeleton, given, poses)
+    wrapped = [m for m, muscle in model.muscles.items() if muscle.wraps]
+    call = (skeleton, coordinates, wrapped)
+    a = with_policy("numpy", musculotendon_lengths, *call)
+    b = with_policy("compiled", musculotendon_lengths, *call)
+    same = all(np.array_equal(a[m], b[m]) for m in wrapped)
+    pairs = len(wrapped) * poses
+    slow, fast = (best_cpu(p, musculotendon_lengths, call, reps) for p in ("numpy", "compiled"))
+    print(f"Rajagopal2016 lengths, {len(wrapped)} wrapped muscles x {poses} poses: numpy "
+          f"{slow / pairs * 1e6:5.2f} us/muscle-pose, compiled {fast / pairs * 1e6:5.2f} "
+          f"({slow / fast:4.1f}x, same bits: {same})")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=1000)
     parser.add_argument("--reps", type=int, default=5)
     parser.add_argument("--compare", metavar="DIR")
+    parser.add_argument("--cylinder", action="store_true")
+    parser.add_argument("--lengths", action="store_true")
+    parser.add_argument("--poses", type=int, default=2000)
     args = parser.parse_args()
+    if args.cylinder or args.lengths:
+        start_compiled()
+        if args.cylinder:
+            bench_cylinder(max(args.n, 20000), args.reps)
+        if args.lengths:
+            bench_lengths(args.poses, args.reps)
+        return
     other = load_copy(args.compare) if args.compare else None
     p1, p2 = segments(args.n)
     for method in ("hybrid", "midpoint", "axial"):

@@ -39,6 +39,8 @@ def _module(name: str):
         return importlib.import_module(f"{__package__}.{name}")
     except ImportError:  # numba not installed (or not for this platform)
         return None
+    # (numba loads a kernel's machine code at its first call: load_compiled_kernels
+    # calls each module's warm_up.)
 
 
 def kernel_module(name: str):
@@ -61,4 +63,9 @@ def load_compiled_kernels() -> bool:
     forked. False when numba is not installed or the policy is ``numpy``."""
     if policy() == "numpy":
         return False
-    return all(_module(name) is not None for name in KERNELS)
+    modules = [_module(name) for name in KERNELS]
+    if any(module is None for module in modules):
+        return False
+    for module in modules:
+        module.warm_up()
+    return True

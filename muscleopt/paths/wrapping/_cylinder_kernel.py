@@ -328,3 +328,13 @@ def wrap_cylinder_rows(p1s, p2s, radius, cylinder_length, axis, sign, single_wra
             r2s[i, k] = r2[k]
         lengths[i] = wrap_length
         has_path[i] = True
+
+
+def warm_up() -> None:
+    """Load the machine code now (numba loads or compiles it at the first
+    call): one segment, with the argument types cylinder.py passes."""
+    from ._common import empty_result
+
+    out = empty_result(1)
+    wrap_cylinder_rows(np.zeros((1, 3)), np.ones((1, 3)), 0.03, 0.2, 0, 0, False, out["status"],
+                       out["r1"], out["r2"], out["length"], out["has_path"])
