@@ -39,6 +39,8 @@ def _module(name: str):
         return importlib.import_module(f"{__package__}.{name}")
     except ImportError:  # numba not installed (or not for this platform)
         return None
+    except RuntimeError:  # numba finds no writable cache folder ("no locator available")
+        return None
     # (numba loads a kernel's machine code at its first call: load_compiled_kernels
     # calls each module's warm_up.)
 
