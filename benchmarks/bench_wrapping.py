@@ -127,7 +127,7 @@ def bench_cylinder(n: int, reps: int) -> None:
 
 
 def bench_lengths(poses: int, reps: int) -> None:
-    from muscleopt.io.osim import read_osim
+    from muscleopt.io import read_osim
     from muscleopt.kinematics.skeleton import build_skeleton, coordinate_values
     from muscleopt.paths.length import musculotendon_lengths
     from muscleopt.paths.moment_arms import independent_coordinates

@@ -75,7 +75,7 @@ def test_the_kernel_is_used_as_the_policy_says(monkeypatch):
 def test_rajagopal_lengths_are_the_same_with_the_compiled_kernels(monkeypatch):
     """Every muscle of a model full of cylinders (several wraps per path: the
     sliding), at random poses."""
-    from muscleopt.io.osim import read_osim
+    from muscleopt.io import read_osim
     from muscleopt.kinematics.skeleton import build_skeleton, coordinate_values
     from muscleopt.paths.length import musculotendon_lengths
     from muscleopt.paths.moment_arms import independent_coordinates
