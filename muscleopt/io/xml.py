@@ -179,4 +179,5 @@ def _dtd_error(name: str, data: bytes, offset: int) -> ModelError:
 
 
 def _has_entities(tree) -> bool:
-    return any(isinstance(node, etree._Entity) for node in tree.iter())
+    # lxml's filter in C (etree.Entity selects entity references only).
+    return next(tree.iter(etree.Entity), None) is not None

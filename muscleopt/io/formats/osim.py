@@ -116,9 +116,10 @@ class OsimReader:
 
     def child(self, element, tag: str):
         if tag.isidentifier():
-            # lxml's find of a plain name: the first child element so named, no
-            # Python loop (a name with '.' or '-' would be a path expression).
-            return element.find(tag)
+            # lxml's filter in C: the first child element so named (comments and
+            # processing instructions skipped), without a Python loop. (Only plain
+            # names: lxml reads '*' and '{...}' as wildcards and namespaces.)
+            return next(element.iterchildren(tag), None)
         for node in element:
             if node.tag == tag:
                 return node
@@ -821,7 +822,8 @@ class OsimReader:
     def property_value(self, node):
         if node.tag in _FUNCTION_TAGS:
             return self.function(node)
-        children = [c for c in node if isinstance(c.tag, str)]
+        # (len counts every child node: most properties have none)
+        children = [c for c in node if isinstance(c.tag, str)] if len(node) else []
         if children:
             if len(children) == 1 and children[0].tag in _FUNCTION_TAGS:
                 return self.function(children[0])
