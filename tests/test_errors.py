@@ -137,8 +137,12 @@ def test_not_an_opensim_model(capsys, tmp_path, content, expected):
 
 
 def test_unknown_model_format(capsys, tmp_path):
+    """A suffix no format has goes by the root element; neither known: one line."""
     path = tmp_path / "model.txt"
     path.write_text(TEXT)
+    code, out, err = run(capsys, "inspect", path)
+    assert code == 0 and "muscles" in out, err  # <OpenSimDocument>: an OpenSim model
+    path.write_text("<?xml version='1.0'?>\n<scene><thing/></scene>\n")
     assert "unknown model format" in one_line_error(capsys, "inspect", path)
 
 
