@@ -71,7 +71,8 @@ def blocks(document: str) -> list[Block]:
             while j < len(lines) and not lines[j].startswith("```"):
                 j += 1
             body, start, end = lines[i + 1:j], i, j + 1
-        elif line.startswith("    ") and line.strip() and (i == 0 or not lines[i - 1].strip()) \
+        elif line.startswith("    ") and line.strip() and \
+                (i == 0 or not lines[i - 1].strip() or MARKER.search(lines[i - 1])) \
                 and not line.lstrip().startswith(("-", "|", "*")):
             j = i
             while j < len(lines) and (lines[j].startswith("    ") or not lines[j].strip()):
@@ -215,3 +216,6 @@ def test_the_block_reader_finds_commands_and_their_outputs():
         ["x.osim", "r.csv"]
     readme = blocks("README.md")
     assert any(b.kind == "shell" and b.text.startswith("python3 -m venv") for b in readme)
+    # A block right under its marker is a block, and carries the marker.
+    marked = [b for b in readme if b.skip is not None]
+    assert any(b.text.startswith(".venv/bin/python benchmarks/bench_scale.py") for b in marked)
