@@ -116,3 +116,68 @@ def setup_file(folder: Path, output: str = "out.osim", tools: int = 1) -> Path:
     tool = TOOL.format(target=LEG_TARGET, reference=LEG_REFERENCE, output=output)
     path.write_text(SETUP.format(tools=tool * tools))
     return path
+
+
+LEG_COORDINATES = ("pelvis_tilt", "pelvis_list", "pelvis_rotation", "pelvis_tx", "pelvis_ty",
+                   "pelvis_tz", "hip_flexion_r", "hip_adduction_r", "hip_rotation_r",
+                   "knee_angle_r", "ankle_angle_r")
+
+
+def leg_motion(folder: Path, rows: int = 41, name: str = "motion.mot", columns=LEG_COORDINATES,
+               value=None, labels=None) -> Path:
+    """A smooth motion of the leg reference over 0..1 s (radians, every
+    coordinate as an IK file has them); ``value(row, column)`` overrides a
+    value as text; ``labels`` the column labels after time."""
+    import math
+
+    path = folder / name
+    labels = labels if labels is not None else columns
+    lines = [f"leg motion\nversion=1\nnRows={rows}\nnColumns={len(labels) + 1}\ninDegrees=no\n"
+             "endheader\n", "\t".join(("time", *labels)) + "\n"]
+    for row in range(rows):
+        t = row / max(rows - 1, 1)
+        values = []
+        for column, coordinate in enumerate(columns):
+            number = {"hip_flexion_r": 0.3 + 0.3 * math.sin(2 * math.pi * t),
+                      "knee_angle_r": -0.6 + 0.4 * math.sin(2 * math.pi * t),
+                      "ankle_angle_r": 0.1 * math.cos(2 * math.pi * t),
+                      "pelvis_ty": 0.93}.get(coordinate, 0.0)
+            given = value(row, column) if value is not None else None
+            values.append(given if given is not None else f"{number:.10f}")
+        lines.append("\t".join((f"{t:.8f}", *values)) + "\n")
+    path.write_text("".join(lines))
+    return path
+
+
+FORCES_SETUP = """<?xml version="1.0" encoding="UTF-8" ?>
+<OpenSimDocument Version="40000">
+\t<AnalyzeTool name="{name}">
+\t\t<model_file>{model}</model_file>
+\t\t<results_directory>{results}</results_directory>
+{tool}\t\t<AnalysisSet name="Analyses">
+\t\t\t<objects>
+\t\t\t\t<StaticOptimization name="StaticOptimization">
+{analysis}\t\t\t\t\t<activation_exponent>2</activation_exponent>
+\t\t\t\t</StaticOptimization>
+\t\t\t</objects>
+\t\t</AnalysisSet>
+\t\t<coordinates_file>{motion}</coordinates_file>
+\t</AnalyzeTool>
+</OpenSimDocument>
+"""
+
+
+def forces_setup(folder: Path, name: str = "leg", motion: str = "motion.mot",
+                 results: str = "res", tool: dict | None = None, analysis: dict | None = None,
+                 file: str = "setup.xml", model: Path | None = None) -> Path:
+    """An AnalyzeTool setup for the leg reference (its copy in the test)
+    with ``tool`` and ``analysis`` fields {tag: text}; the motion and the
+    results folder relative to the setup."""
+    def fields(values, indent):
+        return "".join(f"{indent}<{tag}>{text}</{tag}>\n" for tag, text in (values or {}).items())
+
+    path = folder / file
+    path.write_text(FORCES_SETUP.format(name=name, model=model or LEG_REFERENCE, results=results,
+                                        motion=motion, tool=fields(tool, "\t\t"),
+                                        analysis=fields(analysis, "\t\t\t\t\t")))
+    return path

@@ -3,6 +3,7 @@ setup (a thin layer over muscleopt.forces; scipy.optimize is imported only
 when the command runs)."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import click
@@ -42,16 +43,22 @@ from muscleopt.errors import UserError
               help="Also write activations.png and forces.png over time into this folder "
                    "(made if missing; its parent must exist); with several setups, into a "
                    "folder per setup name inside it.")
-@click.option("--force", is_flag=True, help="Overwrite existing outputs.")
+@click.option("--strict", is_flag=True,
+              help="Refuse what is otherwise a warning about the inputs: a time window past "
+                   "the motion's times (else clipped to them), motion columns that are not "
+                   "coordinates, a locked coordinate without a column.")
+@click.option("--force", is_flag=True, help="Overwrite existing outputs (never an input).")
 @click.pass_obj
 def forces(obj, setup_files, results_dir, criterion, passive, actuator_files, reserves,
-           moments_file, plots_folder, force):
+           moments_file, plots_folder, strict, force):
     """Muscle activations and forces that produce the motion's joint moments
     (OpenSim's static optimization), written as OpenSim writes them."""
     from muscleopt.forces.setup import (read_static_optimization_setup,
+                                        static_optimization_inputs,
                                         static_optimization_outputs)
     from muscleopt.forces.storage import activation_bytes, force_bytes
     from muscleopt.io import read_osim
+    from muscleopt.io.external_loads import external_loads_datafile
     from muscleopt.io.files import check_outputs, write_all_atomically
 
     for path in (*setup_files, *actuator_files, *([moments_file] if moments_file else [])):
@@ -70,9 +77,14 @@ def forces(obj, setup_files, results_dir, criterion, passive, actuator_files, re
         if not (plots_folder.parent if str(plots_folder.parent) else Path(".")).is_dir():
             raise UserError(f"{plots_folder}: the folder {plots_folder.parent} does not exist")
     several = len(setup_files) > 1
-    jobs, checked = [], []
+    jobs, checked, folders_made = [], [], []
+    inputs = [*setup_files, *actuator_files, moments_file]
     for setup_file in setup_files:
         setup = read_static_optimization_setup(setup_file)
+        inputs += [setup.model_file, setup.coordinates_file, *setup.force_set_files]
+        if setup.external_loads_file is not None:
+            inputs += [setup.external_loads_file,
+                       external_loads_datafile(setup.external_loads_file, setup.file.parent)]
         folder = Path(results_dir) if results_dir is not None else setup.results_directory
         if not folder.is_dir():
             raise UserError(f"{folder}: the results folder does not exist")
@@ -85,28 +97,45 @@ def forces(obj, setup_files, results_dir, criterion, passive, actuator_files, re
             plots = plots_folder / setup.name if several else plots_folder
             if plots.exists() and not plots.is_dir():
                 raise UserError(f"{plots}: --plots needs a folder here, and this is a file")
-            if plots.is_dir():
-                checked.extend((f"{setup_file}: --plots" if several else "--plots", plots / name)
-                               for name in FILE_NAMES)
+            option = f"{setup_file}: --plots" if several else "--plots"
+            if plots.is_dir():  # else nothing in it exists yet, and it will be made
+                checked.extend((option, plots / name) for name in FILE_NAMES)
+            else:
+                folders_made += [plots_folder, plots] if several else [plots]
         jobs.append((setup, outputs, plots))
-    check_outputs(checked, force=force)
+    # An output is never an input (nor reached through a symlink to one), and
+    # no output is named like a folder --plots would make.
+    check_outputs(checked, inputs, force=force)
+    for made in dict.fromkeys(folders_made):
+        for option, path in checked:
+            if os.path.realpath(path) == os.path.realpath(made):
+                raise UserError(f"{path}: given as both {option} and the --plots folder")
     contents, folders, lines = [], [], []
     models = {}  # each model file read once: a subject's trials share it
     for setup, outputs, plots in jobs:
         model_file = Path(setup.model_file).resolve()
         if model_file not in models:
             models[model_file] = read_osim(setup.model_file)
-        sharing, table = static_optimization_outputs(setup, criterion, actuator_files, reserves,
-                                                     moments_file, passive, models[model_file])
-        shown = sharing.missing_mask()
         prefix = f"{setup.name}: " if several else ""
+        checked_inputs = static_optimization_inputs(setup, moments_file, models[model_file])
+        for warning in checked_inputs.warnings:
+            if strict:
+                raise UserError(f"{prefix}{warning} (--strict)")
+            click.echo(f"warning: {prefix}{warning}", err=True)
+        sharing, table = static_optimization_outputs(setup, criterion, actuator_files, reserves,
+                                                     moments_file, passive, models[model_file],
+                                                     checked_inputs)
+        shown = sharing.missing_mask()
         for f in sharing.infeasible_frames:
             missing = ", ".join(f"{c} {m:.6g}" for c, m, s in zip(
                 sharing.coordinates, sharing.missing_moment[f], shown[f]) if s)
             click.echo(f"warning: {prefix}t = {sharing.time[f]:.6f} s: the muscles cannot "
                        f"produce the moments; missing {missing}", err=True)
-        contents += [(outputs[0], activation_bytes(sharing, setup.output_precision)),
-                     (outputs[1], force_bytes(sharing, table, setup.output_precision))]
+        try:
+            contents += [(outputs[0], activation_bytes(sharing, setup.output_precision)),
+                         (outputs[1], force_bytes(sharing, table, setup.output_precision))]
+        except UserError as error:
+            raise UserError(f"{prefix or f'{setup.file}: '}{error}") from None
         written = f"{outputs[0]} and {outputs[1]}"
         if plots is not None:
             drawn = [(plots / name, png_bytes(make())) for name, make in figures(sharing)]
@@ -115,9 +144,20 @@ def forces(obj, setup_files, results_dir, criterion, passive, actuator_files, re
             written += f", and {len(drawn)} figures in {plots}"
         lines.append(f"{prefix}{len(sharing.time)} frames, {len(sharing.infeasible_frames)} "
                      f"infeasible; wrote {written}")
-    for folder in dict.fromkeys([plots_folder] + folders if folders else []):
-        folder.mkdir(exist_ok=True)  # only now: a refused or failed run leaves no folder
-    write_all_atomically(contents, force=force)
+    made = []
+    try:
+        for folder in dict.fromkeys([plots_folder] + folders if folders else []):
+            if not folder.is_dir():
+                folder.mkdir()  # only now: a refused or failed run leaves no folder
+                made.append(folder)
+        write_all_atomically(contents, force=force)
+    except BaseException:
+        for folder in reversed(made):
+            try:
+                folder.rmdir()  # empty: write_all_atomically leaves nothing on failure
+            except OSError:
+                pass
+        raise
     if not obj.quiet:
         for line in lines:
             click.echo(line)

@@ -112,6 +112,8 @@ def moments_from_file(motion, coordinates, model, time: np.ndarray) -> np.ndarra
         if label not in motion.labels:
             raise UserError(f"{motion.file}: no column {label!r} (the generalized force of "
                             f"{name}, as the InverseDynamicsTool names it)")
+        if motion.labels.count(label) > 1:
+            raise UserError(f"{motion.file}: more than one column {label!r}")
         columns.append(motion.labels.index(label))
     values = motion.values[:, columns]
     first, last = motion.time[0], motion.time[-1]
@@ -133,6 +135,19 @@ def moments_from_file(motion, coordinates, model, time: np.ndarray) -> np.ndarra
     return result
 
 
+def check_moments_window(motion, time: np.ndarray) -> None:
+    """UserError when the InverseDynamicsTool output ``motion`` has no row
+    within the frames' times (start to end, within TIME_MATCH): its
+    moments would all be interpolated across the window, a sign of another
+    trial's or another window's file."""
+    inside = ((motion.time >= time[0] - TIME_MATCH) & (motion.time <= time[-1] + TIME_MATCH))
+    if not inside.any():
+        raise UserError(f"{motion.file}: no row within the frames' times {time[0]:.6g}.."
+                        f"{time[-1]:.6g} s (its rows: {motion.time.size} from "
+                        f"{motion.time[0]:.6g} to {motion.time[-1]:.6g} s); give the "
+                        "InverseDynamicsTool output of this motion and window")
+
+
 def interpolated_frames(motion, time: np.ndarray) -> int:
     """How many of ``time`` fall between the rows of ``motion`` (not within
     TIME_MATCH of one)."""
@@ -143,7 +158,7 @@ def interpolated_frames(motion, time: np.ndarray) -> int:
 
 
 __all__ = ["CoordinateActuator", "StaticOptimizationForces", "static_optimization_forces",
-           "moments_from_file", "interpolated_frames"]
+           "moments_from_file", "check_moments_window", "interpolated_frames"]
 
 
 def force_table(model, sharing, forces, coordinates, values, speeds, external):

@@ -40,6 +40,18 @@ class StaticOptimizationSetup:
     replace_force_set: bool = False
     use_model_force_set: bool = True
     output_precision: int = 8  # digits after the point in the .sto files (AbstractTool's 8)
+    step_interval: int = 1  # Analysis step_interval: frames whose storage index it divides
+    # The analysis's own start_time/end_time: read, never used (as in OpenSim).
+    analysis_window: tuple[float, float] = (-math.inf, math.inf)
+
+
+def check_output_name(name: str, file: str | None = None, line: int | None = None) -> None:
+    """The AnalyzeTool name starts every output's file name: it must stay
+    inside the results folder (no path separator, no "..", no NUL)."""
+    if (not name or "/" in name or "\\" in name or "\0" in name or name in (".", "..")
+            or name.startswith("..")):
+        raise ModelError(f"AnalyzeTool name {name!r} must be a plain file name (no folder, "
+                         "no '..'): the outputs are written in the results folder", file, line)
 
 
 def read_static_optimization_setup(path) -> StaticOptimizationSetup:
@@ -87,6 +99,33 @@ def read_static_optimization_setup(path) -> StaticOptimizationSetup:
         value, line = text(tool, tag)
         if value is not None:
             raise UnsupportedError(f"<{tag}> is not supported yet", str(path), line)
+    if len(analyses) > 1:
+        raise UnsupportedError("a second <StaticOptimization> analysis (muscleopt runs one a "
+                               "setup)", str(path), analyses[1].sourceline)
+    if not flag(analysis, "on", True):
+        # Analysis::proceed: an analysis that is off records nothing.
+        raise ModelError("<on> is false: the StaticOptimization analysis is off (OpenSim "
+                         "would write no results)", str(path), text(analysis, "on")[1])
+    # Read as Analysis reads them, though StaticOptimization never looks at
+    # them (AnalyzeTool::run takes the tool's initial/final_time); checked
+    # so that a typo is not ignored. in_degrees changes nothing either: the
+    # outputs hold no angles (their header says inDegrees=no).
+    analysis_window = (number(analysis, "start_time", -math.inf),
+                       number(analysis, "end_time", math.inf))
+    for tag, value in zip(("start_time", "end_time"), analysis_window):
+        if math.isnan(value):
+            raise ModelError(f"<{tag}> is not a number", str(path), text(analysis, tag)[1])
+    flag(analysis, "in_degrees", True)
+    interval_text, interval_line = text(analysis, "step_interval")
+    step_interval = 1
+    if interval_text is not None:
+        try:
+            step_interval = int(interval_text)
+        except ValueError:
+            step_interval = 0
+        if step_interval < 1:
+            raise ModelError(f"<step_interval> {interval_text!r} is not a positive whole number",
+                             str(path), interval_line)
     loads, _ = text(tool, "external_loads_file")
     force_sets, _ = text(tool, "force_set_files")
     physiology, line = text(analysis, "use_muscle_physiology")
@@ -94,8 +133,10 @@ def read_static_optimization_setup(path) -> StaticOptimizationSetup:
         raise ModelError(f"<use_muscle_physiology> {physiology!r} is not true or false", str(path),
                          line)
     results, _ = text(tool, "results_directory")
+    name = tool.get("name") or path.stem
+    check_output_name(name, str(path), tool.sourceline)
     setup = StaticOptimizationSetup(
-        name=tool.get("name") or path.stem, file=path, model_file=required_file("model_file"),
+        name=name, file=path, model_file=required_file("model_file"),
         coordinates_file=required_file("coordinates_file"),
         initial_time=number(tool, "initial_time", -math.inf),
         final_time=number(tool, "final_time", math.inf),
@@ -107,14 +148,77 @@ def read_static_optimization_setup(path) -> StaticOptimizationSetup:
         force_set_files=tuple(path.parent / f for f in (force_sets or "").split()),
         replace_force_set=flag(tool, "replace_force_set", False),
         use_model_force_set=flag(analysis, "use_model_force_set", True),
-        output_precision=int(number(tool, "output_precision", 8)))
+        output_precision=int(number(tool, "output_precision", 8)),
+        step_interval=step_interval, analysis_window=analysis_window)
     if not 0 <= setup.output_precision <= 40:
         raise ModelError(f"<output_precision> {setup.output_precision} is not 0..40", str(path),
                          text(tool, "output_precision")[1])
     if setup.activation_exponent <= 0:
         raise ModelError(f"<activation_exponent> {setup.activation_exponent:g} must be positive",
                          str(path), text(analysis, "activation_exponent")[1])
+    for tag, value in (("initial_time", setup.initial_time), ("final_time", setup.final_time)):
+        if text(tool, tag)[0] is not None and not math.isfinite(value):
+            raise ModelError(f"<{tag}> {value:g} is not a finite time", str(path),
+                             text(tool, tag)[1])
+    if setup.initial_time > setup.final_time:
+        raise ModelError(f"<initial_time> {setup.initial_time:g} s is after <final_time> "
+                         f"{setup.final_time:g} s", str(path), text(tool, "initial_time")[1])
+    cutoff = setup.lowpass_cutoff
+    if math.isnan(cutoff) or cutoff == 0 or cutoff == math.inf:
+        # Negative means no filtering (OpenSim's convention); at 0 Hz OpenSim's
+        # Butterworth extrapolates the first three samples, NaN and inf filter nothing.
+        raise ModelError(f"<lowpass_cutoff_frequency_for_coordinates> {cutoff:g} Hz: give a "
+                         "positive finite cutoff, or a negative one for no filtering", str(path),
+                         text(tool, "lowpass_cutoff_frequency_for_coordinates")[1])
     return setup
+
+
+@dataclass(frozen=True)
+class StaticOptimizationInputs:
+    """The setup's model and motion, checked against each other:
+    ``trajectories`` (muscleopt.kinematics.motion.CoordinateTrajectories at
+    the frames), ``moments`` (an InverseDynamicsTool output, or None) and
+    the ``warnings`` about them (columns not used, a locked coordinate held
+    at its default, a clipped window, an analysis window OpenSim ignores)."""
+
+    model: object
+    trajectories: object
+    moments: object = None
+    warnings: tuple[str, ...] = ()
+
+
+def static_optimization_inputs(setup: StaticOptimizationSetup, moments=None,
+                               model=None) -> StaticOptimizationInputs:
+    """Read and check the setup's motion (and ``moments``, a file) for its
+    model (``model``: read_osim's, when the caller has it); a UserError for
+    a motion or moments file that does not fit the model or the window."""
+    from muscleopt.forces.inputs import check_moments_window
+    from muscleopt.io import read_osim
+    from muscleopt.io.motion import read_motion
+    from muscleopt.kinematics.motion import check_motion_columns, coordinate_trajectories
+
+    if model is None:
+        model = read_osim(setup.model_file)
+    motion = read_motion(setup.coordinates_file)
+    warnings = check_motion_columns(model, motion)
+    # StaticOptimization's target accelerations: the derivative of a spline
+    # through the speeds (not the coordinates' second derivative, as in ID).
+    trajectories = coordinate_trajectories(model, motion, setup.lowpass_cutoff,
+                                           setup.initial_time, setup.final_time,
+                                           accelerations_from_speeds=True,
+                                           step_interval=setup.step_interval)
+    warnings += trajectories.warnings
+    start, end = setup.analysis_window
+    time = trajectories.time
+    if time[0] < start or time[-1] > end:
+        warnings += (f"{setup.file}: the StaticOptimization's start_time..end_time "
+                     f"{start:.6g}..{end:.6g} s is not used: OpenSim analyses the AnalyzeTool's "
+                     f"frames ({time[0]:.6g}..{time[-1]:.6g} s)",)
+    moment_table = None
+    if moments is not None:
+        moment_table = read_motion(moments)
+        check_moments_window(moment_table, time)
+    return StaticOptimizationInputs(model, trajectories, moment_table, warnings)
 
 
 def static_optimization(setup: StaticOptimizationSetup, criterion: str | None = None,
@@ -127,7 +231,8 @@ def static_optimization(setup: StaticOptimizationSetup, criterion: str | None = 
 
 def static_optimization_outputs(setup: StaticOptimizationSetup, criterion: str | None = None,
                                 actuator_files=(), reserves: float | None = None, moments=None,
-                                passive: bool = False, model=None):
+                                passive: bool = False, model=None,
+                                inputs: StaticOptimizationInputs | None = None):
     """(ForceSharing, (labels, values)): activations and forces of the
     setup's job, and the columns of OpenSim's force file. Criterion:
     "activation" for an exponent of 1 (the LP), else "activation-squared"
@@ -138,23 +243,23 @@ def static_optimization_outputs(setup: StaticOptimizationSetup, criterion: str |
     computing the generalized forces (muscleopt.forces.inputs); ``passive``:
     include the passive fiber forces (Kaufman et al. 1991; not OpenSim's);
     ``model``: the setup's model_file as read_osim read it already (trials
-    of one subject share it). The force file's columns: muscleopt.forces.inputs.force_table."""
+    of one subject share it); ``inputs``: static_optimization_inputs's for
+    this setup (and ``moments``), when the caller checked them already. The
+    force file's columns: muscleopt.forces.inputs.force_table."""
     from muscleopt.forces.actuators import actuator_moment_arms, with_actuators
     from muscleopt.forces.inputs import (external_force_records, force_table,
                                          moments_from_file, other_generalized_forces,
                                          static_optimization_forces)
     from muscleopt.forces.sharing import (coupled_motion, muscle_capacities, share_forces,
                                           unconstrained_coordinates, unconstrained_moments)
-    from muscleopt.io import read_osim
     from muscleopt.io.external_loads import read_external_loads
-    from muscleopt.io.motion import read_motion
     from muscleopt.kinematics.dynamics import (applied_external_loads, build_dynamics,
                                                external_wrenches, inverse_dynamics)
-    from muscleopt.kinematics.motion import coordinate_trajectories
     from muscleopt.kinematics.skeleton import build_skeleton, configurations, joint_placements
 
-    if model is None:
-        model = read_osim(setup.model_file)
+    if inputs is None:
+        inputs = static_optimization_inputs(setup, moments, model)
+    model, trajectories, moment_table = inputs.model, inputs.trajectories, inputs.moments
     skeleton = build_skeleton(model)
     unconstrained = unconstrained_coordinates(skeleton)
     forces = static_optimization_forces(model, unconstrained,
@@ -163,12 +268,6 @@ def static_optimization_outputs(setup: StaticOptimizationSetup, criterion: str |
                                         reserves)
     loads = (read_external_loads(setup.external_loads_file, setup.file.parent)
              if setup.external_loads_file is not None else None)
-    moment_table = read_motion(moments) if moments is not None else None
-    # StaticOptimization's target accelerations: the derivative of a spline
-    # through the speeds (not the coordinates' second derivative, as in ID).
-    trajectories = coordinate_trajectories(model, read_motion(setup.coordinates_file),
-                                           setup.lowpass_cutoff, setup.initial_time,
-                                           setup.final_time, accelerations_from_speeds=True)
     capacities = muscle_capacities(skeleton, trajectories, forces.muscles,
                                    use_muscle_physiology=setup.use_muscle_physiology)
     order = [trajectories.coordinates.index(c) for c in skeleton.coordinate_names]

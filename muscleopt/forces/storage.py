@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from muscleopt.errors import UserError
+
 ACTIVATION_HEADER = ("Static Optimization\nversion=1\nnRows={rows}\nnColumns={columns}\n"
                      "inDegrees=no\nThis file contains static optimization results.\n\n"
                      "endheader\n")
@@ -18,6 +20,13 @@ FORCE_HEADER = ("ModelForces\nversion=1\nnRows={rows}\nnColumns={columns}\ninDeg
 
 def storage_bytes(header: str, time: np.ndarray, labels, values: np.ndarray,
                   precision: int = 20) -> bytes:
+    """The file's bytes; a UserError naming the first frame and column that
+    is not finite (such a result is never written)."""
+    finite = np.isfinite(values)
+    if not finite.all():
+        frame, column = np.argwhere(~finite)[0]
+        raise UserError(f"{labels[column]} is {values[frame, column]} at t = {time[frame]:.6f} s "
+                        f"(frame {frame + 1}): a result that is not finite is not written")
     rows = [header.format(rows=len(time), columns=len(labels) + 1),
             "\t".join(("time", *labels)) + "\n"]
     table = np.column_stack([time, values])

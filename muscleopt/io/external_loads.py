@@ -45,23 +45,33 @@ def _body(name: str | None) -> str:
     return name.strip().rstrip("/").split("/")[-1]
 
 
-def read_external_loads(path, working_directory=None) -> ExternalLoads:
-    """``working_directory``: where OpenSim looks for the datafile first
-    (the tool's setup folder); the loads file's folder otherwise."""
-    path = Path(path)
+def _holder_and_datafile(path: Path, working_directory):
     root = parse_xml(path).getroot()
     holder = document_element(root, "ExternalLoads")
     if holder is None:
         raise UserError(f"{path}: no <ExternalLoads> element")
+    datafile = child_value(holder, "datafile", str(path))
+    if datafile is None:
+        raise UserError(f"{path}:{holder.sourceline}: <ExternalLoads> has no <datafile>")
+    first = Path(working_directory) / datafile if working_directory is not None else None
+    return holder, (first if first is not None and first.is_file() else path.parent / datafile)
+
+
+def external_loads_datafile(path, working_directory=None) -> Path:
+    """The data file ``read_external_loads`` reads for the loads file ``path``."""
+    return _holder_and_datafile(Path(path), working_directory)[1]
+
+
+def read_external_loads(path, working_directory=None) -> ExternalLoads:
+    """``working_directory``: where OpenSim looks for the datafile first
+    (the tool's setup folder); the loads file's folder otherwise."""
+    path = Path(path)
+    holder, datafile = _holder_and_datafile(path, working_directory)
 
     def text(element, tag):
         return child_value(element, tag, str(path))
 
-    datafile = text(holder, "datafile")
-    if datafile is None:
-        raise UserError(f"{path}:{holder.sourceline}: <ExternalLoads> has no <datafile>")
-    first = Path(working_directory) / datafile if working_directory is not None else None
-    data = read_motion(first if first is not None and first.is_file() else path.parent / datafile)
+    data = read_motion(datafile)
     repeated = np.flatnonzero(np.diff(data.time) <= 0)
     if repeated.size:
         row = int(repeated[0]) + 2

@@ -70,3 +70,16 @@ def check_poses(name: str, rows: int) -> None:
     if rows > MAX_POSES:
         raise UserError(f"{name}: {rows:,} poses, more than the {MAX_POSES:,} muscleopt samples "
                         "in one run (split the file)")
+
+
+# Bytes and rows of a motion or storage (.mot/.sto) file: 100,000 rows is Storage's own
+# MAX_RESAMPLE_SIZE (100 s at 1 kHz); a static optimization holds a few arrays of
+# frames x coordinates, and its low-pass filter is a recursion over the padded rows.
+MAX_MOTION_BYTES = 64 * 1024 * 1024
+MAX_MOTION_ROWS = 100_000
+
+
+def check_motion_rows(name: str, rows: int) -> None:
+    if rows > MAX_MOTION_ROWS:
+        raise UserError(f"{name}: {rows:,} rows, more than the {MAX_MOTION_ROWS:,} muscleopt "
+                        "accepts in a motion or storage file (MAX_MOTION_ROWS; split the trial)")

@@ -15,12 +15,15 @@ Units: seconds; coordinates as in the file (see ``in_degrees``).
 """
 from __future__ import annotations
 
+import re
 import warnings
 from pathlib import Path
 
 import numpy as np
 
 from muscleopt.errors import UserError
+from muscleopt.io.files import read_regular
+from muscleopt.io.limits import MAX_MOTION_BYTES, check_motion_rows
 from muscleopt.model.motion import Motion
 
 
@@ -63,12 +66,16 @@ def _numbers(path: Path, lines: list[str], first: int, columns: int) -> np.ndarr
 
 def read_motion(path) -> Motion:
     path = Path(path)
-    if not path.is_file():
-        raise UserError(f"{path}: no such file")
+    data = read_regular(path, MAX_MOTION_BYTES, "motion")
+    # Rows bounded before the lines are split (a Python string each).
+    end = re.search(rb"(?im)^[ \t]*endheader[ \t]*\r?$", data)
+    if end is not None:
+        check_motion_rows(str(path), data.count(b"\n", end.end()) - 2)
     try:
-        lines = path.read_text().splitlines()
+        lines = data.decode().splitlines()
     except UnicodeDecodeError:
         raise UserError(f"{path}: not a text motion file") from None
+    del data
     end = next((i for i, line in enumerate(lines) if line.strip().lower() == "endheader"), None)
     if end is None:
         raise UserError(f"{path}: no 'endheader' line (not an OpenSim .mot/.sto file)")
@@ -88,6 +95,7 @@ def read_motion(path) -> Motion:
     if not labels or labels[0].lower() != "time":
         raise UserError(f"{path}:{label_line + 1}: the first column must be time, "
                         f"got {labels[0]!r}")
+    check_motion_rows(str(path), len(lines) - label_line - 1)
     data = _numbers(path, lines, label_line + 1, len(labels))
     if not np.all(np.isfinite(data)):
         bad = int(np.flatnonzero(~np.isfinite(data).all(axis=1))[0])

@@ -21,7 +21,14 @@ Common/GCVSplineSet.cpp):
    missing from the file stays at its default value, speed 0.
 4. The frames are the storage's own times from the last one at or before
    the start time to the last one at or before the end time (after
-   padding and resampling these are not the file's times).
+   padding and resampling these are not the file's times). muscleopt
+   first clips the window to the file's own times (OpenSim would take
+   frames from the padding, up to half the motion past its ends) with a
+   warning, and refuses a window that is inverted, not a number, or
+   entirely outside the file's times.
+5. An analysis with a ``step_interval`` N records the first and last
+   frames and those between whose storage index N divides
+   (Analysis::proceed, AnalyzeTool::run's begin/step/end).
 
 Units: seconds, radians, metres.
 """
@@ -29,6 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -38,6 +46,9 @@ from muscleopt.model.description import Model
 from muscleopt.model.splines import BSpline, natural_spline
 
 _EPS = np.finfo(float).eps
+# s: a window bound this close to the motion's first or last time is on it
+# (Storage::interpolateAt's "same time").
+WINDOW_MATCH = 1e-6
 # Storage::MAX_RESAMPLE_SIZE: resample() never makes more steps than this.
 MAX_RESAMPLE_SIZE = 100_000
 
@@ -52,6 +63,7 @@ class CoordinateTrajectories:
     values: np.ndarray
     speeds: np.ndarray
     accelerations: np.ndarray
+    warnings: tuple[str, ...] = ()  # a clipped window
 
 
 def pad(signal: np.ndarray, size: int) -> np.ndarray:
@@ -164,9 +176,33 @@ def _check_spline_rows(motion: Motion, cutoff: float) -> None:
                         "quintic splines through a motion need at least 6")
 
 
+def time_window(motion: Motion, start: float = -math.inf, end: float = math.inf):
+    """(start, end, warnings): the window clipped to the motion's times.
+    Infinite bounds mean "from the first" / "to the last" time; a window
+    that is inverted, NaN, or entirely outside the times is a UserError; a
+    finite bound past the times is clipped with a warning."""
+    name = motion.file or motion.name
+    first, last = float(motion.time[0]), float(motion.time[-1])
+    if math.isnan(start) or math.isnan(end) or start == math.inf or end == -math.inf:
+        raise UserError(f"{name}: the time window {start:g}..{end:g} s is not a finite window")
+    if start > end:
+        raise UserError(f"{name}: the time window {start:.6g}..{end:.6g} s is inverted (start "
+                        "after end)")
+    if start > last + WINDOW_MATCH or end < first - WINDOW_MATCH:
+        raise UserError(f"{name}: the time window {start:.6g}..{end:.6g} s is outside the "
+                        f"motion's times {first:.6g}..{last:.6g} s")
+    warnings = ()
+    if ((math.isfinite(start) and start < first - WINDOW_MATCH)
+            or (math.isfinite(end) and end > last + WINDOW_MATCH)):
+        warnings = (f"{name}: the time window {start:.6g}..{end:.6g} s reaches past the "
+                    f"motion's times {first:.6g}..{last:.6g} s; clipped to "
+                    f"{max(start, first):.6g}..{min(end, last):.6g} s",)
+    return max(start, first), min(end, last), warnings
+
+
 def coordinate_trajectories(model: Model, motion: Motion, cutoff: float = -1.0,
                             start: float = -math.inf, end: float = math.inf,
-                            accelerations_from_speeds: bool = False
+                            accelerations_from_speeds: bool = False, step_interval: int = 1
                             ) -> CoordinateTrajectories:
     """The model's coordinates over the motion's frames within [start, end],
     as InverseDynamicsTool computes them (see the module notes).
@@ -177,9 +213,16 @@ def coordinate_trajectories(model: Model, motion: Motion, cutoff: float = -1.0,
     and its derivative (StaticOptimization::begin, _statesDerivativeStore) —
     instead of the second derivative of the coordinates' spline. They
     differ by the spline's interpolation error (on OpenSim's subject01 walk,
-    up to 1e-2 N in the pelvis residual forces)."""
+    up to 1e-2 N in the pelvis residual forces). ``step_interval``: an
+    analysis's (module notes, 5)."""
+    if cutoff != cutoff or cutoff == 0 or cutoff == math.inf:
+        raise UserError(f"low-pass cutoff {cutoff:g} Hz: give a positive finite cutoff, or a "
+                        "negative one for no filtering")
+    if int(step_interval) != step_interval or step_interval < 1:
+        raise UserError(f"step interval {step_interval!r} is not a positive whole number")
     time, values = motion.time, motion.values
     _check_spline_rows(motion, cutoff)
+    first, last, warnings = time_window(motion, start, end)
     if cutoff >= 0:
         time, values = filter_motion(time, values, cutoff)
     names = tuple(model.coordinates)
@@ -189,11 +232,11 @@ def coordinate_trajectories(model: Model, motion: Motion, cutoff: float = -1.0,
         for name in names:
             if name in columns and model.coordinates[name].motion_type == "rotational":
                 values[:, columns[name]] = np.radians(values[:, columns[name]])
-    first = max(float(time[0]), start)
-    last = min(float(time[-1]), end)
     begin = max(int(np.searchsorted(time, first, side="right")) - 1, 0)
     stop = max(int(np.searchsorted(time, last, side="right")) - 1, 0)
-    frames = time[begin:stop + 1]
+    index = np.arange(begin, stop + 1)
+    index = index[(index % int(step_interval) == 0) | (index == begin) | (index == stop)]
+    frames = time[index]
     q = np.array([[model.coordinates[n].default_value for n in names]]).repeat(frames.size, 0)
     u = np.zeros_like(q)
     a = np.zeros_like(q)
@@ -206,4 +249,54 @@ def coordinate_trajectories(model: Model, motion: Motion, cutoff: float = -1.0,
             a[:, present] = quintic_spline(time, spline(time, 1))(frames, 1)
         else:
             a[:, present] = spline(frames, 2)
-    return CoordinateTrajectories(frames, names, q, u, a)
+    return CoordinateTrajectories(frames, names, q, u, a, warnings)
+
+
+def check_motion_columns(model: Model, motion: Motion) -> tuple[str, ...]:
+    """Warnings about a coordinates motion for ``model``; a UserError for
+    what would silently give wrong results. OpenSim
+    (SimbodyEngine::formCompleteStorages) takes each coordinate's column by
+    name, ignores every other column, and sets a coordinate without one to
+    0 with a log line. muscleopt refuses a motion with no coordinate
+    column (time only), a coordinate given twice, a column value beyond
+    MAX_COORDINATE_VALUE, and a missing coordinate that is free (neither
+    locked nor a coupler's dependent: its motion would be invented); it
+    warns about a missing locked coordinate (held at its default value) and
+    about the columns it does not use (speeds among them: AnalyzeTool
+    differentiates the coordinates)."""
+    from muscleopt.io.limits import MAX_COORDINATE_VALUE
+
+    name = motion.file or motion.name
+    coordinates = model.coordinates
+    known = [label for label in motion.labels if label in coordinates]
+    if not known:
+        shown = ", ".join(motion.labels[:5]) + (", ..." if len(motion.labels) > 5 else "")
+        raise UserError(f"{name}: no column names a coordinate of {model.file or model.name} "
+                        f"(columns: {shown or 'time only'})")
+    twice = sorted({label for label in known if known.count(label) > 1})
+    if twice:
+        raise UserError(f"{name}: more than one column for {', '.join(twice)}")
+    for c, label in enumerate(motion.labels):
+        if label in coordinates:
+            rows = np.flatnonzero(np.abs(motion.values[:, c]) > MAX_COORDINATE_VALUE)
+            if rows.size:
+                raise UserError(f"{name}: {label} is {motion.values[rows[0], c]:g} at t = "
+                                f"{motion.time[rows[0]]:g} s, beyond the "
+                                f"{MAX_COORDINATE_VALUE:g} (rad or m) muscleopt accepts")
+    dependent = {coupler.dependent for coupler in model.couplers}
+    missing = [c for c in coordinates if c not in known]
+    free = [c for c in missing if not coordinates[c].locked and c not in dependent]
+    if free:
+        raise UserError(f"{name}: no column for the free coordinate"
+                        f"{'s' if len(free) > 1 else ''} {', '.join(free)} of "
+                        f"{model.file or model.name} (OpenSim would hold it at 0)")
+    warnings = [f"{name}: no column for the locked coordinate {c}; held at its default value "
+                f"{coordinates[c].default_value:g}" for c in missing if coordinates[c].locked]
+    unused = [label for label in motion.labels if label not in coordinates]
+    if unused:
+        shown = ", ".join(unused[:5]) + (f", ... ({len(unused)} in all)" if len(unused) > 5
+                                         else "")
+        warnings.append(f"{name}: columns that are not coordinates of "
+                        f"{Path(model.file).name if model.file else model.name} are not used: "
+                        f"{shown}")
+    return tuple(warnings)
