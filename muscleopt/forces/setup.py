@@ -192,10 +192,10 @@ def static_optimization_inputs(setup: StaticOptimizationSetup, moments=None,
     """Read and check the setup's motion (and ``moments``, a file) for its
     model (``model``: read_osim's, when the caller has it); a UserError for
     a motion or moments file that does not fit the model or the window."""
-    from muscleopt.forces.inputs import check_moments_window
+    from muscleopt.forces.inputs import check_moments_window, check_motion_columns
     from muscleopt.io import read_osim
     from muscleopt.io.motion import read_motion
-    from muscleopt.kinematics.motion import check_motion_columns, coordinate_trajectories
+    from muscleopt.kinematics.motion import coordinate_trajectories
 
     if model is None:
         model = read_osim(setup.model_file)
