@@ -171,6 +171,15 @@ def test_a_motion_of_2m_rows_is_refused_by_its_size(folder):
     refuse_unchanged(folder, "--setup", "setup.xml", words=("motion files",))
 
 
+def test_rows_are_counted_before_the_lines_are_split(folder):
+    """20 million rows of "00" in 60 MB, within the byte limit: refused in
+    bounded memory (split into Python strings they would take ~1.2 GB)."""
+    with open(folder / "motion.mot", "w") as stream:
+        stream.write("m\nversion=1\nendheader\ntime\n")
+        stream.write("00\n" * 20_000_000)
+    refuse_unchanged(folder, "--setup", "setup.xml", words=("20,000,000 rows",))
+
+
 def test_a_motion_at_the_row_limit_is_read(tmp_path):
     from muscleopt.io.limits import MAX_MOTION_ROWS
     from muscleopt.io.motion import read_motion
