@@ -147,9 +147,11 @@ def forces(obj, setup_files, results_dir, criterion, passive, actuator_files, re
     made = []
     try:
         for folder in dict.fromkeys([plots_folder] + folders if folders else []):
-            if not folder.is_dir():
+            try:
                 folder.mkdir()  # only now: a refused or failed run leaves no folder
                 made.append(folder)
+            except FileExistsError:
+                pass  # write_all_atomically refuses it if it is no folder
         write_all_atomically(contents, force=force)
     except BaseException:
         for folder in reversed(made):
