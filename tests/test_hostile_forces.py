@@ -376,3 +376,38 @@ def test_the_library_window_checks():
     assert time_window(motion) == (0.0, 1.0, ())
     start, end, warnings = time_window(motion, -1.0, 0.5)
     assert (start, end) == (0.0, 0.5) and "clipped to 0..0.5 s" in warnings[0]
+
+
+def test_step_interval_and_the_analysis_window_as_opensim(tmp_path):
+    """Oracle: OpenSim 4.6's AnalyzeTool (in its own process) on arm26 with
+    step_interval 4 and an analysis start/end narrower than the tool's
+    window records the same frames as muscleopt (the filter pads and
+    resamples the storage, so the indices are the padded storage's)."""
+    from conftest import opensim_or_skip, shared_model
+    from gait_static_optimization import run_opensim
+    from muscleopt.forces.setup import (read_static_optimization_setup,
+                                        static_optimization_inputs)
+    from muscleopt.io.motion import read_motion
+
+    opensim_or_skip()
+    folder = "opensim-static-optimization/"
+    text = shared_model(folder + "arm26_Setup_StaticOptimization.xml").read_text()
+    for old, new in (("../opensim-models/arm26.osim",
+                      str(shared_model("opensim-models/arm26.osim"))),
+                     ("arm26_InverseKinematics.mot",
+                      str(shared_model(folder + "arm26_InverseKinematics.mot"))),
+                     ("<step_interval> 1 </step_interval>", "<step_interval> 4 </step_interval>"),
+                     ("<start_time>       0.00000000 </start_time>", "<start_time>0.4</start_time>"),
+                     ("<end_time>       1.00000000 </end_time>", "<end_time>0.6</end_time>"),
+                     ("<results_directory> . </results_directory>",
+                      "<results_directory>opensim</results_directory>")):
+        assert old in text, old
+        text = text.replace(old, new)
+    setup_file = tmp_path / "arm26_setup.xml"
+    setup_file.write_text(text)
+    theirs = read_motion(run_opensim(setup_file) / "arm26_StaticOptimization_activation.sto")
+    inputs = static_optimization_inputs(read_static_optimization_setup(setup_file))
+    ours = inputs.trajectories.time
+    assert 10 < ours.size < 61  # every 4th of 0.25..0.75 s's 61 frames, and both ends
+    np.testing.assert_allclose(ours, theirs.time, rtol=0, atol=1e-9)
+    assert any("start_time..end_time 0.4..0.6 s is not used" in w for w in inputs.warnings)
