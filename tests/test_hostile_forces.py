@@ -411,3 +411,20 @@ def test_step_interval_and_the_analysis_window_as_opensim(tmp_path):
     assert 10 < ours.size < 61  # every 4th of 0.25..0.75 s's 61 frames, and both ends
     np.testing.assert_allclose(ours, theirs.time, rtol=0, atol=1e-9)
     assert any("start_time..end_time 0.4..0.6 s is not used" in w for w in inputs.warnings)
+
+
+def test_a_static_optimization_past_the_size_limit(folder, monkeypatch, capsys):
+    """frames x unknowns x coordinates bounded (MAX_FORCES_CELLS): in process
+    with the limit lowered to just under this run's size (41 frames x (13
+    muscles + 8 reserves) x 8 coordinates = 6,888 cells), then at it."""
+    from conftest import run_cli
+    import muscleopt.io.limits as limits
+
+    monkeypatch.chdir(folder)
+    monkeypatch.setattr(limits, "MAX_FORCES_CELLS", 6_887)
+    code, _, err = run_cli(capsys, "forces", "--setup", "setup.xml", "--reserves", "100")
+    assert code == 2 and "41 frames x 21 muscles and actuators x 8 coordinates = 6,888" in err
+    assert "MAX_FORCES_CELLS" in err and list((folder / "res").iterdir()) == []
+    monkeypatch.setattr(limits, "MAX_FORCES_CELLS", 6_888)
+    code, _, err = run_cli(capsys, "forces", "--setup", "setup.xml", "--reserves", "100")
+    assert code == 0, err

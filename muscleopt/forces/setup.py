@@ -253,6 +253,7 @@ def static_optimization_outputs(setup: StaticOptimizationSetup, criterion: str |
     from muscleopt.forces.sharing import (coupled_motion, muscle_capacities, share_forces,
                                           unconstrained_coordinates, unconstrained_moments)
     from muscleopt.io.external_loads import read_external_loads
+    from muscleopt.io.limits import check_forces_size
     from muscleopt.kinematics.dynamics import (applied_external_loads, build_dynamics,
                                                external_wrenches, inverse_dynamics)
     from muscleopt.kinematics.skeleton import build_skeleton, configurations, joint_placements
@@ -266,6 +267,8 @@ def static_optimization_outputs(setup: StaticOptimizationSetup, criterion: str |
                                         tuple(setup.force_set_files) + tuple(actuator_files),
                                         setup.replace_force_set, setup.use_model_force_set,
                                         reserves)
+    check_forces_size(str(setup.coordinates_file), trajectories.time.size,
+                      len(forces.muscles) + len(forces.actuators), len(unconstrained))
     loads = (read_external_loads(setup.external_loads_file, setup.file.parent)
              if setup.external_loads_file is not None else None)
     capacities = muscle_capacities(skeleton, trajectories, forces.muscles,

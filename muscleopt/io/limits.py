@@ -83,3 +83,16 @@ def check_motion_rows(name: str, rows: int) -> None:
     if rows > MAX_MOTION_ROWS:
         raise UserError(f"{name}: {rows:,} rows, more than the {MAX_MOTION_ROWS:,} muscleopt "
                         "accepts in a motion or storage file (MAX_MOTION_ROWS; split the trial)")
+# Frames x unknowns (muscles and actuators) x unconstrained coordinates of one static
+# optimization: its moment arms and capacities are arrays of that size (the leg sample at
+# 100,000 frames, 16.8 million cells: 1.3 GB resident, ~75 bytes a cell).
+MAX_FORCES_CELLS = 25_000_000
+
+
+def check_forces_size(name: str, frames: int, unknowns: int, coordinates: int) -> None:
+    cells = frames * unknowns * coordinates
+    if cells > MAX_FORCES_CELLS:
+        raise UserError(f"{name}: {frames:,} frames x {unknowns} muscles and actuators x "
+                        f"{coordinates} coordinates = {cells:,}, more than the "
+                        f"{MAX_FORCES_CELLS:,} muscleopt solves in one run (MAX_FORCES_CELLS; "
+                        "split the trial or use a step_interval)")
