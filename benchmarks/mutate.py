@@ -48,6 +48,11 @@ FAST_TESTS = (
     "tests/test_scale.py",  # without ../shared: only its sample-model tests run
     "tests/test_mjcf.py",  # its own small model; myo-sim's models when installed
     "tests/test_forces_plots.py",  # without ../shared: its synthetic results only
+    # forces' hostile-input guards that run in process (the rest of the file runs the CLI
+    # in ~50 subprocesses).
+    "tests/test_hostile_forces.py::test_a_non_finite_result_is_never_written",
+    "tests/test_hostile_forces.py::test_the_library_window_checks",
+    "tests/test_hostile_forces.py::test_a_motion_at_the_row_limit_is_read",
 )
 
 
@@ -191,6 +196,15 @@ MUTATIONS = (
              "return [(time[s], time[e - 1]) for s, e in zip(starts, ends)]"),
     Mutation("force_missing_moment_round_off_shown", "muscleopt/forces/sharing.py",
              "> FEASIBILITY_TOLERANCE * scale)", "> 0 * scale)"),
+    Mutation("forces_non_finite_result_written", "muscleopt/forces/storage.py",
+             "    if not finite.all():\n", "    if False:\n"),
+    Mutation("forces_window_outside_the_motion", "muscleopt/kinematics/motion.py",
+             "    if start > last + WINDOW_MATCH or end < first - WINDOW_MATCH:", "    if False:"),
+    Mutation("forces_window_not_clipped", "muscleopt/kinematics/motion.py",
+             "    return max(start, first), min(end, last), warnings\n",
+             "    return start, end, warnings\n"),
+    Mutation("motion_rows_unlimited", "muscleopt/io/limits.py",
+             "    if rows > MAX_MOTION_ROWS:", "    if rows > 2 * MAX_MOTION_ROWS:"),
 )
 
 
