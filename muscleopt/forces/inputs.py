@@ -19,6 +19,7 @@ Units: N m (rotational), N (translational), seconds.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -26,6 +27,7 @@ from muscleopt.errors import ModelError, UserError
 from muscleopt.forces.actuators import (CoordinateActuator, CoordinateLimitForce, MuscleSlot,
                                         check_actuators, is_actuator, model_force_set,
                                         read_force_set_file, reserve_actuators)
+from muscleopt.io.limits import MAX_COORDINATE_VALUE
 
 TIME_MATCH = 1e-6  # s, Storage::interpolateAt's "same time"
 
@@ -112,6 +114,8 @@ def moments_from_file(motion, coordinates, model, time: np.ndarray) -> np.ndarra
         if label not in motion.labels:
             raise UserError(f"{motion.file}: no column {label!r} (the generalized force of "
                             f"{name}, as the InverseDynamicsTool names it)")
+        if motion.labels.count(label) > 1:
+            raise UserError(f"{motion.file}: more than one column {label!r}")
         columns.append(motion.labels.index(label))
     values = motion.values[:, columns]
     first, last = motion.time[0], motion.time[-1]
@@ -133,6 +137,67 @@ def moments_from_file(motion, coordinates, model, time: np.ndarray) -> np.ndarra
     return result
 
 
+def check_moments_window(motion, time: np.ndarray) -> None:
+    """UserError when the InverseDynamicsTool output ``motion`` has no row
+    within the frames' times (start to end, within TIME_MATCH): its
+    moments would all be interpolated across the window, a sign of another
+    trial's or another window's file."""
+    inside = ((motion.time >= time[0] - TIME_MATCH) & (motion.time <= time[-1] + TIME_MATCH))
+    if not inside.any():
+        raise UserError(f"{motion.file}: no row within the frames' times {time[0]:.6g}.."
+                        f"{time[-1]:.6g} s (its rows: {motion.time.size} from "
+                        f"{motion.time[0]:.6g} to {motion.time[-1]:.6g} s); give the "
+                        "InverseDynamicsTool output of this motion and window")
+
+
+def check_motion_columns(model, motion) -> tuple[str, ...]:
+    """Warnings about a coordinates motion for ``model``; a UserError for
+    what would silently give wrong results. OpenSim
+    (SimbodyEngine::formCompleteStorages) takes each coordinate's column by
+    name, ignores every other column, and sets a coordinate without one to
+    0 with a log line. muscleopt refuses a motion with no coordinate
+    column (time only), a coordinate given twice, a column value beyond
+    MAX_COORDINATE_VALUE, and a missing coordinate that is free (neither
+    locked nor a coupler's dependent: its motion would be invented); it
+    warns about a missing locked coordinate (held at its default value) and
+    about the columns it does not use (speeds among them: AnalyzeTool
+    differentiates the coordinates)."""
+    name = motion.file or motion.name
+    coordinates = model.coordinates
+    known = [label for label in motion.labels if label in coordinates]
+    if not known:
+        shown = ", ".join(motion.labels[:5]) + (", ..." if len(motion.labels) > 5 else "")
+        raise UserError(f"{name}: no column names a coordinate of {model.file or model.name} "
+                        f"(columns: {shown or 'time only'})")
+    twice = sorted({label for label in known if known.count(label) > 1})
+    if twice:
+        raise UserError(f"{name}: more than one column for {', '.join(twice)}")
+    for c, label in enumerate(motion.labels):
+        if label in coordinates:
+            rows = np.flatnonzero(np.abs(motion.values[:, c]) > MAX_COORDINATE_VALUE)
+            if rows.size:
+                raise UserError(f"{name}: {label} is {motion.values[rows[0], c]:g} at t = "
+                                f"{motion.time[rows[0]]:g} s, beyond the "
+                                f"{MAX_COORDINATE_VALUE:g} (rad or m) muscleopt accepts")
+    dependent = {coupler.dependent for coupler in model.couplers}
+    missing = [c for c in coordinates if c not in known]
+    free = [c for c in missing if not coordinates[c].locked and c not in dependent]
+    if free:
+        raise UserError(f"{name}: no column for the free coordinate"
+                        f"{'s' if len(free) > 1 else ''} {', '.join(free)} of "
+                        f"{model.file or model.name} (OpenSim would hold it at 0)")
+    warnings = [f"{name}: no column for the locked coordinate {c}; held at its default value "
+                f"{coordinates[c].default_value:g}" for c in missing if coordinates[c].locked]
+    unused = [label for label in motion.labels if label not in coordinates]
+    if unused:
+        shown = ", ".join(unused[:5]) + (f", ... ({len(unused)} in all)" if len(unused) > 5
+                                         else "")
+        warnings.append(f"{name}: columns that are not coordinates of "
+                        f"{Path(model.file).name if model.file else model.name} are not used: "
+                        f"{shown}")
+    return tuple(warnings)
+
+
 def interpolated_frames(motion, time: np.ndarray) -> int:
     """How many of ``time`` fall between the rows of ``motion`` (not within
     TIME_MATCH of one)."""
@@ -143,7 +208,7 @@ def interpolated_frames(motion, time: np.ndarray) -> int:
 
 
 __all__ = ["CoordinateActuator", "StaticOptimizationForces", "static_optimization_forces",
-           "moments_from_file", "interpolated_frames"]
+           "moments_from_file", "check_moments_window", "check_motion_columns", "interpolated_frames"]
 
 
 def force_table(model, sharing, forces, coordinates, values, speeds, external):

@@ -21,7 +21,14 @@ Common/GCVSplineSet.cpp):
    missing from the file stays at its default value, speed 0.
 4. The frames are the storage's own times from the last one at or before
    the start time to the last one at or before the end time (after
-   padding and resampling these are not the file's times).
+   padding and resampling these are not the file's times). muscleopt
+   first clips the window to the file's own times (OpenSim would take
+   frames from the padding, up to half the motion past its ends) with a
+   warning, and refuses a window that is inverted, not a number, or
+   entirely outside the file's times.
+5. An analysis with a ``step_interval`` N records the first and last
+   frames and those between whose storage index N divides
+   (Analysis::proceed, AnalyzeTool::run's begin/step/end).
 
 Units: seconds, radians, metres.
 """
@@ -38,6 +45,9 @@ from muscleopt.model.description import Model
 from muscleopt.model.splines import BSpline, natural_spline
 
 _EPS = np.finfo(float).eps
+# s: a window bound this close to the motion's first or last time is on it
+# (Storage::interpolateAt's "same time").
+WINDOW_MATCH = 1e-6
 # Storage::MAX_RESAMPLE_SIZE: resample() never makes more steps than this.
 MAX_RESAMPLE_SIZE = 100_000
 
@@ -52,6 +62,7 @@ class CoordinateTrajectories:
     values: np.ndarray
     speeds: np.ndarray
     accelerations: np.ndarray
+    warnings: tuple[str, ...] = ()  # a clipped window
 
 
 def pad(signal: np.ndarray, size: int) -> np.ndarray:
@@ -164,9 +175,33 @@ def _check_spline_rows(motion: Motion, cutoff: float) -> None:
                         "quintic splines through a motion need at least 6")
 
 
+def time_window(motion: Motion, start: float = -math.inf, end: float = math.inf):
+    """(start, end, warnings): the window clipped to the motion's times.
+    Infinite bounds mean "from the first" / "to the last" time; a window
+    that is inverted, NaN, or entirely outside the times is a UserError; a
+    finite bound past the times is clipped with a warning."""
+    name = motion.file or motion.name
+    first, last = float(motion.time[0]), float(motion.time[-1])
+    if math.isnan(start) or math.isnan(end) or start == math.inf or end == -math.inf:
+        raise UserError(f"{name}: the time window {start:g}..{end:g} s is not a finite window")
+    if start > end:
+        raise UserError(f"{name}: the time window {start:.6g}..{end:.6g} s is inverted (start "
+                        "after end)")
+    if start > last + WINDOW_MATCH or end < first - WINDOW_MATCH:
+        raise UserError(f"{name}: the time window {start:.6g}..{end:.6g} s is outside the "
+                        f"motion's times {first:.6g}..{last:.6g} s")
+    warnings = ()
+    if ((math.isfinite(start) and start < first - WINDOW_MATCH)
+            or (math.isfinite(end) and end > last + WINDOW_MATCH)):
+        warnings = (f"{name}: the time window {start:.6g}..{end:.6g} s reaches past the "
+                    f"motion's times {first:.6g}..{last:.6g} s; clipped to "
+                    f"{max(start, first):.6g}..{min(end, last):.6g} s",)
+    return max(start, first), min(end, last), warnings
+
+
 def coordinate_trajectories(model: Model, motion: Motion, cutoff: float = -1.0,
                             start: float = -math.inf, end: float = math.inf,
-                            accelerations_from_speeds: bool = False
+                            accelerations_from_speeds: bool = False, step_interval: int = 1
                             ) -> CoordinateTrajectories:
     """The model's coordinates over the motion's frames within [start, end],
     as InverseDynamicsTool computes them (see the module notes).
@@ -177,9 +212,16 @@ def coordinate_trajectories(model: Model, motion: Motion, cutoff: float = -1.0,
     and its derivative (StaticOptimization::begin, _statesDerivativeStore) —
     instead of the second derivative of the coordinates' spline. They
     differ by the spline's interpolation error (on OpenSim's subject01 walk,
-    up to 1e-2 N in the pelvis residual forces)."""
+    up to 1e-2 N in the pelvis residual forces). ``step_interval``: an
+    analysis's (module notes, 5)."""
+    if cutoff != cutoff or cutoff == 0 or cutoff == math.inf:
+        raise UserError(f"low-pass cutoff {cutoff:g} Hz: give a positive finite cutoff, or a "
+                        "negative one for no filtering")
+    if int(step_interval) != step_interval or step_interval < 1:
+        raise UserError(f"step interval {step_interval!r} is not a positive whole number")
     time, values = motion.time, motion.values
     _check_spline_rows(motion, cutoff)
+    first, last, warnings = time_window(motion, start, end)
     if cutoff >= 0:
         time, values = filter_motion(time, values, cutoff)
     names = tuple(model.coordinates)
@@ -189,11 +231,11 @@ def coordinate_trajectories(model: Model, motion: Motion, cutoff: float = -1.0,
         for name in names:
             if name in columns and model.coordinates[name].motion_type == "rotational":
                 values[:, columns[name]] = np.radians(values[:, columns[name]])
-    first = max(float(time[0]), start)
-    last = min(float(time[-1]), end)
     begin = max(int(np.searchsorted(time, first, side="right")) - 1, 0)
     stop = max(int(np.searchsorted(time, last, side="right")) - 1, 0)
-    frames = time[begin:stop + 1]
+    index = np.arange(begin, stop + 1)
+    index = index[(index % int(step_interval) == 0) | (index == begin) | (index == stop)]
+    frames = time[index]
     q = np.array([[model.coordinates[n].default_value for n in names]]).repeat(frames.size, 0)
     u = np.zeros_like(q)
     a = np.zeros_like(q)
@@ -206,4 +248,5 @@ def coordinate_trajectories(model: Model, motion: Motion, cutoff: float = -1.0,
             a[:, present] = quintic_spline(time, spline(time, 1))(frames, 1)
         else:
             a[:, present] = spline(frames, 2)
-    return CoordinateTrajectories(frames, names, q, u, a)
+    return CoordinateTrajectories(frames, names, q, u, a, warnings)
+
