@@ -324,7 +324,9 @@ def test_a_muscle_type_that_differs_is_a_warning(tmp_path):
     soleus, tibialis = result.muscles
     assert tibialis.type == "Thelen2003Muscle"
     assert tibialis.warnings == ("the target's muscle type Thelen2003Muscle differs from the "
-                                 "reference's Millard2012EquilibriumMuscle",)
+                                 "reference's Millard2012EquilibriumMuscle: the target's own "
+                                 "model splits its length",)
+    assert tibialis.split == "target" and soleus.split == "reference"
     assert tibialis.status == "optimized" and soleus.warnings == ()
 
 

@@ -14,7 +14,7 @@ from muscleopt.errors import UserError
 FORMATS = (".csv", ".json")
 
 COLUMNS = [
-    "muscle", "type", "status", "coordinates", "sampling", "poses_sampled", "poses_used", "method", "reason",
+    "muscle", "type", "status", "coordinates", "sampling", "poses_sampled", "poses_used", "method", "split", "reason",
     "reference_optimal_fiber_length", "reference_tendon_slack_length",
     "target_optimal_fiber_length_before", "target_tendon_slack_length_before",
     "optimal_fiber_length", "tendon_slack_length",
@@ -22,7 +22,7 @@ COLUMNS = [
     "force_scaling", "reference_max_isometric_force", "max_isometric_force_before",
     "max_isometric_force", "max_isometric_force_change_percent",
     "muscle_volume_before_cm3", "muscle_volume_cm3",
-    "sum_of_squares", "rmse_mm", "condition_number", "warnings",
+    "sum_of_squares", "rmse_mm", "rmse_normalized_fiber_length", "condition_number", "warnings",
 ]
 
 
@@ -57,7 +57,7 @@ def report_rows(result) -> list[dict]:
             "muscle": m.muscle, "type": m.type, "status": m.status,
             "coordinates": " ".join(m.coordinates), "sampling": m.sampling,
             "poses_sampled": m.poses_sampled,
-            "poses_used": m.poses_used, "method": m.method, "reason": m.reason,
+            "poses_used": m.poses_used, "method": m.method, "split": m.split, "reason": m.reason,
             "reference_optimal_fiber_length": m.reference_optimal_fiber_length,
             "reference_tendon_slack_length": m.reference_tendon_slack_length,
             "target_optimal_fiber_length_before": m.target_optimal_fiber_length_before,
@@ -78,6 +78,7 @@ def report_rows(result) -> list[dict]:
             "muscle_volume_cm3": force.volume,
             "sum_of_squares": fit.sum_of_squares if fit else math.nan,
             "rmse_mm": 1000.0 * fit.rmse if fit else math.nan,
+            "rmse_normalized_fiber_length": m.fiber_rmse,
             "condition_number": fit.condition_number if fit else math.nan,
             "warnings": "; ".join(warnings),
         })

@@ -37,6 +37,11 @@ class MuscleResult:
     target_tendon_slack_length_before: float = math.nan
     fit: LinearFit | None = None  # also kept for a muscle skipped for want of a positive solution
     warnings: tuple[str, ...] = ()
+    # The fit's outcome as assess measures it: RMSE of the target's own
+    # normalized fiber length (its equilibrium at the new values) against the
+    # reference's, over the used poses where the target has an equilibrium.
+    fiber_rmse: float = math.nan
+    split: str = ""  # how the target's length was split: reference (eq. 6) | target
 
     @property
     def is_optimized(self) -> bool:

@@ -19,14 +19,14 @@ import numpy as np
 from muscleopt.errors import UserError
 from muscleopt.kinematics.skeleton import build_skeleton
 from muscleopt.mapping.coordinates import SpannedCoordinates, spanned_coordinates
-from muscleopt.mapping.fit import fit_parameters
+from muscleopt.mapping.fit import LinearFit, fit_parameters
 from muscleopt.mapping.result import OPTIMIZED, SKIPPED, MuscleResult, ScaleResult  # noqa: F401 (re-exported)
 from muscleopt.mapping.design import (GRID, PoseDesign, grid_size, largest_fitting_n_eval,
                                       pose_design)
 from muscleopt.mapping.sampling import (ReferenceSample, design_lengths, kept_poses_rule,
                                         sample_reference)
 from muscleopt.mapping.selection import select_names
-from muscleopt.mechanics.muscles import signed_tendon_length
+from muscleopt.mechanics.muscles import equilibrate, length_columns, signed_tendon_length
 from muscleopt.mapping.settings import PoseBudgetError, ScaleSettings, resolve_settings
 from muscleopt.model.description import Model
 
@@ -180,7 +180,7 @@ def map_onto(plan: ReferencePlan, target,
         for name in names:
             results[name] = _fit_muscle(reference_model, target_model, plan.samples[name],
                                         target_lengths[name], plan.spans[name], range_warnings,
-                                        plan.settings.fiber_range)
+                                        plan.settings.fiber_range, plan.settings.activation)
             done += 1
             if progress is not None:
                 progress(done, total)
@@ -250,9 +250,13 @@ def _range_warnings(reference: Model, target: Model, coordinates) -> tuple[str, 
     return tuple(warnings)
 
 
+SPLIT_REFERENCE, SPLIT_TARGET = "reference", "target"
+
+
 def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
                 target_length: np.ndarray, span, range_warnings,
-                fiber_range: tuple[float, float] | None = None) -> MuscleResult:
+                fiber_range: tuple[float, float] | None = None,
+                activation: float = 1.0) -> MuscleResult:
     muscle = reference.muscles[sample.muscle]
     target_muscle = target.muscles[sample.muscle]
     warnings = list(range_warnings)
@@ -267,16 +271,31 @@ def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
     warnings += [f"target: {note}" for note in target_muscle.properties.get("notes", ())]
     if sample.not_converged:
         warnings.append(f"{sample.not_converged} poses without an equilibrium were dropped")
-    if target_muscle.type != muscle.type:
-        warnings.append(f"the target's muscle type {target_muscle.type} differs from the "
-                        f"reference's {muscle.type}")
     used = sample.used
     unwrappable = np.count_nonzero(used & ~np.isfinite(target_length))
     if unwrappable:
         warnings.append(f"{unwrappable} poses where the target's path has no length were dropped")
         used = used & np.isfinite(target_length)
+    # Same type: the reference's own split (eq. 6). Another type: the target's
+    # model splits its length at the reference's normalized fiber length.
+    same_type = target_muscle.type == muscle.type
+    if same_type:
+        fiber_column, tendon_column = sample.fiber_on_tendon, sample.normalized_tendon_length
+    else:
+        fiber_column, tendon_column = np.full(used.size, np.nan), np.full(used.size, np.nan)
+        fiber_column[used], tendon_column[used] = length_columns(
+            target_muscle, sample.normalized_fiber_length[used], activation)
+        unbalanced = np.count_nonzero(used & ~np.isfinite(tendon_column))
+        if unbalanced:
+            warnings.append(f"{unbalanced} poses where the target's tendon cannot carry its "
+                            "fiber's force were dropped")
+            used = used & np.isfinite(tendon_column)
+    base["split"] = SPLIT_REFERENCE if same_type else SPLIT_TARGET
+    if not same_type:
+        warnings.append(f"the target's muscle type {target_muscle.type} differs from the "
+                        f"reference's {muscle.type}: the target's own model splits its length")
     base["poses_used"] = int(np.count_nonzero(used))
-    signed = signed_tendon_length(muscle.type)
+    signed = signed_tendon_length(target_muscle.type)
     if np.count_nonzero(used) < 2:
         kept = int(np.count_nonzero(sample.used))
         if kept >= 2:  # the reference kept enough: the target's path lost them
@@ -285,8 +304,8 @@ def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
         else:
             reason = f"only {kept} poses with {kept_poses_rule(sample, fiber_range)}"
         return MuscleResult(status=SKIPPED, reason=reason, warnings=tuple(warnings), **base)
-    fit = fit_parameters(sample.fiber_on_tendon[used],
-                         sample.normalized_tendon_length[used],
+    fit = fit_parameters(fiber_column[used],
+                         tendon_column[used],
                          target_length[used],
                          sample.tendon_length[used],
                          sample.musculotendon_length[used],
@@ -296,7 +315,25 @@ def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
     if fit.optimal_fiber_length <= 0 or (fit.tendon_slack_length <= 0 and not signed):
         return MuscleResult(status=SKIPPED, reason=f"no positive solution ({fit.reason})", fit=fit,
                             warnings=tuple(warnings), **base)
-    return MuscleResult(status=OPTIMIZED, reason=fit.reason, fit=fit, warnings=tuple(warnings), **base)
+    fiber_rmse = _fiber_rmse(target_muscle, fit, target_length[used],
+                             sample.normalized_fiber_length[used], activation)
+    return MuscleResult(status=OPTIMIZED, reason=fit.reason, fit=fit, warnings=tuple(warnings),
+                        fiber_rmse=fiber_rmse, **base)
+
+
+def _fiber_rmse(target_muscle, fit: LinearFit, target_length: np.ndarray,
+                reference_fiber: np.ndarray, activation: float) -> float:
+    """RMSE of the target's own normalized fiber length at the new values
+    (its equilibrium at its lengths) against the reference's, over the poses
+    where the target has an equilibrium: what assess computes."""
+    equilibrium = equilibrate(target_muscle, target_length, activation,
+                              optimal_fiber_length=fit.optimal_fiber_length,
+                              tendon_slack_length=fit.tendon_slack_length)
+    fiber = np.asarray(equilibrium.normalized_fiber_length, dtype=float)
+    ok = np.asarray(equilibrium.converged, dtype=bool) & np.isfinite(fiber)
+    if not ok.any():
+        return math.nan
+    return float(np.sqrt(np.mean((reference_fiber[ok] - fiber[ok]) ** 2)))
 
 
 def require_optimized(result: ScaleResult, shown: int = 5) -> None:

@@ -16,7 +16,7 @@ import numpy as np
 
 from muscleopt.constants import ROUNDOFF_ERROR
 from muscleopt.errors import ModelError, UnsupportedError
-from muscleopt.mechanics import curves, inextensible_tendon, mujoco_muscle
+from muscleopt.mechanics import curves, inextensible_tendon, length_split, mujoco_muscle
 from muscleopt.mechanics.equilibrium import (EquilibriumResult, MuscleMechanics,
                                              equilibrate_mechanics)
 from muscleopt.mechanics.millard_curves import millard_curves
@@ -182,7 +182,11 @@ class MuscleType:
     musculotendon_length, lengthening_speed) -> InextensibleTendonForces``
     (muscleopt.mechanics.inextensible_tendon; None: not in force sharing);
     ``minimum_control`` is the class's default min_control (Muscle's 0;
-    Thelen2003 and Millard2012 set it to their default minimum activation)."""
+    Thelen2003 and Millard2012 set it to their default minimum activation).
+    ``length_columns`` splits the type's musculotendon length at a given
+    normalized fiber length, ``(mechanics, normalized_fiber_length,
+    activation) -> (fiber column, tendon column)``: the mapping's linear
+    system onto a target of this type (muscleopt.mechanics.length_split)."""
 
     name: str
     build: Callable[[Any], MuscleMechanics] | None
@@ -193,6 +197,7 @@ class MuscleType:
     urdf: bool = True  # False: URDF muscles documents cannot name it (MJCF's own type)
     inextensible_tendon: Callable | None = None
     minimum_control: float = 0.0
+    length_columns: Callable = length_split.length_columns
 
     @property
     def xml_element(self) -> str:
@@ -245,6 +250,19 @@ def signed_tendon_length(name: str) -> bool:
     """Whether muscles of type ``name`` may have a tendon slack length <= 0."""
     registered = muscle_type(name)
     return registered is not None and registered.signed_tendon_length
+
+
+def length_columns(muscle, normalized_fiber_length, activation=1.0, **overrides):
+    """(fiber column, tendon column), each (n,): how ``muscle``'s own model
+    splits its musculotendon length, l_mt = fiber column * l_o + tendon
+    column * l_s, where its normalized fiber length is
+    ``normalized_fiber_length`` at static equilibrium (its type's registry
+    entry; muscleopt.mechanics.length_split). ``overrides`` as in
+    ``mechanics_of``."""
+    mechanics = mechanics_of(muscle, **overrides)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        return muscle_type(muscle.type).length_columns(mechanics, normalized_fiber_length,
+                                                       activation)
 
 
 def mechanics_of(muscle, **overrides) -> MuscleMechanics:

@@ -1,0 +1,192 @@
+"""Mapping across muscle models (issue 22): the target's own muscle model
+splits its musculotendon length at the reference's normalized fiber length,
+and scale's residual (as normalized fiber length) is what assess measures."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import SAMPLE_MODELS, sample_generator, shared_model
+from muscleopt.assess import assess_models
+from muscleopt.mapping.scale import plan_reference, scale
+from muscleopt.mechanics.length_split import tendon_stretch
+from muscleopt.mechanics.muscles import equilibrate, length_columns
+
+REFERENCE = SAMPLE_MODELS / "leg_reference.osim"
+TARGET = SAMPLE_MODELS / "leg_target.osim"
+OSIM_TYPES = ("Millard2012EquilibriumMuscle", "Thelen2003Muscle")
+
+
+def retyped(tmp_path: Path, source: Path, new_type: str, name: str | None = None) -> Path:
+    """``source`` with every Millard2012 and Thelen2003 muscle made ``new_type``
+    (their properties that the new type lacks are ignored by the reader, as
+    OpenSim ignores them)."""
+    text = source.read_text()
+    for old in OSIM_TYPES:
+        text = text.replace(old, new_type)
+    path = tmp_path / (name or f"{source.stem}_{new_type}{source.suffix}")
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("model", ["leg", "leg_degroote", "gait2392_thelen", "rajagopal"])
+def test_the_columns_of_the_reference_own_model_are_eq6(model, tmp_path):
+    # The reference's own model, asked to split its length at its own
+    # equilibrium's l~m, gives back that equilibrium's l~m cos(alpha) and l~t:
+    # the general rule reduces to Modenese et al.'s eq. 6 when the types match.
+    path = {"leg": REFERENCE,
+            "leg_degroote": retyped(tmp_path, REFERENCE, "DeGrooteFregly2016Muscle")
+            if model == "leg_degroote" else None,
+            "gait2392_thelen": shared_model("opensim-models/gait2392_thelen2003muscle.osim")
+            if model == "gait2392_thelen" else None,
+            "rajagopal": shared_model("opensim-models/Rajagopal2016.osim")
+            if model == "rajagopal" else None}[model]
+    plan = plan_reference(path, n_eval=4)
+    compliant = 0
+    for name, sample in plan.samples.items():
+        used = sample.used
+        fiber, tendon = length_columns(plan.model.muscles[name], sample.normalized_fiber_length[used])
+        np.testing.assert_allclose(fiber, sample.fiber_on_tendon[used], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(tendon, sample.normalized_tendon_length[used], rtol=0, atol=2e-9)
+        compliant += bool(np.ptp(tendon) > 1e-4)
+    assert compliant >= 5  # real tendon strains, not a column of ones
+
+
+def test_a_rigid_tendon_splits_at_one_and_a_slack_force_stretches_nothing():
+    from muscleopt.io.models import read_model
+    from muscleopt.mechanics.curves import ThelenTendonForceLength
+    muscle = read_model(REFERENCE).muscles["soleus_r"]
+    fiber = np.array([0.6, 1.0, 1.3])
+    _, tendon = length_columns(muscle, fiber, type="RigidTendonMuscle")
+    assert np.array_equal(tendon, np.ones(3))
+    curve = ThelenTendonForceLength(0.04)
+    stretch = tendon_stretch(curve, np.array([-1.0, 0.0, 0.5, 1.0, 3.0]))
+    assert stretch[0] == 1.0 and stretch[1] == 1.0
+    np.testing.assert_allclose(curve(stretch[2:]), [0.5, 1.0, 3.0], rtol=0, atol=1e-12)
+    assert stretch[3] == pytest.approx(1.04, abs=1e-12)  # F = F_iso at the strain FmaxTendonStrain
+
+
+def _floor(muscle, length, reference_fiber, start):
+    """The least RMSE of the target's own normalized fiber length (its
+    equilibrium) against the reference's that any (l_o, l_s) reaches at these
+    poses: a direct nonlinear least squares (scipy), started from the
+    target's values before the fit."""
+    from scipy.optimize import least_squares
+
+    def residual(values):
+        state = equilibrate(muscle, length, optimal_fiber_length=values[0],
+                            tendon_slack_length=values[1])
+        return state.normalized_fiber_length - reference_fiber
+
+    best = least_squares(residual, start, x_scale=start, xtol=1e-14, ftol=1e-14, gtol=1e-14,
+                         bounds=([1e-4, 1e-4], [np.inf, np.inf]))
+    return float(np.sqrt(np.mean(best.fun ** 2)))
+
+
+@pytest.mark.parametrize("new_type,bound", [("RigidTendonMuscle", 1.03),
+                                            ("DeGrooteFregly2016Muscle", 1.25)])
+def test_a_target_of_another_type_reaches_the_floor_of_its_own_model(new_type, bound, tmp_path):
+    # Millard/Thelen reference onto a target of another type: the fit of the
+    # target's own split comes within ``bound`` times (+1e-5) the best
+    # normalized fiber length RMSE the target's model allows at these poses
+    # (measured: rigid 1.0001-1.022, DeGroote 1.001-1.21: the fit weighs
+    # lengths, not fiber lengths). Eq. 6 with the reference's tendon strains
+    # breaks both (rigid 1.9x-22x; DeGroote up to 3.7x).
+    target = retyped(tmp_path, TARGET, new_type)
+    result = scale(REFERENCE, target, n_eval=5)
+    plan = plan_reference(REFERENCE, n_eval=5)
+    from muscleopt.io.models import read_model
+    from muscleopt.kinematics.skeleton import build_skeleton
+    from muscleopt.mapping.sampling import design_lengths
+    model = read_model(target)
+    skeleton = build_skeleton(model)
+    for muscle in result.optimized:
+        sample = plan.samples[muscle.muscle]
+        design = plan.designs[muscle.coordinates]
+        length = design_lengths(skeleton, design, [muscle.muscle])[muscle.muscle][sample.used]
+        own = model.muscles[muscle.muscle]
+        floor = _floor(own, length, sample.normalized_fiber_length[sample.used],
+                       np.array([own.optimal_fiber_length, own.tendon_slack_length]))
+        assert muscle.split == "target"
+        assert muscle.fiber_rmse <= bound * floor + 1e-5, (muscle.muscle, muscle.fiber_rmse, floor)
+    assert len(result.optimized) == 13
+
+
+def _assess_against_report(reference, target, tmp_path, n, **options):
+    result = scale(reference, target, n_eval=n, **options)
+    output = tmp_path / f"optimized{Path(target).suffix}"
+    output.write_bytes(result.model_bytes())
+    assessed = assess_models(reference, [output], n_error=n, **options).report()
+    report = result.report().set_index("muscle")
+    compared = 0
+    for row in assessed[assessed.status == "assessed"].itertuples():
+        if report.status[row.muscle] != "optimized":
+            continue
+        assert report.rmse_normalized_fiber_length[row.muscle] == pytest.approx(row.rmse, rel=1e-9,
+                                                                               abs=1e-12), row.muscle
+        compared += 1
+    return result, compared
+
+
+@pytest.mark.parametrize("new_type", ["RigidTendonMuscle", "DeGrooteFregly2016Muscle"])
+def test_scale_residual_is_assess_rmse_between_opensim_types(new_type, tmp_path):
+    # Millard/Thelen reference onto RigidTendonMuscle / DeGrooteFregly2016 targets.
+    target = retyped(tmp_path, TARGET, new_type)
+    result, compared = _assess_against_report(REFERENCE, target, tmp_path, 4)
+    assert compared == len(result.optimized) >= 10
+    assert all(m.split == "target" for m in result.optimized)
+    assert np.median([m.fiber_rmse for m in result.optimized]) < 0.02
+
+
+def test_scale_residual_is_assess_rmse_thelen_onto_degroote(tmp_path):
+    reference = shared_model("opensim-models/gait2392_thelen2003muscle.osim")
+    target = retyped(tmp_path, reference, "DeGrooteFregly2016Muscle")
+    muscles = ["soleus_r", "med_gas_r", "rect_fem_r", "tib_ant_r", "vas_int_r"]
+    result, compared = _assess_against_report(reference, target, tmp_path, 4, muscles=muscles)
+    assert compared == 5
+    # Same geometry, other curves: the target's own split comes close to the
+    # reference's fiber lengths (0.0015-0.034 measured).
+    assert max(m.fiber_rmse for m in result.optimized) < 0.05
+
+
+def test_scale_residual_is_assess_rmse_opensim_onto_urdf(tmp_path):
+    # The URDF arm's .osim twin as reference, the URDF target with its
+    # muscles made the generic Hill <Muscle> (another model) and as they are.
+    make = sample_generator("make_sample_urdf")
+    reference = tmp_path / "arm_reference.osim"
+    reference.write_text(make.osim_text(make.reference_arm()))
+    text = (SAMPLE_MODELS / "arm_target.urdf").read_text()
+    for old in OSIM_TYPES:
+        text = text.replace(f"<{old} ", "<Muscle ").replace(f"</{old}>", "</Muscle>")
+    hill = tmp_path / "arm_target_hill.urdf"
+    hill.write_text(text)
+    result, compared = _assess_against_report(reference, hill, tmp_path, 4)
+    assert compared == len(result.optimized) >= 8
+    assert {m.split for m in result.optimized} == {"target"}
+    result, compared = _assess_against_report(reference, SAMPLE_MODELS / "arm_target.urdf",
+                                              tmp_path, 4)
+    assert compared >= 8 and {m.split for m in result.optimized} == {"reference"}
+
+
+def test_the_same_type_keeps_eq6_and_reports_the_fiber_residual():
+    result = scale(REFERENCE, TARGET, n_eval=4)
+    for muscle in result.optimized:
+        assert muscle.split == "reference"
+        # Recomputed here: the target's own equilibrium at the new values.
+        assert np.isfinite(muscle.fiber_rmse) and muscle.fiber_rmse < 0.05
+    soleus = next(m for m in result.optimized if m.muscle == "soleus_r")
+    plan = plan_reference(REFERENCE, n_eval=4)
+    from muscleopt.io.models import read_model
+    from muscleopt.kinematics.skeleton import build_skeleton
+    from muscleopt.mapping.sampling import design_lengths
+    target = read_model(TARGET)
+    sample = plan.samples["soleus_r"]
+    length = design_lengths(build_skeleton(target), plan.designs[soleus.coordinates],
+                            ["soleus_r"])["soleus_r"][sample.used]
+    equilibrium = equilibrate(target.muscles["soleus_r"], length,
+                              optimal_fiber_length=soleus.optimal_fiber_length,
+                              tendon_slack_length=soleus.tendon_slack_length)
+    difference = equilibrium.normalized_fiber_length - sample.normalized_fiber_length[sample.used]
+    assert soleus.fiber_rmse == pytest.approx(float(np.sqrt(np.mean(difference ** 2))), rel=1e-12)
