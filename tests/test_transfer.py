@@ -152,8 +152,8 @@ def test_scale_residual_is_assess_rmse_thelen_onto_degroote(tmp_path):
 
 
 def test_scale_residual_is_assess_rmse_opensim_onto_urdf(tmp_path):
-    # The URDF arm's .osim twin as reference, the URDF target with its
-    # muscles made the generic Hill <Muscle> (another model) and as they are.
+    # The URDF arm's .osim twin as reference (Thelen2003 and Millard2012), the
+    # URDF target with its muscles made the generic Hill <Muscle>.
     make = sample_generator("make_sample_urdf")
     reference = tmp_path / "arm_reference.osim"
     reference.write_text(make.osim_text(make.reference_arm()))
@@ -165,28 +165,74 @@ def test_scale_residual_is_assess_rmse_opensim_onto_urdf(tmp_path):
     result, compared = _assess_against_report(reference, hill, tmp_path, 4)
     assert compared == len(result.optimized) >= 8
     assert {m.split for m in result.optimized} == {"target"}
-    result, compared = _assess_against_report(reference, SAMPLE_MODELS / "arm_target.urdf",
-                                              tmp_path, 4)
-    assert compared >= 8 and {m.split for m in result.optimized} == {"reference"}
 
 
-def test_the_same_type_keeps_eq6_and_reports_the_fiber_residual():
+def test_the_same_type_keeps_eq6_and_its_fiber_residual_where_it_is_free(tmp_path):
+    # Same type: eq. 6 (the reference's columns). A compliant target's fiber
+    # residual is left to assess (NaN: it would cost a second equilibrium); a
+    # rigid one's is computed, here against the target's own equilibrium.
     result = scale(REFERENCE, TARGET, n_eval=4)
-    for muscle in result.optimized:
-        assert muscle.split == "reference"
-        # Recomputed here: the target's own equilibrium at the new values.
-        assert np.isfinite(muscle.fiber_rmse) and muscle.fiber_rmse < 0.05
+    assert all(m.split == "reference" and np.isnan(m.fiber_rmse) for m in result.optimized)
+    reference = retyped(tmp_path, REFERENCE, "RigidTendonMuscle")
+    target = retyped(tmp_path, TARGET, "RigidTendonMuscle")
+    result = scale(reference, target, n_eval=4)
     soleus = next(m for m in result.optimized if m.muscle == "soleus_r")
-    plan = plan_reference(REFERENCE, n_eval=4)
+    assert soleus.split == "reference"
+    plan = plan_reference(reference, n_eval=4)
     from muscleopt.io.models import read_model
     from muscleopt.kinematics.skeleton import build_skeleton
     from muscleopt.mapping.sampling import design_lengths
-    target = read_model(TARGET)
+    model = read_model(target)
     sample = plan.samples["soleus_r"]
-    length = design_lengths(build_skeleton(target), plan.designs[soleus.coordinates],
+    length = design_lengths(build_skeleton(model), plan.designs[soleus.coordinates],
                             ["soleus_r"])["soleus_r"][sample.used]
-    equilibrium = equilibrate(target.muscles["soleus_r"], length,
+    equilibrium = equilibrate(model.muscles["soleus_r"], length,
                               optimal_fiber_length=soleus.optimal_fiber_length,
                               tendon_slack_length=soleus.tendon_slack_length)
     difference = equilibrium.normalized_fiber_length - sample.normalized_fiber_length[sample.used]
     assert soleus.fiber_rmse == pytest.approx(float(np.sqrt(np.mean(difference ** 2))), rel=1e-12)
+    assert 0 < soleus.fiber_rmse < 0.05
+
+
+MYOLEG_MUSCLES = ["fdl_r", "soleus_r", "vaslat_r", "semimem_r", "glmax3_r", "tibant_l"]
+
+
+def _assess_model_against_report(reference, target, n, muscles):
+    """As _assess_against_report, the optimized model given as a description
+    (an MJCF target with included muscle files is not written as one file)."""
+    result = scale(reference, target, n_eval=n, muscles=muscles)
+    assessed = assess_models(reference, [result.optimized_model()], n_error=n,
+                             muscles=muscles, names=["optimized"]).report()
+    report = result.report().set_index("muscle")
+    assert list(assessed.status) == ["assessed"] * len(muscles)
+    for row in assessed.itertuples():
+        assert report.status[row.muscle] == "optimized"
+        assert report.rmse_normalized_fiber_length[row.muscle] == pytest.approx(
+            row.rmse, rel=1e-9, abs=1e-12), row.muscle
+    return result, assessed.set_index("muscle")
+
+
+def test_opensim_onto_mujoco_reproduces_the_reference_fiber_lengths(myosuite_models):
+    # Rajagopal2016 (Millard, compliant tendons) onto MyoLeg (MuJoCo's rigid,
+    # unpennate muscle): the issue's fdl_r was 43 % off after scale.
+    reference = shared_model("opensim-models/Rajagopal2016.osim")
+    result, assessed = _assess_model_against_report(reference, myosuite_models["myolegs"], 6,
+                                                    MYOLEG_MUSCLES)
+    assert all(m.split == "target" for m in result.optimized)
+    assert assessed.rmse["fdl_r"] < 0.01 and assessed.mean_error_percent["fdl_r"] < 1.5
+    # MuJoCo's normalized length is (l - LT)/L0: the fiber residual is the
+    # length residual over L0, exactly.
+    for muscle in result.optimized:
+        assert muscle.fiber_rmse == pytest.approx(muscle.fit.rmse / muscle.optimal_fiber_length,
+                                                  rel=1e-9)
+
+
+def test_mujoco_onto_opensim_reproduces_the_reference_fiber_lengths(myosuite_models):
+    # MyoLeg as the reference (rigid), Rajagopal2016 (compliant) as the target
+    # (muscles that span no coordinate Rajagopal locks).
+    target = shared_model("opensim-models/Rajagopal2016.osim")
+    muscles = ["vaslat_r", "semimem_r", "recfem_r", "bflh_r", "glmed1_r", "addlong_l"]
+    result, assessed = _assess_model_against_report(myosuite_models["myolegs"], target, 6,
+                                                    muscles)
+    assert all(m.split == "target" for m in result.optimized)
+    assert np.median(assessed.rmse) < 0.03

@@ -39,7 +39,8 @@ class MuscleResult:
     warnings: tuple[str, ...] = ()
     # The fit's outcome as assess measures it: RMSE of the target's own
     # normalized fiber length (its equilibrium at the new values) against the
-    # reference's, over the used poses where the target has an equilibrium.
+    # reference's, over the used poses where the target has an equilibrium
+    # (NaN for a compliant target of the reference's own type: see _fit_muscle).
     fiber_rmse: float = math.nan
     split: str = ""  # how the target's length was split: reference (eq. 6) | target
 

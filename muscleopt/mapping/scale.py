@@ -26,7 +26,8 @@ from muscleopt.mapping.design import (GRID, PoseDesign, grid_size, largest_fitti
 from muscleopt.mapping.sampling import (ReferenceSample, design_lengths, kept_poses_rule,
                                         sample_reference)
 from muscleopt.mapping.selection import select_names
-from muscleopt.mechanics.muscles import equilibrate, length_columns, signed_tendon_length
+from muscleopt.mechanics.muscles import (equilibrate, length_columns, mechanics_of,
+                                         signed_tendon_length)
 from muscleopt.mapping.settings import PoseBudgetError, ScaleSettings, resolve_settings
 from muscleopt.model.description import Model
 
@@ -315,8 +316,15 @@ def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
     if fit.optimal_fiber_length <= 0 or (fit.tendon_slack_length <= 0 and not signed):
         return MuscleResult(status=SKIPPED, reason=f"no positive solution ({fit.reason})", fit=fit,
                             warnings=tuple(warnings), **base)
-    fiber_rmse = _fiber_rmse(target_muscle, fit, target_length[used],
-                             sample.normalized_fiber_length[used], activation)
+    # The residual as normalized fiber length (what assess measures) where the
+    # target's model differs, or where it costs nothing (a rigid tendon). A
+    # compliant target of the reference's own type would need a second
+    # equilibrium per pose (as much CPU again as the fit: batch's targets);
+    # there the length residual is the paper's measure and assess gives the rest.
+    fiber_rmse = math.nan
+    if not same_type or mechanics_of(target_muscle).rigid_tendon:
+        fiber_rmse = _fiber_rmse(target_muscle, fit, target_length[used],
+                                 sample.normalized_fiber_length[used], activation)
     return MuscleResult(status=OPTIMIZED, reason=fit.reason, fit=fit, warnings=tuple(warnings),
                         fiber_rmse=fiber_rmse, **base)
 
