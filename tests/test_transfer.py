@@ -236,3 +236,75 @@ def test_mujoco_onto_opensim_reproduces_the_reference_fiber_lengths(myosuite_mod
                                                     muscles)
     assert all(m.split == "target" for m in result.optimized)
     assert np.median(assessed.rmse) < 0.03
+
+
+# Name matching: a muscle map (reference,target).
+def _renamed_target(tmp_path):
+    text = TARGET.read_text().replace('name="soleus_r"', 'name="SOL"').replace(
+        'name="tib_ant_r"', 'name="TA"')
+    path = tmp_path / "renamed.osim"
+    path.write_text(text)
+    return path
+
+
+def _map(tmp_path, text, name="map.csv"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_a_muscle_map_pairs_muscles_named_differently(tmp_path):
+    from muscleopt.mapping.names import read_muscle_map
+    from muscleopt.mapping.scale import map_onto
+    target = _renamed_target(tmp_path)
+    plan = plan_reference(REFERENCE, n_eval=4)
+    same = map_onto(plan, TARGET)
+    without = map_onto(plan, target)
+    skipped = {m.muscle for m in without.muscles if m.reason == "not in the target model"}
+    assert skipped == {"soleus_r", "tib_ant_r"}  # without a map: exact names only
+    muscle_map = read_muscle_map(_map(tmp_path, "reference,target\nsoleus_r,SOL\n\ntib_ant_r,TA\n"))
+    mapped = map_onto(plan, target, muscle_map=muscle_map)
+    for a, b in zip(same.muscles, mapped.muscles):
+        assert (a.muscle, a.status, a.optimal_fiber_length, a.tendon_slack_length) == \
+            (b.muscle, b.status, b.optimal_fiber_length, b.tendon_slack_length)
+    by_name = {m.muscle: m for m in mapped.muscles}
+    assert by_name["soleus_r"].target_muscle == "SOL" and by_name["glut_med_r"].target_muscle == "glut_med_r"
+    parameters = mapped.parameters()
+    assert "SOL" in parameters and "soleus_r" not in parameters
+    assert parameters["SOL"] == same.parameters()["soleus_r"]
+    report = mapped.report().set_index("muscle")
+    assert report.target_muscle["tib_ant_r"] == "TA"
+    from muscleopt.io.models import read_model
+    written = tmp_path / "written.osim"
+    written.write_bytes(mapped.model_bytes())
+    assert read_model(written).muscles["SOL"].optimal_fiber_length == \
+        same.parameters()["soleus_r"]["optimal_fiber_length"]
+
+
+@pytest.mark.parametrize("text,words", [
+    ("reference,target\nsoleus_r,SOLEUS\n", ["map.csv:2", '"soleus_r,SOLEUS"', "target model"]),
+    ("reference,target\nsoleus,SOL\n", ["map.csv:2", '"soleus,SOL"', "reference model"]),
+    ("ref,tgt\nsoleus_r,SOL\n", ["map.csv:1", "reference,target"]),
+    ("reference,target\nsoleus_r,SOL\nsoleus_r,TA\n", ["map.csv:3", "again (line 2)"]),
+    ("reference,target\nsoleus_r\n", ["map.csv:2", "two muscle names"]),
+    ("", ["empty muscle map"]),
+])
+def test_a_bad_muscle_map_is_one_line(tmp_path, text, words):
+    from muscleopt.errors import UserError
+    from muscleopt.mapping.names import read_muscle_map
+    from muscleopt.mapping.scale import map_onto
+    target = _renamed_target(tmp_path)
+    with pytest.raises(UserError) as raised:
+        map_onto(plan_reference(REFERENCE, n_eval=3, muscles=["soleus_r"]), target,
+                 muscle_map=read_muscle_map(_map(tmp_path, text)))
+    message = str(raised.value)
+    assert "\n" not in message and all(w in message for w in words), message
+
+
+def test_no_name_in_common_points_at_the_muscle_map(tmp_path):
+    from muscleopt.errors import UserError
+    from muscleopt.mapping.scale import require_optimized
+    target = _renamed_target(tmp_path)
+    result = scale(REFERENCE, target, n_eval=3, muscles=["soleus_r", "tib_ant_r"])
+    with pytest.raises(UserError, match="--muscle-map FILE.csv"):
+        require_optimized(result)

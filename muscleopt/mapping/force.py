@@ -188,7 +188,7 @@ def force_scaling(result, settings: ForceSettings) -> ForceScaling:
     entries = []
     for muscle in result.muscles:
         reference = result.reference.muscles[muscle.muscle]
-        target = result.target.muscles.get(muscle.muscle)
+        target = result.target.muscles.get(muscle.target_muscle)
         before = target.max_isometric_force if target is not None else math.nan
         length_before = muscle.target_optimal_fiber_length_before
         if target is not None and math.isnan(length_before):

@@ -14,7 +14,7 @@ from muscleopt.errors import UserError
 FORMATS = (".csv", ".json")
 
 COLUMNS = [
-    "muscle", "type", "status", "coordinates", "sampling", "poses_sampled", "poses_used", "method", "split", "reason",
+    "muscle", "target_muscle", "type", "status", "coordinates", "sampling", "poses_sampled", "poses_used", "method", "split", "reason",
     "reference_optimal_fiber_length", "reference_tendon_slack_length",
     "target_optimal_fiber_length_before", "target_tendon_slack_length_before",
     "optimal_fiber_length", "tendon_slack_length",
@@ -54,7 +54,7 @@ def report_rows(result) -> list[dict]:
         fit = m.fit
         warnings = m.warnings + ((force.reason,) if force.reason else ())
         rows.append({
-            "muscle": m.muscle, "type": m.type, "status": m.status,
+            "muscle": m.muscle, "target_muscle": m.target_muscle, "type": m.type, "status": m.status,
             "coordinates": " ".join(m.coordinates), "sampling": m.sampling,
             "poses_sampled": m.poses_sampled,
             "poses_used": m.poses_used, "method": m.method, "split": m.split, "reason": m.reason,

@@ -43,6 +43,11 @@ class MuscleResult:
     # (NaN for a compliant target of the reference's own type: see _fit_muscle).
     fiber_rmse: float = math.nan
     split: str = ""  # how the target's length was split: reference (eq. 6) | target
+    target_name: str = ""  # the target's muscle, when a muscle map names another
+
+    @property
+    def target_muscle(self) -> str:
+        return self.target_name or self.muscle
 
     @property
     def is_optimized(self) -> bool:
@@ -88,10 +93,12 @@ class ScaleResult:
 
     def parameters(self) -> dict[str, dict[str, float]]:
         forces = self._new_forces()
-        values = {m.muscle: {"optimal_fiber_length": m.optimal_fiber_length,
-                             "tendon_slack_length": m.tendon_slack_length} for m in self.optimized}
+        values = {m.target_muscle: {"optimal_fiber_length": m.optimal_fiber_length,
+                                    "tendon_slack_length": m.tendon_slack_length}
+                  for m in self.optimized}
+        target_of = {m.muscle: m.target_muscle for m in self.muscles}
         for name, force in forces.items():
-            values[name]["max_isometric_force"] = force
+            values[target_of[name]]["max_isometric_force"] = force
         return values
 
     def report(self):

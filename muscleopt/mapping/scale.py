@@ -20,6 +20,7 @@ from muscleopt.errors import UserError
 from muscleopt.kinematics.skeleton import build_skeleton
 from muscleopt.mapping.coordinates import SpannedCoordinates, spanned_coordinates
 from muscleopt.mapping.fit import LinearFit, fit_parameters
+from muscleopt.mapping.names import MuscleMap
 from muscleopt.mapping.result import OPTIMIZED, SKIPPED, MuscleResult, ScaleResult  # noqa: F401 (re-exported)
 from muscleopt.mapping.design import (GRID, PoseDesign, grid_size, largest_fitting_n_eval,
                                       pose_design)
@@ -140,24 +141,33 @@ def _count(number: int) -> str:
 
 
 def map_onto(plan: ReferencePlan, target,
-             progress: Callable[[int, int], None] | None = None) -> ScaleResult:
-    """Fit the target's parameters to a reference plan."""
+             progress: Callable[[int, int], None] | None = None,
+             muscle_map: MuscleMap | None = None) -> ScaleResult:
+    """Fit the target's parameters to a reference plan. ``muscle_map``
+    (muscleopt.mapping.names.read_muscle_map) names the target muscle of a
+    reference muscle where the names differ; the others match by name."""
     started = time.perf_counter()
     reference_model, target_model = plan.model, _load(target)
+    pairs = {}
+    if muscle_map is not None:
+        muscle_map.check(reference_model.muscles, target_model.muscles)
+        pairs = muscle_map.pairs()
+    target_of = {name: pairs.get(name, name) for name in plan.muscles}
     target_skeleton = build_skeleton(target_model)
     results: dict[str, MuscleResult] = {}
     for name in plan.muscles:
         muscle, span = reference_model.muscles[name], plan.spans[name]
-        if name not in target_model.muscles:
+        renamed = dict(target_name=target_of[name]) if target_of[name] != name else {}
+        if target_of[name] not in target_model.muscles:
             results[name] = MuscleResult(name, muscle.type, SKIPPED, "not in the target model")
             continue
         # Skipped before any fit: the report still shows the values the muscle keeps.
-        own = target_model.muscles[name]
+        own = target_model.muscles[target_of[name]]
         known = dict(coordinates=span.coordinates,
                      reference_optimal_fiber_length=muscle.optimal_fiber_length,
                      reference_tendon_slack_length=muscle.tendon_slack_length,
                      target_optimal_fiber_length_before=own.optimal_fiber_length,
-                     target_tendon_slack_length_before=own.tendon_slack_length)
+                     target_tendon_slack_length_before=own.tendon_slack_length, **renamed)
         if not span.coordinates:
             detail = "; ".join(f"{c}: {r}" for c, r in span.skipped) or "no joint between its bodies"
             results[name] = MuscleResult(name, own.type, SKIPPED,
@@ -176,12 +186,13 @@ def map_onto(plan: ReferencePlan, target,
             continue
         design = plan.designs[coordinate_names]
         evaluated += design.size * 2
-        target_lengths = design_lengths(target_skeleton, design, names)
+        target_lengths = design_lengths(target_skeleton, design, [target_of[n] for n in names])
         range_warnings = _range_warnings(reference_model, target_model, coordinate_names)
         for name in names:
             results[name] = _fit_muscle(reference_model, target_model, plan.samples[name],
-                                        target_lengths[name], plan.spans[name], range_warnings,
-                                        plan.settings.fiber_range, plan.settings.activation)
+                                        target_lengths[target_of[name]], plan.spans[name],
+                                        range_warnings, plan.settings.fiber_range,
+                                        plan.settings.activation, target_of[name])
             done += 1
             if progress is not None:
                 progress(done, total)
@@ -257,11 +268,13 @@ SPLIT_REFERENCE, SPLIT_TARGET = "reference", "target"
 def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
                 target_length: np.ndarray, span, range_warnings,
                 fiber_range: tuple[float, float] | None = None,
-                activation: float = 1.0) -> MuscleResult:
+                activation: float = 1.0, target_name: str | None = None) -> MuscleResult:
     muscle = reference.muscles[sample.muscle]
-    target_muscle = target.muscles[sample.muscle]
+    target_name = target_name or sample.muscle
+    target_muscle = target.muscles[target_name]
     warnings = list(range_warnings)
     base = dict(muscle=sample.muscle, type=target_muscle.type, coordinates=span.coordinates,
+                target_name=target_name if target_name != sample.muscle else "",
                 sampling=sample.design.kind, poses_sampled=sample.design.size,
                 reference_optimal_fiber_length=muscle.optimal_fiber_length,
                 reference_tendon_slack_length=muscle.tendon_slack_length,
@@ -364,7 +377,9 @@ def require_optimized(result: ScaleResult, shown: int = 5) -> None:
     missing = [m.muscle for m in result.muscles if m.reason == "not in the target model"]
     if len(missing) == len(result.muscles):
         raise UserError(f"no muscle of the reference is in the target: the reference has "
-                        f"{names(missing)}; the target {target.file} has {names(target.muscles)}")
+                        f"{names(missing)}; the target {target.file} has {names(target.muscles)} "
+                        "(a muscle map, --muscle-map FILE.csv with columns reference,target, "
+                        "pairs muscles named differently)")
     raise UserError("no muscle could be optimized: " + "; ".join(
         f"{m.muscle}: {m.reason}" for m in result.muscles[:shown])
         + (f"; … ({len(result.muscles) - shown} more)" if len(result.muscles) > shown else ""))
