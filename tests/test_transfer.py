@@ -308,3 +308,47 @@ def test_no_name_in_common_points_at_the_muscle_map(tmp_path):
     result = scale(REFERENCE, target, n_eval=3, muscles=["soleus_r", "tib_ant_r"])
     with pytest.raises(UserError, match="--muscle-map FILE.csv"):
         require_optimized(result)
+
+
+def test_mujoco_loads_the_output_with_its_lengthrange_and_checks_lmin_lmax(myosuite_models):
+    # MuJoCo compiles the written lengthrange as it is (its compiler computes one
+    # only where none is given): [LT + range0 L0, LT + range1 L0] of the fit. A
+    # muscle whose normalized length leaves [lmin, lmax] on the reference's
+    # grid is named, with its worst pose, which MuJoCo itself confirms.
+    import re
+
+    import mujoco
+    from conftest import benchmark_script
+    bench = benchmark_script("bench_transfer")
+    reference = shared_model("opensim-models/Rajagopal2016.osim")
+    muscles = ["recfem_r", "fdl_r", "vaslat_r"]
+    result = scale(reference, myosuite_models["myolegs"], n_eval=6, muscles=muscles)
+    output = myosuite_models["myolegs"].parent / "lengthrange_opt.xml"
+    for path, data in result.model_files(output):
+        path.write_bytes(data)
+    model = mujoco.MjModel.from_xml_path(str(output))
+    for muscle in result.optimized:
+        actuator = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, muscle.muscle)
+        range0, range1 = model.actuator_gainprm[actuator, :2]
+        expected = [muscle.tendon_slack_length + r * muscle.optimal_fiber_length
+                    for r in (range0, range1)]
+        np.testing.assert_allclose(model.actuator_lengthrange[actuator], expected, rtol=1e-12)
+    warned = {m.muscle: [w for w in m.warnings if "(lmin, lmax)" in w] for m in result.optimized}
+    assert warned["fdl_r"] == [] and warned["vaslat_r"] == []
+    (message,) = warned["recfem_r"]
+    found = re.search(r"outside \[(\S+), (\S+)\] .* at (\d+) of (\d+) poses.*the worst (\S+) at (.*)$",
+                      message)
+    low, high = float(found[1]), float(found[2])
+    assert int(found[3]) > 0 and int(found[4]) == 6 ** 4
+    pose = {k: np.array([float(v)]) for k, v in (p.split("=") for p in found[6].split(", "))}
+    _, normalized = bench.mujoco_lengths(output, pose, ["recfem_r"])
+    assert normalized["recfem_r"][0] == pytest.approx(float(found[5]), rel=2e-3, abs=2e-4)
+    assert not low <= normalized["recfem_r"][0] <= high
+
+
+def test_mujoco_bounds_default_to_mujocos_lmin_and_lmax():
+    from types import SimpleNamespace
+
+    from muscleopt.mechanics.mujoco_muscle import operating_bounds
+    assert operating_bounds(SimpleNamespace(properties={})) == (0.5, 1.6)  # MuJoCo's defaults
+    assert operating_bounds(SimpleNamespace(properties={"lmin": 0.3, "lmax": 1.9})) == (0.3, 1.9)

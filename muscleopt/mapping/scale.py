@@ -28,7 +28,7 @@ from muscleopt.mapping.sampling import (ReferenceSample, design_lengths, kept_po
                                         sample_reference)
 from muscleopt.mapping.selection import select_names
 from muscleopt.mechanics.muscles import (equilibrate, length_columns, mechanics_of,
-                                         signed_tendon_length)
+                                         muscle_type, signed_tendon_length)
 from muscleopt.mapping.settings import PoseBudgetError, ScaleSettings, resolve_settings
 from muscleopt.model.description import Model
 
@@ -334,12 +334,48 @@ def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
     # compliant target of the reference's own type would need a second
     # equilibrium per pose (as much CPU again as the fit: batch's targets);
     # there the length residual is the paper's measure and assess gives the rest.
+    warnings += _outside_operating_range(target_muscle, fit, target_length, sample, activation)
     fiber_rmse = math.nan
     if not same_type or mechanics_of(target_muscle).rigid_tendon:
         fiber_rmse = _fiber_rmse(target_muscle, fit, target_length[used],
                                  sample.normalized_fiber_length[used], activation)
     return MuscleResult(status=OPTIMIZED, reason=fit.reason, fit=fit, warnings=tuple(warnings),
                         fiber_rmse=fiber_rmse, **base)
+
+
+def _outside_operating_range(target_muscle, fit: LinearFit, target_length: np.ndarray,
+                             sample: ReferenceSample, activation: float) -> list[str]:
+    """A warning when the target's own normalized fiber length at the new
+    values leaves the bounds its type checks (MuJoCo: lmin, lmax) anywhere on
+    the reference's design, naming the poses (how many, the extremes and the
+    pose of the worst)."""
+    registered = muscle_type(target_muscle.type)
+    if registered is None or registered.operating_bounds is None:
+        return []
+    low, high = registered.operating_bounds(target_muscle)
+    finite = np.isfinite(target_length)
+    fiber = np.full(target_length.size, np.nan)
+    mechanics = mechanics_of(target_muscle, optimal_fiber_length=fit.optimal_fiber_length,
+                             tendon_slack_length=fit.tendon_slack_length)
+    if mechanics.rigid_tendon and mechanics.fiber_width == 0:
+        # As the simulator computes it ((l - LT) / L0 for MuJoCo), not floored at 0.
+        fiber[finite] = (target_length[finite] - fit.tendon_slack_length) / fit.optimal_fiber_length
+    else:
+        fiber[finite] = equilibrate(target_muscle, target_length[finite], activation,
+                                    optimal_fiber_length=fit.optimal_fiber_length,
+                                    tendon_slack_length=fit.tendon_slack_length
+                                    ).normalized_fiber_length
+    outside = finite & ((fiber < low) | (fiber > high))
+    count = int(np.count_nonzero(outside))
+    if not count:
+        return []
+    excess = np.where(fiber < low, low - fiber, fiber - high)
+    worst = int(np.nanargmax(np.where(outside, excess, np.nan)))
+    pose = sample.design.poses(worst, worst + 1)[0]
+    where = ", ".join(f"{c}={v:.4g}" for c, v in zip(sample.design.coordinates, pose))
+    return [f"normalized length outside [{low:g}, {high:g}] (lmin, lmax) at {count} of "
+            f"{target_length.size} poses, from {np.nanmin(fiber[outside]):.4g} to "
+            f"{np.nanmax(fiber[outside]):.4g}; the worst {fiber[worst]:.4g} at {where}"]
 
 
 def _fiber_rmse(target_muscle, fit: LinearFit, target_length: np.ndarray,

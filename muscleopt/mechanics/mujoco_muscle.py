@@ -88,6 +88,13 @@ class MujocoPassiveForceLength(Curve):
         return self.fpmax * value, self.fpmax * slope
 
 
+def operating_bounds(muscle) -> tuple[float, float]:
+    """[lmin, lmax]: the normalized lengths outside which MuJoCo's muscle
+    produces no active force (mju_muscleGain)."""
+    p = muscle.properties
+    return number(p, "lmin", 0.5), number(p, "lmax", 1.6)
+
+
 def build(muscle) -> MuscleMechanics:
     p = muscle.properties
     return MuscleMechanics(

@@ -186,7 +186,10 @@ class MuscleType:
     ``length_columns`` splits the type's musculotendon length at a given
     normalized fiber length, ``(mechanics, normalized_fiber_length,
     activation) -> (fiber column, tendon column)``: the mapping's linear
-    system onto a target of this type (muscleopt.mechanics.length_split)."""
+    system onto a target of this type (muscleopt.mechanics.length_split).
+    ``operating_bounds(muscle) -> (low, high)``: the normalized fiber
+    lengths the type's own checks expect the muscle to stay within (MuJoCo's
+    lmin, lmax; None: no such check)."""
 
     name: str
     build: Callable[[Any], MuscleMechanics] | None
@@ -198,6 +201,7 @@ class MuscleType:
     inextensible_tendon: Callable | None = None
     minimum_control: float = 0.0
     length_columns: Callable = length_split.length_columns
+    operating_bounds: Callable | None = None  # muscle -> (low, high) normalized fiber length
 
     @property
     def xml_element(self) -> str:
@@ -228,7 +232,7 @@ MUSCLE_TYPE_REGISTRY: tuple[MuscleType, ...] = (
                inextensible_tendon=inextensible_tendon.hill),
     # MJCF <muscle> (muscleopt.io.formats.mjcf): L0 and LT from range and lengthrange.
     MuscleType("MuJoCoMuscle", mujoco_muscle.build, opensim=False, signed_tendon_length=True,
-               urdf=False),
+               urdf=False, operating_bounds=mujoco_muscle.operating_bounds),
 )
 
 _BY_NAME = {t.name: t for t in MUSCLE_TYPE_REGISTRY}
