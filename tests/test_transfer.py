@@ -352,3 +352,45 @@ def test_mujoco_bounds_default_to_mujocos_lmin_and_lmax():
     from muscleopt.mechanics.mujoco_muscle import operating_bounds
     assert operating_bounds(SimpleNamespace(properties={})) == (0.5, 1.6)  # MuJoCo's defaults
     assert operating_bounds(SimpleNamespace(properties={"lmin": 0.3, "lmax": 1.9})) == (0.3, 1.9)
+
+
+GENERAL_ARM_ACTUATORS = (
+    '<general name="long" tendon="long_tendon" lengthrange="0.55 0.7" dyntype="muscle" '
+    'gaintype="muscle" biastype="muscle" dynprm="0.01 0.04" '
+    'gainprm="0.75 1.05 250 200 0.5 1.6 1.5 1.3 1.2" biasprm="0.75 1.05 250 200 0.5 1.6 1.5 1.3 1.2"/>')
+
+
+def test_force_scaling_writes_general_muscles_gainprm_and_biasprm(tmp_path):
+    # <muscle> gets force=; <general gaintype=muscle biastype=muscle> gets the
+    # force entry (index 2) of gainprm and biasprm, as MuJoCo compiles them, every
+    # other entry kept; the report has the reference's force beside the new one.
+    mujoco = pytest.importorskip("mujoco")
+    from test_mjcf import ARM
+    from muscleopt.mapping.force import ForceSettings, scale_forces
+    text = ARM.replace("<muscle name=\"long\" tendon=\"long_tendon\" lengthrange='0.55 0.7'/>",
+                       GENERAL_ARM_ACTUATORS)
+    assert text != ARM
+    reference = tmp_path / "arm.xml"
+    reference.write_text(text)
+    target = tmp_path / "arm_scaled.xml"
+    target.write_text(text.replace('<body name="lower" pos="0 0 -0.3"',
+                                   '<body name="lower" pos="0 0 -0.33"'))
+    result = scale_forces(scale(reference, target, n_eval=6),
+                          ForceSettings("volume", height=1.9, mass=80, reference_height=1.8,
+                                        reference_mass=75))
+    output = tmp_path / "arm_opt.xml"
+    output.write_bytes(result.model_bytes())
+    before, after = (mujoco.MjModel.from_xml_path(str(p)) for p in (target, output))
+    forces = {m.muscle: m.max_isometric_force for m in result.forces.scaled}
+    assert "long" in forces and "flexor" in forces
+    for name, force in forces.items():
+        i = after.actuator(name).id
+        assert after.actuator_gainprm[i, 2] == pytest.approx(force, rel=1e-15)
+        if name == "long":
+            assert after.actuator_biasprm[i, 2] == pytest.approx(force, rel=1e-15)
+            keep = [0, 1, 3, 4, 5, 6, 7, 8]
+            assert np.array_equal(after.actuator_gainprm[i, keep], before.actuator_gainprm[i, keep])
+            assert np.array_equal(after.actuator_biasprm[i, keep], before.actuator_biasprm[i, keep])
+    report = result.report().set_index("muscle")
+    assert report.reference_max_isometric_force["long"] == 250
+    assert report.max_isometric_force["long"] == pytest.approx(forces["long"])

@@ -458,6 +458,8 @@ class _Reader:
                 "lengthrange_computed": was_computed, "force": force, "scale": scale,
                 "lmin": lmin, "lmax": lmax, "vmax": vmax, "fpmax": fpmax, "fvmax": fvmax,
                 "acc0": acc0, "gear": float(m.actuator_gear[i, 0]),
+                # As compiled: a <general> muscle's force is gainprm[2] and biasprm[2].
+                "gainprm": tuple(prm), "biasprm": tuple(float(v) for v in m.actuator_biasprm[i, :9]),
                 "notes": (("lengthrange not in the file: computed by MuJoCo at compile time "
                            "(mj_setLengthRange)",) if was_computed else ()),
             }

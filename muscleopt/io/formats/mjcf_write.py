@@ -75,13 +75,28 @@ def mjcf_attribute_values(model: Model, values: Mapping[str, Mapping[str, float]
                 new.get("tendon_slack_length", muscle.tendon_slack_length))
         if "max_isometric_force" in new:
             element = elements.get(name)
-            if element is not None and element.tag != "muscle":
-                raise ModelError("a <general> muscle's force is in gainprm and biasprm: force "
-                                 "scaling writes <muscle> elements only", file or model.file,
-                                 element.sourceline, f"<general name={name!r}>")
-            attributes["force"] = format_value(new["max_isometric_force"])
+            if element is not None and element.tag == "general":
+                # A <general> muscle's force is gainprm[2] (active, mju_muscleGain) and
+                # biasprm[2] (passive, mju_muscleBias): both, every other entry kept.
+                for attribute in ("gainprm", "biasprm"):
+                    attributes[attribute] = _with_force(element.get(attribute),
+                                                        muscle.properties[attribute],
+                                                        new["max_isometric_force"])
+            else:
+                attributes["force"] = format_value(new["max_isometric_force"])
         out[name] = attributes
     return out
+
+
+def _with_force(text: str | None, compiled, force: float) -> str:
+    """A gainprm/biasprm text with its third entry (force) replaced: the
+    element's own numbers as written where it has the attribute, else (the
+    values came from a default class) the compiled ones."""
+    numbers = text.split() if text is not None else [format_value(v) for v in compiled]
+    if len(numbers) < 3:  # MuJoCo fills the entries not written with zeros
+        numbers += [format_value(v) for v in compiled[len(numbers):3]]
+    numbers[2] = format_value(force)
+    return " ".join(numbers)
 
 
 def write_mjcf_parameters(model: Model, values: Mapping[str, Mapping[str, float]]) -> bytes:
