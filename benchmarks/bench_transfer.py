@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import resource
 import subprocess
@@ -43,8 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import scale_mjcf  # noqa: E402  (a script beside this one)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+import scale_mjcf  # noqa: E402  (the MJCF model generator, in tools/)
 
 HERE = Path(__file__).resolve().parent
 SHARED = HERE.parent.parent / "shared" / "models"

@@ -19,6 +19,20 @@ TARGET = SAMPLE_MODELS / "leg_target.osim"
 OSIM_TYPES = ("Millard2012EquilibriumMuscle", "Thelen2003Muscle")
 
 
+def bench_transfer():
+    """benchmarks/bench_transfer.py, imported once (its OpenSim and MuJoCo oracles)."""
+    import importlib.util
+    import sys
+
+    if "bench_transfer" not in sys.modules:
+        spec = importlib.util.spec_from_file_location(
+            "bench_transfer", Path(__file__).resolve().parents[1] / "benchmarks" / "bench_transfer.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules["bench_transfer"] = module
+        spec.loader.exec_module(module)
+    return sys.modules["bench_transfer"]
+
+
 def retyped(tmp_path: Path, source: Path, new_type: str, name: str | None = None) -> Path:
     """``source`` with every Millard2012 and Thelen2003 muscle made ``new_type``
     (their properties that the new type lacks are ignored by the reader, as
@@ -318,8 +332,7 @@ def test_mujoco_loads_the_output_with_its_lengthrange_and_checks_lmin_lmax(myosu
     import re
 
     import mujoco
-    from conftest import benchmark_script
-    bench = benchmark_script("bench_transfer")
+    bench = bench_transfer()
     reference = shared_model("opensim-models/Rajagopal2016.osim")
     muscles = ["recfem_r", "fdl_r", "vaslat_r"]
     result = scale(reference, myosuite_models["myolegs"], n_eval=6, muscles=muscles)
@@ -394,3 +407,27 @@ def test_force_scaling_writes_general_muscles_gainprm_and_biasprm(tmp_path):
     report = result.report().set_index("muscle")
     assert report.reference_max_isometric_force["long"] == 250
     assert report.max_isometric_force["long"] == pytest.approx(forces["long"])
+
+
+def test_cli_scale_with_a_muscle_map_and_its_bad_rows(tmp_path, capsys):
+    from conftest import run_cli
+    target = _renamed_target(tmp_path)
+    good = _map(tmp_path, "reference,target\nsoleus_r,SOL\n", "good.csv")
+    out, report = tmp_path / "out.osim", tmp_path / "report.csv"
+    code, _, err = run_cli(capsys, "-q", "scale", REFERENCE, target, "--n-eval", 3, "-o", out,
+                           "--report", report, "--muscles", "soleus_r,tib_ant_r",
+                           "--muscle-map", good)
+    assert code == 0, err
+    import pandas as pd
+    frame = pd.read_csv(report).set_index("muscle")
+    assert frame.target_muscle["soleus_r"] == "SOL" and frame.status["soleus_r"] == "optimized"
+    assert frame.status["tib_ant_r"] == "skipped"  # TA: not in the map, no exact name
+    bad = _map(tmp_path, "reference,target\nsoleus_r,SOLEUS\n", "bad.csv")
+    other = tmp_path / "other.osim"
+    code, _, err = run_cli(capsys, "scale", REFERENCE, target, "--n-eval", 3, "-o", other,
+                           "--muscle-map", bad)
+    assert code == 2 and err.count("\n") == 1 and '"soleus_r,SOLEUS"' in err and "bad.csv:2" in err
+    assert not other.exists()
+    code, _, err = run_cli(capsys, "scale", REFERENCE, target, "--n-eval", 3, "-o", other,
+                           "--muscles", "soleus_r")
+    assert code == 2 and "--muscle-map" in err and not other.exists()

@@ -5,9 +5,9 @@ poses, for a subset of muscles (benchmarks/bench_transfer.py does all 80)."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
-from conftest import benchmark_script, mujoco_or_skip, opensim_or_skip, shared_model
+from conftest import mujoco_or_skip, opensim_or_skip, shared_model
+from test_transfer import bench_transfer
 
 MUSCLES = ["fdl_r", "soleus_r", "gasmed_r", "vaslat_r", "recfem_r", "semimem_r", "glmax3_r",
            "tibant_l", "psoas_l", "addlong_l"]
@@ -17,7 +17,7 @@ def test_myoleg_from_rajagopal_reaches_the_floor_in_mujoco_and_opensim(myosuite_
                                                                        tmp_path):
     opensim_or_skip()
     mujoco = mujoco_or_skip()
-    bench = benchmark_script("bench_transfer")
+    bench = bench_transfer()
     reference_path = shared_model("opensim-models/Rajagopal2016.osim")
     shipped = myosuite_models["myolegs"]
     from muscleopt.io.models import read_model

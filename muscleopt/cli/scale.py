@@ -18,7 +18,7 @@ from muscleopt.mapping.settings import pattern_list
 
 def run_scale(obj, reference, target, settings, *, output, report, force, output_format,
               muscles_file=None, reference_muscles_file=None, write_setup=None, setup=None,
-              output_option="-o", forces=None, cache_dir=None):
+              output_option="-o", forces=None, cache_dir=None, muscle_map=None):
     from muscleopt.cohort.cache import cached_plan
     from muscleopt.io.formats import default_output_path
     from muscleopt.io.formats.mjcf import included_files
@@ -33,7 +33,7 @@ def run_scale(obj, reference, target, settings, *, output, report, force, output
         twice, existing. An MJCF target whose muscles live in included files
         is written as several files: the copies are checked as the others."""
         named = [(output_option, output), ("--report", report), ("--write-setup", write_setup)]
-        inputs = [reference, target, muscles_file, reference_muscles_file, setup]
+        inputs = [reference, target, muscles_file, reference_muscles_file, setup, muscle_map]
         check_outputs(named, inputs, force)
         if output is None:
             return
@@ -57,6 +57,10 @@ def run_scale(obj, reference, target, settings, *, output, report, force, output
     refuse(output)
     if report is not None:
         check_report_path(report)
+    pairs = None
+    if muscle_map is not None:
+        from muscleopt.mapping.names import read_muscle_map
+        pairs = read_muscle_map(muscle_map)
     progress = Progress(not obj.quiet, "scaling")
     halves = lambda offset: progress_half(progress, offset)
     try:
@@ -69,7 +73,7 @@ def run_scale(obj, reference, target, settings, *, output, report, force, output
                            warn=lambda message: click.echo(f"warning: {message}", err=True),
                            note=obj.info if obj.verbose else None,
                            designs_known=name_by_designs if output is None else None)
-        result = map_onto(plan, target_model, halves(1))
+        result = map_onto(plan, target_model, halves(1), muscle_map=pairs)
     finally:
         progress.close()
     require_optimized(result)
@@ -121,13 +125,16 @@ def run_scale(obj, reference, target, settings, *, output, report, force, output
 @click.option("--height", type=float, default=None, help="The subject's height (m).")
 @click.option("--mass", type=float, default=None, help="The subject's body mass (kg).")
 @reference_subject_options
+@click.option("--muscle-map", type=click.Path(path_type=Path), default=None,
+              help="CSV with columns reference,target pairing muscles named differently "
+                   "(the others match by exact name).")
 @cache_options
 @click.pass_obj
 def scale_command(obj, reference, target, output, report, n_eval, min_increment, sampling,
                   max_poses, fiber_range, muscle_patterns, coordinate_patterns, activation,
                   muscles_file, reference_muscles_file, write_setup, output_format, force,
                   force_scaling, height, mass, reference_height, reference_mass,
-                  specific_tension, cache_dir, no_cache):
+                  specific_tension, muscle_map, cache_dir, no_cache):
     """Estimate optimal fiber length and tendon slack length of TARGET's muscles
     by mapping REFERENCE's normalized muscle operating ranges onto it.
 
@@ -147,7 +154,7 @@ def scale_command(obj, reference, target, output, report, n_eval, min_increment,
     run_scale(obj, reference, target, settings, output=output, report=report,
               force=force, output_format=output_format, muscles_file=muscles_file,
               reference_muscles_file=reference_muscles_file, write_setup=write_setup,
-              forces=forces, cache_dir=cache_folder(cache_dir, no_cache))
+              forces=forces, cache_dir=cache_folder(cache_dir, no_cache), muscle_map=muscle_map)
 
 
 @click.command()
