@@ -431,3 +431,89 @@ def test_cli_scale_with_a_muscle_map_and_its_bad_rows(tmp_path, capsys):
     code, _, err = run_cli(capsys, "scale", REFERENCE, target, "--n-eval", 3, "-o", other,
                            "--muscles", "soleus_r")
     assert code == 2 and "--muscle-map" in err and not other.exists()
+
+
+# Symmetric: mirrored muscles fitted jointly.
+def _asymmetric_rajagopal(tmp_path) -> Path:
+    """Rajagopal2016 with soleus_l's calcaneus point 10 % further out: the
+    two soleus no longer have the same lengths."""
+    text = shared_model("opensim-models/Rajagopal2016.osim").read_text()
+    start = text.index("<location>", text.index('<PathPoint name="soleus_l-P2">')) + len("<location>")
+    end = text.index("</location>", start)
+    moved = " ".join(repr(1.1 * float(v)) for v in text[start:end].split())
+    path = tmp_path / "rajagopal_asymmetric.osim"
+    path.write_text(text[:start] + moved + text[end:])
+    return path
+
+
+def test_symmetric_pairs_get_one_fit_on_both_sides_poses(tmp_path):
+    from muscleopt.io.models import read_model
+    from muscleopt.kinematics.skeleton import build_skeleton
+    from muscleopt.mapping.names import MirrorPattern
+    from muscleopt.mapping.sampling import design_lengths
+    from muscleopt.mapping.scale import map_onto
+    reference = shared_model("opensim-models/Rajagopal2016.osim")
+    target = _asymmetric_rajagopal(tmp_path)
+    muscles = ["soleus_r", "soleus_l", "tibant_r", "tibant_l"]
+    plan = plan_reference(reference, n_eval=8, muscles=muscles)
+    alone = {m.muscle: m for m in map_onto(plan, target).muscles}
+    joint = {m.muscle: m for m in map_onto(plan, target, symmetric=MirrorPattern()).muscles}
+    assert alone["soleus_r"].optimal_fiber_length != alone["soleus_l"].optimal_fiber_length
+    for right, left in (("soleus_r", "soleus_l"), ("tibant_r", "tibant_l")):
+        assert joint[right].optimal_fiber_length == joint[left].optimal_fiber_length
+        assert joint[right].tendon_slack_length == joint[left].tendon_slack_length
+    # The oracle: numpy's least squares of both sides' eq. 6 rows, stacked.
+    model = read_model(target)
+    skeleton = build_skeleton(model)
+    rows, own = [], {}
+    for name in ("soleus_l", "soleus_r"):
+        sample = plan.samples[name]
+        length = design_lengths(skeleton, sample.design, [name])[name][sample.used]
+        matrix = np.column_stack([sample.fiber_on_tendon[sample.used],
+                                  sample.normalized_tendon_length[sample.used]])
+        rows.append((matrix, length))
+        own[name] = (matrix, length)
+    matrix = np.vstack([r[0] for r in rows])
+    lengths = np.concatenate([r[1] for r in rows])
+    solution, *_ = np.linalg.lstsq(matrix, lengths, rcond=None)
+    assert joint["soleus_r"].optimal_fiber_length == pytest.approx(solution[0], rel=1e-12)
+    assert joint["soleus_r"].tendon_slack_length == pytest.approx(solution[1], rel=1e-12)
+    for name, (side, length) in own.items():
+        residual = side @ solution - length
+        assert joint[name].fit.rmse == pytest.approx(float(np.sqrt(np.mean(residual ** 2))),
+                                                     rel=1e-9)
+    # The moved side is no longer fitted exactly; the joint fit splits the difference.
+    assert joint["soleus_l"].fit.rmse > 10 * alone["soleus_l"].fit.rmse
+    assert joint["soleus_r"].fit.rmse > 10 * alone["soleus_r"].fit.rmse
+    assert any("jointly with its mirror soleus_l" in w for w in joint["soleus_r"].warnings)
+
+
+def test_mirror_patterns():
+    from muscleopt.errors import UserError
+    from muscleopt.mapping.names import MirrorPattern
+    default = MirrorPattern()
+    assert default.mirror("soleus_r") == "soleus_l" and default.mirror("soleus_l") == "soleus_r"
+    assert default.mirror("sternum") is None and default.mirror("_r") is None
+    prefixed = MirrorPattern.parse("R_*,L_*")
+    assert prefixed.mirror("R_BIC") == "L_BIC"
+    assert prefixed.pairs(["R_BIC", "L_BIC", "NECK"]) == {"R_BIC": "L_BIC", "L_BIC": "R_BIC"}
+    for bad in ("*_r", "_r,_l", "*_r,*_r", "**_r,*_l"):
+        with pytest.raises(UserError, match="RIGHT,LEFT"):
+            MirrorPattern.parse(bad)
+    with pytest.raises(UserError, match="pairs no muscle"):
+        prefixed.pairs(["soleus_r", "soleus_l"])
+    with pytest.raises(UserError, match="soleus_r has no mirror soleus_l"):
+        default.pairs(["soleus_r", "tibant_r", "tibant_l"])
+
+
+@pytest.mark.parametrize("options,words", [
+    (["--symmetric"], ["glut_med_r has no mirror glut_med_l"]),
+    (["--mirror", "R_*,L_*"], ["pairs no muscle"]),
+    (["--mirror", "_r,_l"], ["RIGHT,LEFT"]),
+])
+def test_cli_symmetric_refusals_are_one_line_and_write_nothing(tmp_path, capsys, options, words):
+    from conftest import run_cli
+    out = tmp_path / "out.osim"
+    code, _, err = run_cli(capsys, "scale", REFERENCE, TARGET, "--n-eval", 3, "-o", out, *options)
+    assert code == 2 and err.count("\n") == 1 and all(w in err for w in words), err
+    assert not out.exists()

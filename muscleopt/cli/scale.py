@@ -18,7 +18,7 @@ from muscleopt.mapping.settings import pattern_list
 
 def run_scale(obj, reference, target, settings, *, output, report, force, output_format,
               muscles_file=None, reference_muscles_file=None, write_setup=None, setup=None,
-              output_option="-o", forces=None, cache_dir=None, muscle_map=None):
+              output_option="-o", forces=None, cache_dir=None, muscle_map=None, mirror=None):
     from muscleopt.cohort.cache import cached_plan
     from muscleopt.io.formats import default_output_path
     from muscleopt.io.formats.mjcf import included_files
@@ -73,7 +73,7 @@ def run_scale(obj, reference, target, settings, *, output, report, force, output
                            warn=lambda message: click.echo(f"warning: {message}", err=True),
                            note=obj.info if obj.verbose else None,
                            designs_known=name_by_designs if output is None else None)
-        result = map_onto(plan, target_model, halves(1), muscle_map=pairs)
+        result = map_onto(plan, target_model, halves(1), muscle_map=pairs, symmetric=mirror)
     finally:
         progress.close()
     require_optimized(result)
@@ -128,13 +128,18 @@ def run_scale(obj, reference, target, settings, *, output, report, force, output
 @click.option("--muscle-map", type=click.Path(path_type=Path), default=None,
               help="CSV with columns reference,target pairing muscles named differently "
                    "(the others match by exact name).")
+@click.option("--symmetric", is_flag=True,
+              help="Give mirrored muscles identical values, fitted on both sides' poses.")
+@click.option("--mirror", "mirror_pattern", default=None, metavar="RIGHT,LEFT",
+              help="How mirrored muscles are named, one * for the shared part (default "
+                   "*_r,*_l); implies --symmetric.")
 @cache_options
 @click.pass_obj
 def scale_command(obj, reference, target, output, report, n_eval, min_increment, sampling,
                   max_poses, fiber_range, muscle_patterns, coordinate_patterns, activation,
                   muscles_file, reference_muscles_file, write_setup, output_format, force,
                   force_scaling, height, mass, reference_height, reference_mass,
-                  specific_tension, muscle_map, cache_dir, no_cache):
+                  specific_tension, muscle_map, symmetric, mirror_pattern, cache_dir, no_cache):
     """Estimate optimal fiber length and tendon slack length of TARGET's muscles
     by mapping REFERENCE's normalized muscle operating ranges onto it.
 
@@ -148,13 +153,18 @@ def scale_command(obj, reference, target, output, report, n_eval, min_increment,
         activation=activation, fiber_range=parse_range(fiber_range),
         min_increment_degrees=min_increment,
         muscles=pattern_list(muscle_patterns), coordinates=pattern_list(coordinate_patterns))
+    from muscleopt.mapping.names import MirrorPattern
+    mirror = None
+    if symmetric or mirror_pattern is not None:
+        mirror = MirrorPattern.parse(mirror_pattern) if mirror_pattern else MirrorPattern()
     forces = force_settings(force_scaling, height=height, mass=mass,
                             reference_height=reference_height, reference_mass=reference_mass,
                             specific_tension=specific_tension)
     run_scale(obj, reference, target, settings, output=output, report=report,
               force=force, output_format=output_format, muscles_file=muscles_file,
               reference_muscles_file=reference_muscles_file, write_setup=write_setup,
-              forces=forces, cache_dir=cache_folder(cache_dir, no_cache), muscle_map=muscle_map)
+              forces=forces, cache_dir=cache_folder(cache_dir, no_cache), muscle_map=muscle_map,
+              mirror=mirror)
 
 
 @click.command()

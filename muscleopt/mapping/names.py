@@ -89,3 +89,51 @@ def read_muscle_map(path) -> MuscleMap:
     if header is None:
         raise UserError(f"{path}: an empty muscle map (header {','.join(HEADER)} expected)")
     return MuscleMap(str(path), tuple(rows))
+
+
+@dataclass(frozen=True)
+class MirrorPattern:
+    """Left/right names: ``right`` and ``left`` each hold one ``*`` standing
+    for the shared part (``*_r`` and ``*_l``, MyoSuite's and OpenSim's)."""
+
+    right: str = "*_r"
+    left: str = "*_l"
+
+    @classmethod
+    def parse(cls, text: str) -> "MirrorPattern":
+        parts = [p.strip() for p in text.split(",")]
+        if len(parts) != 2 or any(p.count("*") != 1 for p in parts) or parts[0] == parts[1]:
+            raise UserError(f"mirror pattern {text!r}: give RIGHT,LEFT, each with one * for the "
+                            "shared part of the name (e.g. *_r,*_l or R_*,L_*)")
+        return cls(*parts)
+
+    @staticmethod
+    def _stem(name: str, side: str) -> str | None:
+        prefix, suffix = side.split("*")
+        if len(name) > len(prefix) + len(suffix) and name.startswith(prefix) \
+                and name.endswith(suffix):
+            return name[len(prefix):len(name) - len(suffix)]
+        return None
+
+    def mirror(self, name: str) -> str | None:
+        """The other side's name of ``name`` (None if it names neither side)."""
+        for here, there in ((self.right, self.left), (self.left, self.right)):
+            stem = self._stem(name, here)
+            if stem is not None:
+                return there.replace("*", stem)
+        return None
+
+    def pairs(self, names) -> dict[str, str]:
+        """{muscle: its mirror} for every muscle of ``names`` (both directions).
+        Refused: a pattern that pairs nothing, a muscle whose mirror is missing."""
+        names = list(names)
+        present = set(names)
+        matched = {name: self.mirror(name) for name in names if self.mirror(name) is not None}
+        if not matched:
+            raise UserError(f"symmetric: the mirror pattern {self.right},{self.left} pairs no "
+                            f"muscle of the reference (e.g. {', '.join(names[:3])})")
+        for name, other in matched.items():
+            if other not in present:
+                raise UserError(f"symmetric: muscle {name} has no mirror {other} among the "
+                                f"reference's muscles (mirror pattern {self.right},{self.left})")
+        return matched

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
@@ -21,7 +21,7 @@ from muscleopt.errors import UserError
 from muscleopt.kinematics.skeleton import build_skeleton
 from muscleopt.mapping.coordinates import SpannedCoordinates, spanned_coordinates
 from muscleopt.mapping.fit import LinearFit, fit_parameters
-from muscleopt.mapping.names import MuscleMap
+from muscleopt.mapping.names import MirrorPattern, MuscleMap
 from muscleopt.mapping.result import OPTIMIZED, SKIPPED, MuscleResult, ScaleResult  # noqa: F401 (re-exported)
 from muscleopt.mapping.design import (GRID, PoseDesign, grid_size, largest_fitting_n_eval,
                                       pose_design)
@@ -143,10 +143,14 @@ def _count(number: int) -> str:
 
 def map_onto(plan: ReferencePlan, target,
              progress: Callable[[int, int], None] | None = None,
-             muscle_map: MuscleMap | None = None) -> ScaleResult:
+             muscle_map: MuscleMap | None = None,
+             symmetric: MirrorPattern | None = None) -> ScaleResult:
     """Fit the target's parameters to a reference plan. ``muscle_map``
     (muscleopt.mapping.names.read_muscle_map) names the target muscle of a
-    reference muscle where the names differ; the others match by name."""
+    reference muscle where the names differ; the others match by name.
+    ``symmetric``: mirrored muscles (muscleopt.mapping.names.MirrorPattern)
+    get one pair of values, fitted on both sides' poses; each side reports
+    its own residual."""
     started = time.perf_counter()
     reference_model, target_model = plan.model, _load(target)
     pairs = {}
@@ -181,19 +185,34 @@ def map_onto(plan: ReferencePlan, target,
             results[name] = MuscleResult(name, own.type, SKIPPED, f"spans {fixed}", **known)
     done, evaluated = 0, 0
     total = sum(1 for names in plan.groups.values() for n in names if n not in results)
+    mirrors = symmetric.pairs(plan.muscles) if symmetric is not None else {}
+    lengths: dict[str, np.ndarray] = {}
+    range_warnings: dict[str, tuple[str, ...]] = {}
     for coordinate_names, names in plan.groups.items():
         names = [n for n in names if n not in results]
         if not names:
             continue
         design = plan.designs[coordinate_names]
         evaluated += design.size * 2
-        target_lengths = design_lengths(target_skeleton, design, [target_of[n] for n in names])
-        range_warnings = _range_warnings(reference_model, target_model, coordinate_names)
+        group_lengths = design_lengths(target_skeleton, design, [target_of[n] for n in names])
+        warned = _range_warnings(reference_model, target_model, coordinate_names)
         for name in names:
+            lengths[name], range_warnings[name] = group_lengths[target_of[name]], warned
+    settings = plan.settings
+
+    def system(name):
+        return _system(reference_model.muscles[name], target_model.muscles[target_of[name]],
+                       plan.samples[name], lengths[name], settings.activation)
+
+    for coordinate_names, names in plan.groups.items():
+        for name in [n for n in names if n not in results]:
+            mirror = mirrors.get(name)
+            # Fitted jointly with its mirror on both sides' poses, when the mirror can be.
+            partner = system(mirror) if mirror in lengths else None
             results[name] = _fit_muscle(reference_model, target_model, plan.samples[name],
-                                        target_lengths[target_of[name]], plan.spans[name],
-                                        range_warnings, plan.settings.fiber_range,
-                                        plan.settings.activation, target_of[name])
+                                        lengths[name], plan.spans[name], range_warnings[name],
+                                        settings.fiber_range, settings.activation,
+                                        target_of[name], partner=partner, mirror=mirror)
             done += 1
             if progress is not None:
                 progress(done, total)
@@ -266,10 +285,59 @@ def _range_warnings(reference: Model, target: Model, coordinates) -> tuple[str, 
 SPLIT_REFERENCE, SPLIT_TARGET = "reference", "target"
 
 
+def _system(muscle, target_muscle, sample: ReferenceSample, target_length: np.ndarray,
+            activation: float):
+    """The muscle's rows of the linear system: (fiber column, tendon column,
+    used poses, whether the reference's split (eq. 6) applies, warnings).
+    Same type: the reference's own columns (eq. 6). Another type: the
+    target's model splits its length at the reference's normalized fiber length."""
+    warnings = []
+    used = sample.used
+    unwrappable = np.count_nonzero(used & ~np.isfinite(target_length))
+    if unwrappable:
+        warnings.append(f"{unwrappable} poses where the target's path has no length were dropped")
+        used = used & np.isfinite(target_length)
+    same_type = target_muscle.type == muscle.type
+    if same_type:
+        fiber_column, tendon_column = sample.fiber_on_tendon, sample.normalized_tendon_length
+    else:
+        fiber_column, tendon_column = np.full(used.size, np.nan), np.full(used.size, np.nan)
+        fiber_column[used], tendon_column[used] = length_columns(
+            target_muscle, sample.normalized_fiber_length[used], activation)
+        unbalanced = np.count_nonzero(used & ~np.isfinite(tendon_column))
+        if unbalanced:
+            warnings.append(f"{unbalanced} poses where the target's tendon cannot carry its "
+                            "fiber's force were dropped")
+            used = used & np.isfinite(tendon_column)
+        warnings.append(f"the target's muscle type {target_muscle.type} differs from the "
+                        f"reference's {muscle.type}: the target's own model splits its length")
+    return _System(fiber_column, tendon_column, target_length, sample, used, same_type,
+                   tuple(warnings))
+
+
+@dataclass(frozen=True)
+class _System:
+    fiber_column: np.ndarray
+    tendon_column: np.ndarray
+    target_length: np.ndarray
+    sample: ReferenceSample
+    used: np.ndarray
+    same_type: bool
+    warnings: tuple[str, ...]
+
+    def rows(self):
+        """(fiber column, tendon column, target length, reference tendon
+        length, reference musculotendon length) over the used poses."""
+        u = self.used
+        return (self.fiber_column[u], self.tendon_column[u], self.target_length[u],
+                self.sample.tendon_length[u], self.sample.musculotendon_length[u])
+
+
 def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
                 target_length: np.ndarray, span, range_warnings,
                 fiber_range: tuple[float, float] | None = None,
-                activation: float = 1.0, target_name: str | None = None) -> MuscleResult:
+                activation: float = 1.0, target_name: str | None = None,
+                partner: _System | None = None, mirror: str | None = None) -> MuscleResult:
     muscle = reference.muscles[sample.muscle]
     target_name = target_name or sample.muscle
     target_muscle = target.muscles[target_name]
@@ -286,29 +354,10 @@ def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
     warnings += [f"target: {note}" for note in target_muscle.properties.get("notes", ())]
     if sample.not_converged:
         warnings.append(f"{sample.not_converged} poses without an equilibrium were dropped")
-    used = sample.used
-    unwrappable = np.count_nonzero(used & ~np.isfinite(target_length))
-    if unwrappable:
-        warnings.append(f"{unwrappable} poses where the target's path has no length were dropped")
-        used = used & np.isfinite(target_length)
-    # Same type: the reference's own split (eq. 6). Another type: the target's
-    # model splits its length at the reference's normalized fiber length.
-    same_type = target_muscle.type == muscle.type
-    if same_type:
-        fiber_column, tendon_column = sample.fiber_on_tendon, sample.normalized_tendon_length
-    else:
-        fiber_column, tendon_column = np.full(used.size, np.nan), np.full(used.size, np.nan)
-        fiber_column[used], tendon_column[used] = length_columns(
-            target_muscle, sample.normalized_fiber_length[used], activation)
-        unbalanced = np.count_nonzero(used & ~np.isfinite(tendon_column))
-        if unbalanced:
-            warnings.append(f"{unbalanced} poses where the target's tendon cannot carry its "
-                            "fiber's force were dropped")
-            used = used & np.isfinite(tendon_column)
+    own = _system(muscle, target_muscle, sample, target_length, activation)
+    warnings += own.warnings
+    used, same_type = own.used, own.same_type
     base["split"] = SPLIT_REFERENCE if same_type else SPLIT_TARGET
-    if not same_type:
-        warnings.append(f"the target's muscle type {target_muscle.type} differs from the "
-                        f"reference's {muscle.type}: the target's own model splits its length")
     base["poses_used"] = int(np.count_nonzero(used))
     signed = signed_tendon_length(target_muscle.type)
     if np.count_nonzero(used) < 2:
@@ -319,12 +368,22 @@ def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
         else:
             reason = f"only {kept} poses with {kept_poses_rule(sample, fiber_range)}"
         return MuscleResult(status=SKIPPED, reason=reason, warnings=tuple(warnings), **base)
-    fit = fit_parameters(fiber_column[used],
-                         tendon_column[used],
-                         target_length[used],
-                         sample.tendon_length[used],
-                         sample.musculotendon_length[used],
-                         signed_tendon=signed)
+    rows = own.rows()
+    if partner is not None and np.count_nonzero(partner.used) >= 2:
+        # One (l_o, l_s) for both sides: the two systems stacked in name order,
+        # so that both muscles of a pair solve the same system (identical values).
+        first, second = (own, partner) if sample.muscle < partner.sample.muscle else (partner, own)
+        stacked = [np.concatenate(pair) for pair in zip(first.rows(), second.rows())]
+        joint = fit_parameters(*stacked, signed_tendon=signed)
+        residual = rows[0] * joint.optimal_fiber_length + rows[1] * joint.tendon_slack_length \
+            - rows[2]
+        sum_of_squares = float(residual @ residual)
+        fit = replace(joint, sum_of_squares=sum_of_squares,
+                      rmse=float(np.sqrt(sum_of_squares / residual.size)))
+        warnings.append(f"fitted jointly with its mirror {mirror} on both sides' poses "
+                        f"({stacked[0].size}); the residual is this side's")
+    else:
+        fit = fit_parameters(*rows, signed_tendon=signed)
     if fit.condition_number > 1e8:
         warnings.append(f"the system is ill-conditioned (condition number {fit.condition_number:.3g})")
     if fit.optimal_fiber_length <= 0 or (fit.tendon_slack_length <= 0 and not signed):
