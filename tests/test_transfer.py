@@ -517,3 +517,32 @@ def test_cli_symmetric_refusals_are_one_line_and_write_nothing(tmp_path, capsys,
     code, _, err = run_cli(capsys, "scale", REFERENCE, TARGET, "--n-eval", 3, "-o", out, *options)
     assert code == 2 and err.count("\n") == 1 and all(w in err for w in words), err
     assert not out.exists()
+
+
+def test_assess_reports_the_left_right_asymmetry_of_every_pair(tmp_path):
+    from muscleopt.mapping.names import MirrorPattern
+    from muscleopt.mapping.scale import map_onto
+    reference = shared_model("opensim-models/Rajagopal2016.osim")
+    target = _asymmetric_rajagopal(tmp_path)
+    muscles = ["soleus_r", "soleus_l", "tibant_r"]
+    plan = plan_reference(reference, n_eval=6, muscles=muscles + ["tibant_l"])
+    apart = map_onto(plan, target).optimized_model()
+    together = map_onto(plan, target, symmetric=MirrorPattern()).optimized_model()
+    frame = assess_models(reference, [apart, together], n_error=6, muscles=muscles,
+                          names=["apart", "together"]).report().set_index(["model", "muscle"])
+    right, left = apart.muscles["soleus_r"], apart.muscles["soleus_l"]
+    expected = 200 * (right.optimal_fiber_length - left.optimal_fiber_length) / (
+        right.optimal_fiber_length + left.optimal_fiber_length)
+    row = frame.loc[("apart", "soleus_r")]
+    assert row.mirror == "soleus_l" and abs(expected) > 0.1
+    assert row.optimal_fiber_length_asymmetry_percent == pytest.approx(expected, rel=1e-12)
+    assert frame.loc[("apart", "soleus_l")].optimal_fiber_length_asymmetry_percent == \
+        pytest.approx(-expected, rel=1e-12)
+    # tibant_l is not assessed, but it is in the model: tibant_r's pair is still reported.
+    assert frame.loc[("apart", "tibant_r")].mirror == "tibant_l"
+    for name in muscles:
+        assert frame.loc[("together", name)].optimal_fiber_length_asymmetry_percent == 0
+        assert frame.loc[("together", name)].tendon_slack_length_asymmetry_percent == 0
+    # Without a mirror: empty.
+    other = assess_models(REFERENCE, [TARGET], n_error=3, muscles=["soleus_r"]).report()
+    assert other.mirror[0] == "" and np.isnan(other.optimal_fiber_length_asymmetry_percent[0])

@@ -33,6 +33,7 @@ import pandas as pd
 
 from muscleopt.errors import UserError
 from muscleopt.kinematics.skeleton import build_skeleton
+from muscleopt.mapping.names import MirrorPattern
 from muscleopt.mapping.sampling import design_lengths, kept_poses_rule
 from muscleopt.mapping.scale import ReferencePlan, immovable_coordinates, plan_reference
 from muscleopt.mapping.settings import ScaleSettings, resolve_settings
@@ -48,6 +49,7 @@ REPORT_COLUMNS = [
     "reference_optimal_fiber_length", "reference_tendon_slack_length",
     "optimal_fiber_length", "tendon_slack_length",
     "optimal_fiber_length_change_percent", "tendon_slack_length_change_percent",
+    "mirror", "optimal_fiber_length_asymmetry_percent", "tendon_slack_length_asymmetry_percent",
 ]
 
 # Metrics the range summary gives (the toolbox's results summary, plus SD and min).
@@ -170,6 +172,8 @@ class Assessment:
     settings: ScaleSettings  # n_eval is the assessment's n_error
     models: tuple[ModelAssessment, ...]
     seconds: float
+    # Left/right pairs for the asymmetry columns (muscleopt.mapping.names).
+    mirror: MirrorPattern = MirrorPattern()
 
     @property
     def n_error(self) -> int:
@@ -304,13 +308,16 @@ def model_names(files: Sequence) -> list[str]:
 
 def assess_models(reference, models: Iterable, settings: ScaleSettings | None = None, *,
                   n_error: int = 10, baseline: str | None = None,
-                  names: Sequence[str] | None = None, **options) -> Assessment:
+                  names: Sequence[str] | None = None, mirror: MirrorPattern | None = None,
+                  **options) -> Assessment:
     """Assess each model (paths or Models; versions of one target) against
     the reference. ``reference`` is a path, a Model, or a ReferencePlan from
     ``assessment_plan`` (then ``settings``/``n_error`` are the plan's);
     ``baseline="scaletool"`` adds OpenSim's Scale-tool rule applied to the
     first model's geometry, named ``scaletool:<its file name>``. ``names``:
-    the models' names in the report (default their file names)."""
+    the models' names in the report (default their file names). ``mirror``:
+    how left and right muscles are named, for the asymmetry columns (default
+    *_r,*_l)."""
     started = time.perf_counter()
     if isinstance(reference, ReferencePlan):
         plan = reference
@@ -334,7 +341,7 @@ def assess_models(reference, models: Iterable, settings: ScaleSettings | None = 
         assessed.append(assess_model(plan, scaletool_model(plan.model, target),
                                      f"{SCALETOOL}:{Path(target.file).name}", lengths=lengths))
     return Assessment(plan.model, plan.settings, tuple(assessed),
-                      time.perf_counter() - started)
+                      time.perf_counter() - started, mirror or MirrorPattern())
 
 
 def report_frame(assessment: Assessment) -> pd.DataFrame:
@@ -353,8 +360,28 @@ def report_frame(assessment: Assessment) -> pd.DataFrame:
                           "optimal_fiber_length_change_percent",
                           "tendon_slack_length_change_percent"):
                 row[field] = getattr(m, field)
+            row.update(_asymmetry(model.model, m.muscle, assessment.mirror))
             rows.append(row)
     return pd.DataFrame(rows, columns=REPORT_COLUMNS)
+
+
+def _asymmetry(model: Model, name: str, mirror: MirrorPattern) -> dict:
+    """The muscle's mirror in ``model`` and the left/right difference of its
+    l_o and l_s, 100 (this - mirror) / mean of the two (%; NaN without a mirror)."""
+    other = mirror.mirror(name)
+    if other is None or name not in model.muscles or other not in model.muscles:
+        return {"mirror": "", "optimal_fiber_length_asymmetry_percent": math.nan,
+                "tendon_slack_length_asymmetry_percent": math.nan}
+    here, there = model.muscles[name], model.muscles[other]
+
+    def difference(a: float, b: float) -> float:
+        mean = 0.5 * (a + b)
+        return 100.0 * (a - b) / mean if mean else math.nan
+    return {"mirror": other,
+            "optimal_fiber_length_asymmetry_percent":
+                difference(here.optimal_fiber_length, there.optimal_fiber_length),
+            "tendon_slack_length_asymmetry_percent":
+                difference(here.tendon_slack_length, there.tendon_slack_length)}
 
 
 def range_summary(report: pd.DataFrame) -> pd.DataFrame:

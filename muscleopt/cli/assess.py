@@ -130,12 +130,15 @@ def report_bytes(assessment, path: Path, convergence=None) -> bytes:
 @click.option("--format", "output_format", type=click.Choice(["text", "json"]), default="text",
               help="Metrics on stdout as a table or JSON.")
 @mapping_gate_options
+@click.option("--mirror", "mirror_pattern", default=None, metavar="RIGHT,LEFT",
+              help="How mirrored muscles are named for the left/right asymmetry columns, one * "
+                   "for the shared part (default *_r,*_l).")
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
 @click.pass_obj
 def assess(obj, reference, models, n_error, sampling, max_poses, activation, muscle_patterns,
            coordinate_patterns, muscles_file, reference_muscles_file, baseline, write_baseline,
            convergence_range, tolerance, plots_folder, report, output_format, max_rmse,
-           max_mean_error_percent, force):
+           max_mean_error_percent, mirror_pattern, force):
     """How closely each MODEL (a version of the target: scaled, optimized)
     tracks REFERENCE's normalized fiber length over the joint ranges, with
     the metrics of Modenese et al. (2016): RMSE, mean/SD/max/min error [%],
@@ -165,6 +168,8 @@ def assess(obj, reference, models, n_error, sampling, max_poses, activation, mus
         if not quiet:
             click.echo(message, err=True)
 
+    from muscleopt.mapping.names import MirrorPattern
+    mirror = MirrorPattern.parse(mirror_pattern) if mirror_pattern else None
     settings = _settings(n_eval=n_error, sampling=sampling, max_poses=max_poses,
                          activation=activation, muscles=_patterns(muscle_patterns),
                          coordinates=_patterns(coordinate_patterns))
@@ -200,7 +205,7 @@ def assess(obj, reference, models, n_error, sampling, max_poses, activation, mus
                               tolerance=tolerance)
     # A model read with a muscles file is named by it (two may share one URDF).
     assessment = assess_models(reference_model, loaded, settings, n_error=n_error,
-                               baseline=baseline,
+                               baseline=baseline, mirror=mirror,
                                names=model_names([f or m for m, f in zip(models, muscles_files)]))
     frame = assessment.report()
 
