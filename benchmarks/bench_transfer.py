@@ -26,7 +26,6 @@ not finite are left out, for every column alike.
 Goal: >= 95 % of muscles within 0.01 of the floor, median <= 0.015, scale in < 15 s.
 
     python benchmarks/bench_transfer.py [--poses 300] [--n-eval 10] [--keep DIR] [--json]
-                                        [--figure PNG]
 """
 from __future__ import annotations
 
