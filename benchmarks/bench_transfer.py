@@ -172,7 +172,7 @@ def run_scale(reference, target, output, n_eval):
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
     subprocess.run([sys.executable, "-m", "muscleopt", "-q", "scale", str(reference), str(target),
-                    "-o", str(output), "--n-eval", str(n_eval), "--force",
+                    "-o", str(output), "--n-eval", str(n_eval), "--force", "--no-cache",
                     "--report", str(output.with_suffix(".csv"))], check=True,
                    env={**os.environ, "PYTHONPATH": str(HERE.parent)})
     wall = time.perf_counter() - started
@@ -215,10 +215,14 @@ def main(argv=None) -> int:
     muscles = [m for m in muscles if m in reference.muscles]
     poses = random_poses(reference, shared_coordinates(reference, mj_model), args.poses)
     started = time.process_time()
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     results, used = compare(RAJAGOPAL, {"shipped": shipped, "output": output}, poses, muscles)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    opensim_cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     print(f"{len(muscles)} muscles, {args.poses} poses over {', '.join(poses)} "
           f"(poses used per muscle {min(used.values())}-{max(used.values())}); comparison "
-          f"{time.process_time() - started:.1f} CPU s in this process")
+          f"{time.process_time() - started:.1f} CPU s here (MuJoCo, floors), OpenSim's "
+          f"subprocess {opensim_cpu:.1f} CPU s")
     table = {label: summary(results[label], results["floor"]) for label in results}
     print("| model | median RMSE | worst | muscles within 0.01 of the floor |")
     print("|---|---|---|---|")
