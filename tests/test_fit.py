@@ -126,3 +126,22 @@ def test_a_positive_least_squares_solution_is_not_replaced():
     assert fit.method == "lstsq" and len(fit.attempts) == 1
     assert fit.optimal_fiber_length == pytest.approx(0.1, rel=1e-12)
     assert fit.tendon_slack_length == pytest.approx(0.05, rel=1e-12)
+
+
+def test_a_few_poses_dominating_the_residual_are_found():
+    """1 % of the poses carrying most of the residual (Rajagopal's glmax1 at
+    its range limits) is named; an even residual, few poses or an exact fit
+    are not."""
+    from muscleopt.mapping.fit import dominant_poses
+
+    rng = np.random.default_rng(3)
+    residual = rng.normal(0.0, 2e-3, 1000)
+    assert dominant_poses(residual) is None
+    residual[[10, 500, 900, 901, 902]] = [0.05, -0.08, 0.1, 0.06, -0.07]
+    found = dominant_poses(residual)
+    assert found is not None and (found.count, found.poses) == (10, 1000)
+    assert set(found.indices[:5]) == {10, 500, 900, 901, 902}
+    assert found.rmse == pytest.approx(np.sqrt(np.mean(residual ** 2)), rel=1e-12)
+    assert found.rmse_without < 0.5 * found.rmse
+    assert dominant_poses(residual[:99]) is None
+    assert dominant_poses(np.full(1000, 1e-9)) is None

@@ -307,6 +307,9 @@ def test_rajagopal_glmax1_residual_is_opensims_far_side_wrap(tmp_path):
     settings = ScaleSettings(muscles=(name,), n_eval=10)
     result = scale(reference, target, settings)
     assert result.muscles[0].fit.rmse == pytest.approx(11.03e-3, abs=0.05e-3)
+    # The report says so: a few poses carry the residual.
+    assert any(w.startswith("10 of 1000 poses dominate the residual (11 mm RMS")
+               for w in result.muscles[0].warnings), result.muscles[0].warnings
 
     sample = plan_reference(reference, settings).samples[name]
     poses = sample.design.given()

@@ -96,3 +96,44 @@ def fit_parameters(fiber_on_tendon: np.ndarray, normalized_tendon_length: np.nda
     sum_of_squares = float(residual @ residual)
     return LinearFit(float(solution[0]), float(solution[1]), method, reason, sum_of_squares,
                      float(np.sqrt(sum_of_squares / residual.size)), condition, tuple(attempts))
+
+
+# A few poses dominate a residual when the largest 1 % of them (at least one)
+# carry so much of it that the RMS without them is below this fraction.
+DOMINANT_FRACTION = 0.01
+DOMINATED_BELOW = 0.5
+# Residuals this small (m) are exact fits: nothing to point at.
+NEGLIGIBLE_RMSE = 1e-6
+
+
+@dataclass(frozen=True)
+class DominantPoses:
+    """The largest ``count`` of ``poses`` residuals, ``rmse`` with them and
+    ``rmse_without`` them (m); ``indices`` into the residual, largest first."""
+    count: int
+    poses: int
+    rmse: float
+    rmse_without: float
+    indices: tuple[int, ...]
+
+
+def dominant_poses(residual: np.ndarray) -> DominantPoses | None:
+    """Whether a few poses (the largest 1 %) dominate the residual: the RMS
+    without them is under half the RMS (Rajagopal's glmax1: 5 of 1000 poses
+    round the far side of a wrap, 11 mm against 2.4 mm). None otherwise, or
+    for fewer than 100 poses."""
+    residual = np.asarray(residual, dtype=float)
+    poses = residual.size
+    if poses < 100:
+        return None
+    squares = residual ** 2
+    rmse = float(np.sqrt(squares.mean()))
+    if not rmse > NEGLIGIBLE_RMSE:
+        return None
+    count = max(1, int(np.ceil(DOMINANT_FRACTION * poses)))
+    order = np.argsort(squares, kind="stable")[::-1]
+    rest = squares[order[count:]]
+    without = float(np.sqrt(rest.mean()))
+    if without >= DOMINATED_BELOW * rmse:
+        return None
+    return DominantPoses(count, poses, rmse, without, tuple(int(i) for i in order[:count]))

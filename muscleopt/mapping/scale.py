@@ -20,7 +20,7 @@ import numpy as np
 from muscleopt.errors import UserError
 from muscleopt.kinematics.skeleton import build_skeleton
 from muscleopt.mapping.coordinates import SpannedCoordinates, spanned_coordinates
-from muscleopt.mapping.fit import LinearFit, fit_parameters
+from muscleopt.mapping.fit import LinearFit, dominant_poses, fit_parameters
 from muscleopt.mapping.names import MirrorPattern, MuscleMap
 from muscleopt.mapping.result import OPTIMIZED, SKIPPED, MuscleResult, ScaleResult  # noqa: F401 (re-exported)
 from muscleopt.mapping.design import (GRID, PoseDesign, grid_size, largest_fitting_n_eval,
@@ -384,6 +384,12 @@ def _fit_muscle(reference: Model, target: Model, sample: ReferenceSample,
                         f"({stacked[0].size}); the residual is this side's")
     else:
         fit = fit_parameters(*rows, signed_tendon=signed)
+    dominant = dominant_poses(rows[0] * fit.optimal_fiber_length
+                              + rows[1] * fit.tendon_slack_length - rows[2])
+    if dominant is not None:
+        warnings.append(f"{dominant.count} of {dominant.poses} poses dominate the residual "
+                        f"({1e3 * dominant.rmse:.3g} mm RMS, {1e3 * dominant.rmse_without:.3g} mm "
+                        "without them): look at the paths there (a wrap on its far side?)")
     if fit.condition_number > 1e8:
         warnings.append(f"the system is ill-conditioned (condition number {fit.condition_number:.3g})")
     if fit.optimal_fiber_length <= 0 or (fit.tendon_slack_length <= 0 and not signed):
