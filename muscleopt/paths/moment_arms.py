@@ -110,10 +110,16 @@ def apply_couplers(skeleton: Skeleton, values: np.ndarray) -> np.ndarray:
 
 def moment_arms(skeleton: Skeleton, coordinates: np.ndarray,
                 muscles: Iterable[str] | None = None,
-                about: Iterable[str] | None = None, step: float = STEP) -> MomentArms:
+                about: Iterable[str] | None = None, step: float = STEP,
+                spanned_only: bool = True) -> MomentArms:
     """Moment arms (P, M, C) of ``muscles`` (default all) about the independent
     coordinates ``about`` (default all independent ones) at full coordinate
-    values (P, n_coordinates), couplers satisfied (coordinate_values)."""
+    values (P, n_coordinates), couplers satisfied (coordinate_values).
+
+    ``spanned_only``: 0 about a coordinate the muscle does not span. False
+    gives OpenSim's computeMomentArm there too: not 0 where a wrap point's
+    stale ground location tilts a segment between two bodies that move
+    together (Rajagopal's gastrocnemii about the hip, up to 8e-4 m)."""
     model = skeleton.model
     names = tuple(model.muscles if muscles is None else muscles)
     about = tuple(independent_coordinates(skeleton) if about is None else about)
@@ -129,7 +135,8 @@ def moment_arms(skeleton: Skeleton, coordinates: np.ndarray,
         return MomentArms(names, about, _engine_moment_arms(skeleton, coordinates, names, about,
                                                             step),
                           np.column_stack([lengths[m] for m in names]).reshape(-1, len(names)))
-    spans = {m: structural_coordinates(skeleton, m) for m in names}
+    spans = {m: structural_coordinates(skeleton, m) if spanned_only else set(about)
+             for m in names}
     used = [c for c in about if any(c in spans[m] for m in names)]
     # Chunks of poses bound the (2 x coordinates x poses) kinematics arrays.
     chunk = max(1, CHUNK // max(1, 2 * len(used)))

@@ -1,0 +1,72 @@
+"""Passive joint moments against OpenSim 4.6 (in a subprocess) at Silder et
+al.'s poses, on the two models of Uhlrich et al.'s calibration."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import SHARED_MODELS, opensim_or_skip
+from opensim_passive import opensim_passive
+
+from muscleopt.calibrate.passive import (passive_fiber_forces, passive_geometry,
+                                         passive_moments)
+from muscleopt.io.models import read_model
+
+PASSIVE_DATA = SHARED_MODELS.parent / "data" / "passive-moments"
+COORDINATES = ("hip_flexion_r", "knee_angle_r", "ankle_angle_r")
+MODELS = ("Rajagopal_modifiedAbductors.osim", "LaiUhlrich2022.osim")
+
+
+def shared_passive(name: str):
+    path = PASSIVE_DATA / name
+    if not path.exists():
+        pytest.skip(f"{path} is not here (the passive-moment data live in ../shared/data)")
+    return path
+
+
+def silder_poses(step: int) -> dict[str, np.ndarray]:
+    """Every ``step``-th pose of the .mat (JAngles columns 1, 3, 4, degrees), radians."""
+    import scipy.io
+
+    data = scipy.io.loadmat(shared_passive("DigitizedPassiveMoments_Silder2007.mat"))
+    angles = np.vstack([block[:, [0, 2, 3]] for block in data["JAngles"].ravel()])[::step]
+    return {name: np.deg2rad(angles[:, k]) for k, name in enumerate(COORDINATES)}
+
+
+def _compare(path, poses, folder, rigid_tendon):
+    opensim_or_skip()
+    model = read_model(path)
+    found = opensim_passive(path, poses, COORDINATES, folder, rigid_tendon=rigid_tendon)
+    # OpenSim's assembler moves coordinates at a range limit (knee 0) inwards:
+    # compare at the coordinates it read back.
+    dependents = {c.dependent for c in model.couplers}
+    read_back = {name: found["read_back"][:, i] for i, name in enumerate(found["coordinates"])
+                 if name not in dependents and not model.coordinates[name].locked}
+    geometry = passive_geometry(model, read_back, COORDINATES)
+    forces = passive_fiber_forces(model, geometry, rigid_tendon=rigid_tendon)
+    moments = passive_moments(geometry, forces)
+    # Muscles left out (they span none of the three coordinates) add nothing in OpenSim.
+    others = [m for m, name in enumerate(found["muscles"]) if name not in geometry.muscles]
+    assert np.all(np.einsum("pm,pmc->pc", found["forces"][:, others],
+                            found["moment_arms"][:, others]) == 0.0)
+    error = np.abs(moments - found["moments"])
+    scale = np.abs(found["moments"]).max()
+    print(f"{path.name} rigid={rigid_tendon}: {len(error)} poses, max |M| {scale:.1f} N m, "
+          f"max error {error.max():.2e} N m")
+    assert scale > 10.0  # the poses do stretch the muscles
+    return error
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_passive_moments_equal_opensim(name, tmp_path):
+    """Compliant tendons as the models have them, every 12th data pose (90): within
+    1e-6 N m (measured 1.8e-8)."""
+    error = _compare(shared_passive(name), silder_poses(12), tmp_path, rigid_tendon=False)
+    assert error.max() < 1e-6
+
+
+def test_rigid_tendon_passive_moments_equal_opensim(tmp_path):
+    """--rigid-tendon is OpenSim with ignore_tendon_compliance set on every muscle."""
+    error = _compare(shared_passive("LaiUhlrich2022.osim"), silder_poses(40), tmp_path,
+                     rigid_tendon=True)
+    assert error.max() < 1e-6
