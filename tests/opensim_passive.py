@@ -74,7 +74,7 @@ def opensim_passive(path, poses: dict, about, folder: Path, rigid_tendon: bool =
     poses_file, out_file = folder / "poses.npz", folder / "opensim_passive.npz"
     np.savez(poses_file, names=np.array(names), about=np.array(list(about)),
              values=np.column_stack([np.asarray(poses[n], dtype=float) for n in names]))
-    done = subprocess.run([sys.executable, "-c", _SCRIPT, str(path), str(poses_file),
+    done = subprocess.run([sys.executable, "-c", _SCRIPT, str(Path(path).resolve()), str(poses_file),
                            str(out_file), "1" if rigid_tendon else "0"],
                           cwd=folder, capture_output=True, text=True, timeout=timeout)
     if done.returncode != 0:

@@ -97,3 +97,121 @@ def test_data_against_a_model(tmp_path):
     path = tmp_path / "m.csv"
     path.write_text(f"{knee},moment_{knee}\n0.5,1\n")
     assert read_passive_moments(path).poses[knee] == pytest.approx([0.5])
+
+
+# -- the fit, the writer and the command, on the sample leg (Thelen2003 and Millard2012) --
+
+LEG_COORDINATES = ("hip_flexion_r", "knee_angle_r", "ankle_angle_r")
+# Parameters the synthetic data are made with (the fit should find moments this close).
+TRUE_CHANGES = {"strain_at_zero_force": 0.05, "strain_at_one_norm_force": -0.08,
+                "FmaxMuscleStrain": 0.1}
+
+
+def leg_data(count=120, seed=7, changes=TRUE_CHANGES, rigid_tendon=True):
+    """Poses over the leg's ranges, one joint's moment a row, from the leg
+    with its passive parameters changed by ``changes``."""
+    from muscleopt.calibrate.data import PassiveMomentData
+    from muscleopt.calibrate.fit import overrides_for, parameters_of, start_value
+    from muscleopt.calibrate.passive import model_passive_moments
+
+    model = read_model(LEG)
+    rng = np.random.default_rng(seed)
+    poses = {n: rng.uniform(*model.coordinates[n].range, size=count) for n in LEG_COORDINATES}
+    overrides = {}
+    for name, muscle in model.muscles.items():
+        parameters = parameters_of(muscle, False)
+        values = {p.tag: start_value(muscle, p) + changes[p.tag] for p in parameters}
+        overrides[name] = overrides_for(values, parameters)
+    moments = model_passive_moments(model, poses, LEG_COORDINATES, overrides, rigid_tendon)
+    measured = np.full_like(moments, np.nan)
+    joint = np.arange(count) % 3
+    measured[np.arange(count), joint] = moments[np.arange(count), joint]
+    return model, PassiveMomentData("synthetic", poses, LEG_COORDINATES, measured,
+                                    np.arange(count) + 2)
+
+
+def test_the_fit_finds_moments_the_model_can_make():
+    """Data made by the model with other passive parameters: without
+    regularization the fit reproduces them (the data are in the model's
+    family), held-out samples included; the projected gradient vanishes."""
+    from muscleopt.calibrate.fit import CalibrationSettings, calibrate
+
+    model, data = leg_data()
+    result = calibrate(model, data, CalibrationSettings(rigid_tendon=True, regularization=0.0,
+                                                        max_evaluations=200))
+    before = result.rmse(result.before, result.fit_rows)
+    after = result.rmse(result.after, result.fit_rows)
+    held = result.rmse(result.after, result.holdout_rows)
+    print(f"fit RMSE {before:.3f} -> {after:.2e} N m, held out {held:.2e}, "
+          f"{result.evaluations} evaluations")
+    assert before > 5.0
+    assert after < 1e-3 * before and held < 1e-2 * before
+    assert result.holdout_rows.size == 30 and result.fit_rows.size == 90
+    assert set(result.muscles) == set(model.muscles)
+
+
+def test_regularization_trades_fit_for_smaller_changes():
+    from muscleopt.calibrate.fit import CalibrationSettings, calibrate
+
+    model, data = leg_data(count=60)
+    loose = calibrate(model, data, CalibrationSettings(rigid_tendon=True, regularization=0.0))
+    tight = calibrate(model, data, CalibrationSettings(rigid_tendon=True, regularization=100.0))
+    assert sum(tight.changes().values()) < 0.5 * sum(loose.changes().values())
+    assert tight.rmse(tight.after, tight.fit_rows) > loose.rmse(loose.after, loose.fit_rows)
+    # Bounds hold: Uhlrich et al.'s strain ranges and Thelen's.
+    for muscle in tight.muscles:
+        for tag, value in loose.final[muscle].items():
+            low, high = {"strain_at_zero_force": (-0.2, 0.2), "strain_at_one_norm_force": (0.5, 0.9),
+                         "FmaxMuscleStrain": (0.3, 1.2)}[tag]
+            assert low - 1e-12 <= value <= high + 1e-12
+
+
+def test_groups_share_one_change():
+    from muscleopt.calibrate.fit import CalibrationSettings, calibrate
+
+    model, data = leg_data(count=60)
+    groups = {"vas_int_r": "knee", "rect_fem_r": "knee", "med_gas_r": "calf", "tib_ant_r": "calf"}
+    result = calibrate(model, data, CalibrationSettings(rigid_tendon=True, groups=groups))
+    for tag in ("strain_at_zero_force", "strain_at_one_norm_force"):
+        for a, b in (("vas_int_r", "rect_fem_r"), ("med_gas_r", "tib_ant_r")):
+            change_a = result.final[a][tag] - result.start[a][tag]
+            assert change_a != 0.0
+            assert change_a == pytest.approx(result.final[b][tag] - result.start[b][tag], abs=1e-12)
+    mixed = {"vas_int_r": "g", "vas_lat_r": "g"}  # Millard and Thelen
+    with pytest.raises(UserError, match="group g: its muscles have different parameters"):
+        calibrate(model, data, CalibrationSettings(rigid_tendon=True, groups=mixed))
+
+
+def test_the_written_model_changes_only_the_fitted_values(tmp_path):
+    """Every other byte is kept; a muscle without a FiberForceLengthCurve gets
+    one (the default case); reading the output gives the fitted values."""
+    from muscleopt.calibrate.fit import CalibrationSettings, calibrate
+    from muscleopt.calibrate.write import calibrated_osim
+
+    text = LEG.read_text()
+    start = text.index("<FiberForceLengthCurve", text.index('name="tib_ant_r"'))
+    end = text.index("</FiberForceLengthCurve>", start) + len("</FiberForceLengthCurve>")
+    copy = tmp_path / "leg.osim"
+    copy.write_text(text[:start] + text[end:])
+    model = read_model(copy)
+    _, data = leg_data(count=60)
+    result = calibrate(model, data, CalibrationSettings(rigid_tendon=True))
+    written = calibrated_osim(result).decode()
+    out = tmp_path / "out.osim"
+    out.write_text(written)
+    again = read_model(out)
+    for muscle in result.muscles:
+        from muscleopt.calibrate.fit import parameters_of, start_value
+
+        for p in parameters_of(again.muscles[muscle], False):
+            assert start_value(again.muscles[muscle], p) == result.final[muscle][p.tag]
+    import difflib
+
+    changed = [line for line in difflib.ndiff(copy.read_text().splitlines(), written.splitlines())
+               if line[:1] in "+-"]
+    tags = ("strain_at_zero_force", "strain_at_one_norm_force", "FmaxMuscleStrain",
+            "FiberForceLengthCurve")
+    assert changed and all(any(t in line for t in tags) for line in changed)
+    inserted = written[written.index('name="tib_ant_r"'):]
+    inserted = inserted[inserted.index("<FiberForceLengthCurve>"):]
+    assert inserted.index("</FiberForceLengthCurve>") < inserted.index("</Millard2012EquilibriumMuscle>")

@@ -70,3 +70,15 @@ def test_rigid_tendon_passive_moments_equal_opensim(tmp_path):
     error = _compare(shared_passive("LaiUhlrich2022.osim"), silder_poses(40), tmp_path,
                      rigid_tendon=True)
     assert error.max() < 1e-6
+
+
+def test_thelen_and_millard_passive_moments_equal_opensim(tmp_path, rng):
+    """The sample leg (Thelen2003 and Millard2012 muscles, no ../shared needed) at
+    random poses of hip, knee and ankle."""
+    from conftest import SAMPLE_MODELS
+
+    path = SAMPLE_MODELS / "leg_reference.osim"
+    model = read_model(path)
+    poses = {name: rng.uniform(*model.coordinates[name].range, size=40) for name in COORDINATES}
+    error = _compare(path, poses, tmp_path, rigid_tendon=False)
+    assert error.max() < 1e-6

@@ -5,8 +5,8 @@
 the passive fiber force along the tendon of each muscle times its moment arm
 about coordinate q (OpenSim's Muscle.computeMomentArm). The fiber is at the
 static equilibrium of zero activation, clamped as each muscle type clamps it
-(Millard2012Equilibrium: its minimum_activation, 0.01 by default; Thelen2003:
-none), with the tendon compliant as the model has it; with ``rigid_tendon``
+(Millard2012Equilibrium and Thelen2003: their minimum_activation, 0.01 by
+default), with the tendon compliant as the model has it; with ``rigid_tendon``
 every tendon is at its slack length. Coordinates the poses do not give stay at
 their default, dependent ones follow their couplers.
 
@@ -26,11 +26,23 @@ import numpy as np
 
 from muscleopt.kinematics.skeleton import build_skeleton, coordinate_values
 from muscleopt.mechanics import equilibrate_mechanics, mechanics_of
+from muscleopt.mechanics.properties import number
 from muscleopt.model.description import Model
 from muscleopt.paths.moment_arms import moment_arms, structural_coordinates
 
 # Zero activation, raised by each muscle type's own clamp (activation_bounds).
 PASSIVE_ACTIVATION = 0.0
+
+
+def passive_activation(muscle) -> float:
+    """The activation OpenSim's equilibrium uses when set to 0: Thelen2003's
+    activation model clamps to the file's minimum_activation (default 0.01;
+    MuscleFirstOrderActivationDynamicModel::clampActivation), which
+    muscleopt's Thelen mechanics leave unclamped; Millard2012's clamp is in
+    its mechanics (activation_bounds)."""
+    if muscle.type == "Thelen2003Muscle":
+        return min(max(number(muscle.properties, "minimum_activation", 0.01), 0.0), 1.0)
+    return PASSIVE_ACTIVATION
 
 
 @dataclass(frozen=True)
@@ -89,11 +101,12 @@ def muscle_mechanics(muscle, override: Mapping | None = None, rigid_tendon: bool
     return mechanics
 
 
-def passive_force_along_tendon(mechanics, lengths: np.ndarray) -> np.ndarray:
+def passive_force_along_tendon(mechanics, lengths: np.ndarray,
+                               activation: float = PASSIVE_ACTIVATION) -> np.ndarray:
     """F_pe(l~m) F_iso cos(alpha) (N) at musculotendon lengths (P,), the fiber
-    at its equilibrium of zero activation."""
+    at its equilibrium of ``activation`` (passive_activation)."""
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        state = equilibrate_mechanics(mechanics, lengths, PASSIVE_ACTIVATION)
+        state = equilibrate_mechanics(mechanics, lengths, activation)
         passive = mechanics.passive_force_length(state.normalized_fiber_length)
     return passive * mechanics.max_isometric_force * np.cos(state.pennation_angle)
 
@@ -109,7 +122,8 @@ def passive_fiber_forces(model: Model, geometry: PassiveGeometry,
     index = {name: m for m, name in enumerate(geometry.muscles)}
     columns = [passive_force_along_tendon(
         muscle_mechanics(model.muscles[name], overrides.get(name), rigid_tendon),
-        geometry.lengths[:, index[name]]) for name in names]
+        geometry.lengths[:, index[name]], passive_activation(model.muscles[name]))
+        for name in names]
     return np.column_stack(columns) if columns else np.zeros((geometry.lengths.shape[0], 0))
 
 

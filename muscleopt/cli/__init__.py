@@ -49,13 +49,14 @@ def main(context, quiet, verbose, debug):
 # One module a command, each registered here.
 from muscleopt.cli.assess import assess  # noqa: E402
 from muscleopt.cli.batch import batch  # noqa: E402
+from muscleopt.cli.calibrate import calibrate  # noqa: E402
 from muscleopt.cli.cache import cache  # noqa: E402
 from muscleopt.cli.forces import forces  # noqa: E402
 from muscleopt.cli.inspect import inspect  # noqa: E402
 from muscleopt.cli.sample import sample  # noqa: E402
 from muscleopt.cli.scale import run, scale_command  # noqa: E402
 
-for command in (inspect, sample, scale_command, run, assess, forces, batch, cache):
+for command in (inspect, sample, scale_command, run, assess, forces, calibrate, batch, cache):
     main.add_command(command)
 
 

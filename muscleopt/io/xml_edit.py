@@ -398,3 +398,36 @@ def write_attribute_values(data: bytes, name: str, owners: Callable[[object], Ma
             if key not in check or check[key].get(attribute) != text:
                 raise ModelError(f"writing {attribute} of {key} failed", name)
     return edited
+
+
+def insert_child_elements(data: bytes, name: str, owners: Callable[[object], Mapping[str, object]],
+                          elements: Mapping[str, tuple[str, Mapping[str, float]]],
+                          what: str = "muscles") -> bytes:
+    """``data`` with, for each key of ``elements`` = (tag, {child: value}), a
+    new element ``<tag>`` holding those children added as the last child of
+    ``owners(root)[key]``, indented one level deeper than its siblings (as
+    OpenSim writes an object property). Refuses an owner that has a ``<tag>``
+    already."""
+    located = _locate(data, name, owners, {k: dict(v[1]) for k, v in elements.items()}, what)
+    if located is None:
+        return data
+    found, spans, position = located
+    replacements = []
+    for key, (tag, children) in elements.items():
+        owner = found[key]
+        if _first_child(owner, tag) is not None:
+            raise ModelError(f"{key} has a <{tag}> already", name, owner.sourceline)
+        index = position[owner]
+        separator = _separator(data, spans, index)
+        unit = b"\t" if b"\t" in separator or not separator else b"    "
+        inner = separator + unit if separator else b""
+        body = b"".join(inner + b"<" + child.encode() + b">" + format_value(value).encode()
+                        + b"</" + child.encode() + b">" for child, value in children.items())
+        replacements.append(_insertion(data, spans, index, tag, body + separator))
+    edited = _apply(data, replacements, name)
+    check = owners(parse_xml_bytes(edited, name).getroot())
+    for key, (tag, children) in elements.items():
+        added = _first_child(check[key], tag) if key in check else None
+        if added is None or any(child_value(added, c) != float(v) for c, v in children.items()):
+            raise ModelError(f"adding <{tag}> to {key} failed", name)
+    return edited
