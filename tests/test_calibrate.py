@@ -215,3 +215,100 @@ def test_the_written_model_changes_only_the_fitted_values(tmp_path):
     inserted = written[written.index('name="tib_ant_r"'):]
     inserted = inserted[inserted.index("<FiberForceLengthCurve>"):]
     assert inserted.index("</FiberForceLengthCurve>") < inserted.index("</Millard2012EquilibriumMuscle>")
+
+
+def _leg_csv(tmp_path, rows=None, header=None):
+    """A user's CSV of the synthetic leg data, in degrees."""
+    _, data = leg_data(count=36)
+    header = header or (list(LEG_COORDINATES) + [f"moment_{c}" for c in LEG_COORDINATES])
+    lines = [",".join(header)]
+    for i in range(len(data)):
+        cells = [repr(float(np.rad2deg(data.poses[c][i]))) for c in LEG_COORDINATES]
+        cells += ["" if np.isnan(m) else repr(float(m)) for m in data.moments[i]]
+        lines.append(",".join(cells))
+    for line in rows or []:
+        lines.append(line)
+    path = tmp_path / "moments.csv"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_the_command_writes_model_report_and_figures(tmp_path, capsys):
+    from conftest import run_cli
+
+    csv_path = _leg_csv(tmp_path)
+    out, report, plots = tmp_path / "leg_cal.osim", tmp_path / "report.csv", tmp_path / "figures"
+    code, stdout, stderr = run_cli(capsys, "calibrate", LEG, "--passive-moments", csv_path,
+                                   "--degrees", "--rigid-tendon", "-o", out, "--report", report,
+                                   "--plots", plots)
+    assert code == 0, stderr
+    assert "holdout" in stdout and "wrote" in stdout
+    import pandas as pd
+
+    table = pd.read_csv(report)
+    muscles = table[table.what == "muscle"]
+    assert len(muscles) == 7 * 2 + 6  # Millard: two strains; Thelen: FmaxMuscleStrain
+    rmse = table[table.what == "rmse"].set_index(["name", "quantity"])
+    assert rmse.loc[("all", "fit"), "after"] < 0.1 * rmse.loc[("all", "fit"), "before"]
+    assert set(rmse.index.get_level_values(1)) == {"fit", "holdout"}
+    assert sorted(p.name for p in plots.iterdir()) == sorted(
+        f"passive_moment_{c}.png" for c in LEG_COORDINATES)
+    assert read_model(out).muscles["soleus_r"].properties["FmaxMuscleStrain"] == pytest.approx(
+        muscles[(muscles.name == "soleus_r")].after.iloc[0])
+    # Not over existing outputs without --force.
+    code, _, stderr = run_cli(capsys, "calibrate", LEG, "--passive-moments", csv_path, "--degrees",
+                              "--rigid-tendon", "-o", out)
+    assert code == 2 and stderr.count("\n") == 1
+
+
+@pytest.mark.parametrize("case", ["alien", "no_moment", "non_finite", "outside_strict",
+                                  "unsupported", "bundled_unknown"])
+def test_bad_input_is_one_line_and_writes_nothing(case, tmp_path, capsys):
+    from conftest import run_cli
+
+    model = LEG
+    extra = []
+    if case == "alien":
+        csv_path = _leg_csv(tmp_path, header=["hip_flexion_r", "wrist_flexion", "ankle_angle_r",
+                                              "moment_hip_flexion_r", "moment_elbow", "moment_ankle_angle_r"])
+        expected = "has no coordinate 'wrist_flexion', 'elbow'"
+    elif case == "no_moment":
+        csv_path = tmp_path / "m.csv"
+        csv_path.write_text("knee_angle_r,hip_flexion_r\n-10,5\n")
+        expected = "no moment column"
+    elif case == "non_finite":
+        csv_path = _leg_csv(tmp_path, rows=["-10,5,0,1e999,,"])
+        expected = "moments.csv:38: column 'moment_hip_flexion_r' holds 1e999"
+    elif case == "outside_strict":
+        csv_path = _leg_csv(tmp_path, rows=["10,90,0,,5,"])
+        extra = ["--strict"]
+        expected = "1 of 37 poses are outside a coordinate's range"
+    elif case == "unsupported":
+        text = LEG.read_text().replace('<Thelen2003Muscle name="soleus_r"',
+                                       '<Schutte1993Muscle_Deprecated name="soleus_r"')
+        text = text.replace("</Thelen2003Muscle>\n\t\t\t\t<Millard2012EquilibriumMuscle name=\"tib_ant_r\"",
+                            "</Schutte1993Muscle_Deprecated>\n\t\t\t\t<Millard2012EquilibriumMuscle name=\"tib_ant_r\"")
+        model = tmp_path / "leg.osim"
+        model.write_text(text)
+        csv_path = _leg_csv(tmp_path)
+        expected = "soleus_r is a Schutte1993Muscle_Deprecated, which has no fitted passive curve"
+    else:
+        csv_path = "silder2099"
+        expected = "silder2099: no such file, nor a bundled data set"
+    out, report = tmp_path / "out.osim", tmp_path / "report.csv"
+    code, stdout, stderr = run_cli(capsys, "calibrate", model, "--passive-moments", csv_path,
+                                   "--degrees", "--rigid-tendon", "-o", out, "--report", report,
+                                   *extra)
+    assert code == 2, stderr
+    assert stderr.count("\n") == 1 and expected in stderr, stderr
+    assert not out.exists() and not report.exists()
+
+
+def test_outside_the_range_is_a_warning_that_counts(tmp_path, capsys):
+    from conftest import run_cli
+
+    csv_path = _leg_csv(tmp_path, rows=["10,90,0,,5,", "10,95,0,,6,"])
+    code, _, stderr = run_cli(capsys, "calibrate", LEG, "--passive-moments", csv_path, "--degrees",
+                              "--rigid-tendon", "-o", tmp_path / "out.osim")
+    assert code == 0
+    assert "warning:" in stderr and "2 of 38 poses are outside" in stderr

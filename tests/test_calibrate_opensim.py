@@ -82,3 +82,34 @@ def test_thelen_and_millard_passive_moments_equal_opensim(tmp_path, rng):
     poses = {name: rng.uniform(*model.coordinates[name].range, size=40) for name in COORDINATES}
     error = _compare(path, poses, tmp_path, rigid_tendon=False)
     assert error.max() < 1e-6
+
+
+def test_opensim_loads_the_calibrated_model_and_agrees(tmp_path):
+    """The written model in OpenSim 4.6: its passive moments at the data's poses
+    are muscleopt's after the fit (compliant tendons; a muscle whose
+    FiberForceLengthCurve was missing gets one OpenSim reads)."""
+    import sys
+
+    from conftest import SAMPLE_MODELS
+    from muscleopt.calibrate.fit import CalibrationSettings, calibrate
+    from muscleopt.calibrate.write import calibrated_osim
+
+    sys.path.insert(0, str(SAMPLE_MODELS.parent / "tests"))
+    from test_calibrate import leg_data
+
+    opensim_or_skip()
+    text = (SAMPLE_MODELS / "leg_reference.osim").read_text()
+    start = text.index("<FiberForceLengthCurve", text.index('name="tib_ant_r"'))
+    end = text.index("</FiberForceLengthCurve>", start) + len("</FiberForceLengthCurve>")
+    (tmp_path / "leg.osim").write_text(text[:start] + text[end:])
+    model = read_model(tmp_path / "leg.osim")
+    _, data = leg_data(count=30, rigid_tendon=False)
+    result = calibrate(model, data, CalibrationSettings(max_evaluations=15))
+    assert result.final["tib_ant_r"]["strain_at_zero_force"] != 0.0
+    out = tmp_path / "leg_calibrated.osim"
+    out.write_bytes(calibrated_osim(result))
+    found = opensim_passive(out, data.poses, COORDINATES, tmp_path)
+    error = np.abs(found["moments"] - result.after)
+    print(f"calibrated leg in OpenSim: max error {error.max():.2e} N m over {len(error)} poses")
+    assert np.abs(found["moments"] - result.before).max() > 1.0  # the fit changed something
+    assert error.max() < 1e-6

@@ -23,15 +23,13 @@ with scale 0.1 for strains and 0.02 (2 %) of the start for the tendon slack
 length; ``scipy.optimize.least_squares`` (trust-region reflective, bounds)
 minimizes it, with an analytic Jacobian: each muscle's passive force depends
 on its own parameters only, through the curve and through the fiber-tendon
-balance (implicit function theorem at the equilibrium, solved exactly during
-the fit rather than to OpenSim's tolerance), vectorized over poses.
+balance (implicit function theorem at the equilibrium, OpenSim's own
+iteration), vectorized over poses. At most ``max_evaluations`` (80).
 
 Units: metres, radians, newtons, newton-metres.
 """
 from __future__ import annotations
 
-import dataclasses
-import os
 import time
 from dataclasses import dataclass, field
 from typing import Mapping
@@ -92,7 +90,7 @@ class CalibrationSettings:
     regularization: float = DEFAULT_REGULARIZATION
     holdout: int = DEFAULT_HOLDOUT
     groups: Mapping[str, str] = field(default_factory=dict)
-    max_evaluations: int = 200
+    max_evaluations: int = 80
 
     def __post_init__(self):
         if not (np.isfinite(self.regularization) and self.regularization >= 0):
@@ -256,15 +254,15 @@ class _Problem:
         for (_, parameter, members), d in zip(self.units, changes):
             for m in members:
                 s = self.start[m][parameter.tag]
-                values[m][parameter.tag] = s * (1.0 + d) if parameter.relative else s + d
+                values[m][parameter.tag] = float(s * (1.0 + d) if parameter.relative else s + d)
         return values
 
     def mechanics(self, name: str, values) -> object:
         mechanics = muscle_mechanics(self.model.muscles[name],
                                      overrides_for(values[name], self.parameters[name]),
                                      self.settings.rigid_tendon)
-        if os.environ.get("CAL_EXACT"):
-            return dataclasses.replace(mechanics, opensim_iteration=None)
+        # OpenSim's own iteration (Millard, Thelen): its 1e-8 F_iso stop moves the
+        # moments by ~1e-5 N m, and it costs 60 % of the exact bracketed solver.
         return mechanics
 
     def evaluate(self, values) -> tuple[np.ndarray, list]:
@@ -297,7 +295,6 @@ class _Problem:
         a forward difference of the curve alone at the fixed fiber length."""
         slopes = {}
         for name, (mechanics, state) in zip(self.muscles, states):
-            length = self.lengths[:, self.column[name]]
             force = mechanics.max_isometric_force
             along = state.fiber_length_along_tendon
             normalized = state.normalized_fiber_length

@@ -121,7 +121,8 @@ def calibrate(model, moments, output, report, plots_folder, degrees, rigid_tendo
     plot_paths = []
     if plots_folder is not None:
         plot_paths = [plots_folder / PLOT_NAME.format(c) for c in data.moment_coordinates]
-        checked += [("--plots", p) for p in plot_paths]
+        if plots_folder.is_dir():  # else made just before the write
+            checked += [("--plots", p) for p in plot_paths]
     check_outputs(checked, inputs, force=force)
     for warning in check_against_model(data, the_model, strict):
         click.echo(f"warning: {warning}", err=True)
