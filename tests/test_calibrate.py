@@ -312,3 +312,39 @@ def test_outside_the_range_is_a_warning_that_counts(tmp_path, capsys):
                               "--rigid-tendon", "-o", tmp_path / "out.osim")
     assert code == 0
     assert "warning:" in stderr and "2 of 38 poses are outside" in stderr
+
+
+@pytest.mark.parametrize("rigid_tendon", [False, True])
+def test_the_jacobian_is_the_derivative(rigid_tendon):
+    """The analytic Jacobian (through the fiber-tendon balance) against central
+    differences of the residuals, tendon slack lengths included."""
+    from muscleopt.calibrate.fit import (CalibrationSettings, _Problem, parameters_of,
+                                         start_value)
+    from muscleopt.calibrate.passive import passive_geometry
+
+    model, data = leg_data(count=24, rigid_tendon=rigid_tendon)
+    geometry = passive_geometry(model, data.poses, data.moment_coordinates)
+    settings = CalibrationSettings(rigid_tendon=rigid_tendon, fit_tendon_slack=True)
+    parameters = {m: parameters_of(model.muscles[m], True) for m in geometry.muscles}
+    start = {m: {p.tag: start_value(model.muscles[m], p) for p in parameters[m]}
+             for m in geometry.muscles}
+    problem = _Problem(model, geometry, data, np.arange(len(data)), geometry.muscles, parameters,
+                       start, {}, settings)
+    changes = np.random.default_rng(3).uniform(-0.02, 0.02, len(problem.units))
+    values = problem.values(changes)
+    forces, states = problem.evaluate(values)
+    jacobian = problem.jacobian(changes, values, states)[:problem.count]
+    step = 1e-5
+    checked = 0
+    for i in range(len(changes)):
+        up, down = changes.copy(), changes.copy()
+        up[i] += step
+        down[i] -= step
+        numeric = (problem.residuals(up, problem.evaluate(problem.values(up))[0])
+                   - problem.residuals(down, problem.evaluate(problem.values(down))[0])
+                   )[:problem.count] / (2 * step)
+        scale = np.abs(numeric).max()
+        if scale > 1e-3:
+            checked += 1
+            assert np.abs(jacobian[:, i] - numeric).max() < 1e-3 * scale, problem.units[i][:2]
+    assert checked > len(changes) // 2
