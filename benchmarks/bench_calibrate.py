@@ -2,7 +2,7 @@
 al.'s two start models (../shared/data/passive-moments), compliant tendons as
 the models have them, every 4th sample held out.
 
-    python benchmarks/bench_calibrate.py [--no-opensim] [--rigid-tendon]
+    python benchmarks/bench_calibrate.py [--no-opensim] [--rigid-tendon] [--tendon-slack]
 
 Prints per model the held-out RMSE before (muscleopt, and OpenSim 4.6 for the
 same quantity: its passive fiber force along the tendon after
@@ -46,6 +46,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--no-opensim", action="store_true", help="skip OpenSim's before")
     parser.add_argument("--rigid-tendon", action="store_true")
+    parser.add_argument("--tendon-slack", action="store_true",
+                        help="also fit tendon_slack_length (--fit tendon-slack)")
     args = parser.parse_args()
     from muscleopt.calibrate.data import bundled_passive_moments
     from muscleopt.calibrate.fit import CalibrationSettings, calibrate
@@ -63,7 +65,8 @@ def main() -> None:
         path = DATA / name
         model = read_model(path)
         started = time.process_time()
-        result = calibrate(model, data, CalibrationSettings(rigid_tendon=args.rigid_tendon))
+        result = calibrate(model, data, CalibrationSettings(rigid_tendon=args.rigid_tendon,
+                                                            fit_tendon_slack=args.tendon_slack))
         cpu = time.process_time() - started  # paths, moment arms and the fit
         before = result.rmse(result.before, result.holdout_rows)
         after = result.rmse(result.after, result.holdout_rows)
@@ -78,6 +81,9 @@ def main() -> None:
             f"{result.rmse(result.after, result.holdout_rows, c):.2f}"
             for c in data.moment_coordinates)
         lines.append(f"    held out per joint [N m]: {per_joint}")
+        if args.tendon_slack:
+            lines.append(f"    mean |change| of tendon_slack_length: "
+                         f"{changes['tendon_slack_length'] * 1000:.1f} mm")
     print(header)
     for line in lines:
         print(line)
