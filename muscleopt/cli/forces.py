@@ -1,9 +1,10 @@
 """``muscleopt forces``: static optimization from an OpenSim AnalyzeTool
-setup (a thin layer over muscleopt.forces; scipy.optimize is imported only
-when the command runs)."""
+setup, or of an MJCF model over a motion (a thin layer over
+muscleopt.forces; scipy.optimize is imported only when the command runs)."""
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import click
@@ -14,12 +15,24 @@ from muscleopt.errors import UserError
 
 @click.command("forces")
 @global_options
-@click.option("--setup", "setup_files", required=True, multiple=True,
+@click.argument("mjcf_model", metavar="[MODEL.xml]", required=False,
+                type=click.Path(dir_okay=False))
+@click.option("--setup", "setup_files", multiple=True,
               type=click.Path(dir_okay=False),
               help="OpenSim AnalyzeTool setup with a StaticOptimization analysis; repeatable "
                    "(a cohort's trials in one run: every result is written, or none).")
+@click.option("--motion", "motion_file", type=click.Path(dir_okay=False), default=None,
+              help="With an MJCF MODEL.xml: the joints' motion, a .mot/.sto or a qpos CSV "
+                   "(time, then one column per hinge or slide joint, MuJoCo's qpos).")
+@click.option("--exponent", type=float, default=None,
+              help="Activation exponent p of sum a^p (MJCF default 2; with --setup it "
+                   "replaces the setup's activation_exponent); 1 means the LP.")
+@click.option("--lowpass-cutoff", type=float, default=None, metavar="HZ",
+              help="With MODEL.xml: low-pass filter the motion's coordinates as OpenSim does "
+                   "(default: none).")
 @click.option("--results-dir", type=click.Path(file_okay=False), default=None,
-              help="Folder for the outputs (default: each setup's results_directory).")
+              help="Folder for the outputs (default: each setup's results_directory; with "
+                   "MODEL.xml the current folder; made if missing).")
 @click.option("--criterion", type=click.Choice(["activation-squared", "activation"]), default=None,
               help="Sum of a^p (the setup's activation_exponent) or sum of a (an LP); default "
                    "from the setup's exponent (1: the LP).")
@@ -49,10 +62,30 @@ from muscleopt.errors import UserError
                    "coordinates, a locked coordinate without a column.")
 @click.option("--force", is_flag=True, help="Overwrite existing outputs (never an input).")
 @click.pass_obj
-def forces(obj, setup_files, results_dir, criterion, passive, actuator_files, reserves,
-           moments_file, plots_folder, strict, force):
+def forces(obj, mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff, results_dir,
+           criterion, passive, actuator_files, reserves, moments_file, plots_folder, strict, force):
     """Muscle activations and forces that produce the motion's joint moments
-    (OpenSim's static optimization), written as OpenSim writes them."""
+    (OpenSim's static optimization), written as OpenSim writes them: from an
+    OpenSim AnalyzeTool setup (--setup), or for an MJCF model and a motion
+    (MuJoCo's inverse dynamics, muscle gains and moment arms).
+
+    \b
+    Examples:
+      muscleopt forces --setup arm26_Setup_StaticOptimization.xml --results-dir so_results
+      muscleopt forces myoelbow_2dof6muscles.xml --motion elbow.csv --results-dir so_results
+    """
+    if mjcf_model is not None or motion_file is not None:
+        return _forces_mjcf(mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff,
+                            results_dir, criterion, passive, actuator_files, reserves,
+                            moments_file, plots_folder, force)
+    if not setup_files:
+        raise UserError("forces needs --setup SETUP.xml (OpenSim), or an MJCF MODEL.xml with "
+                        "--motion")
+    if lowpass_cutoff is not None:
+        raise UserError("--lowpass-cutoff applies to MJCF models; an OpenSim setup gives "
+                        "<lowpass_cutoff_frequency_for_coordinates>")
+    if exponent is not None and not (exponent > 0 and exponent < float("inf")):
+        raise UserError(f"--exponent {exponent:g}: must be a positive number")
     from muscleopt.forces.setup import (read_static_optimization_setup,
                                         static_optimization_inputs,
                                         static_optimization_outputs)
@@ -85,6 +118,8 @@ def forces(obj, setup_files, results_dir, criterion, passive, actuator_files, re
         if setup.external_loads_file is not None:
             inputs += [setup.external_loads_file,
                        external_loads_datafile(setup.external_loads_file, setup.file.parent)]
+        if exponent is not None:
+            setup = replace(setup, activation_exponent=exponent)
         folder = Path(results_dir) if results_dir is not None else setup.results_directory
         if not folder.is_dir():
             raise UserError(f"{folder}: the results folder does not exist")
@@ -163,3 +198,84 @@ def forces(obj, setup_files, results_dir, criterion, passive, actuator_files, re
     if not obj.quiet:
         for line in lines:
             click.echo(line)
+
+
+def _forces_mjcf(model_file, setup_files, motion_file, exponent, lowpass_cutoff, results_dir,
+                 criterion, passive, actuator_files, reserves, moments_file, plots_folder, force):
+    """``forces MODEL.xml --motion M``: muscleopt.forces.mujoco, written as
+    for an OpenSim setup, named after the motion's file."""
+    from muscleopt.forces.storage import activation_bytes, force_bytes
+    from muscleopt.io.files import check_outputs, write_all_atomically
+    from muscleopt.io.mjcf import root_element
+
+    if model_file is None:
+        raise UserError("--motion goes with an MJCF MODEL.xml (an OpenSim setup names its "
+                        "coordinates_file)")
+    for given, option in ((setup_files, "--setup"), (actuator_files, "--actuators"),
+                          (moments_file, "--moments")):
+        if given:
+            raise UserError(f"{option} applies to OpenSim setups, not to the MJCF model "
+                            f"{model_file}")
+    if passive:
+        raise UserError("--passive: a MuJoCo muscle's passive force always acts (its bias is "
+                        "part of MuJoCo's actuator force)")
+    if motion_file is None:
+        raise UserError(f"{model_file}: an MJCF model needs --motion (a .mot/.sto, or a qpos CSV)")
+    for path in (model_file, motion_file):
+        if not Path(path).is_file():
+            raise UserError(f"{path}: no such file")
+    if root_element(model_file) != "mujoco":
+        raise UserError(f"{model_file}: not an MJCF model (<mujoco>); give an OpenSim model "
+                        "through --setup")
+    folder = Path(results_dir) if results_dir is not None else Path(".")
+    if folder.exists() and not folder.is_dir():
+        raise UserError(f"{folder}: --results-dir must be a folder, and this is a file")
+    if not (folder.parent if str(folder.parent) else Path(".")).is_dir():
+        raise UserError(f"{folder}: the folder {folder.parent} does not exist")
+    name = Path(motion_file).stem
+    outputs = [folder / f"{name}_StaticOptimization_activation.sto",
+               folder / f"{name}_StaticOptimization_force.sto"]
+    plots = None
+    # A folder not there yet holds no file to refuse (it is made after the work).
+    checked = [("results", path) for path in outputs] if folder.is_dir() else []
+    if plots_folder is not None:
+        from muscleopt.assess.plots import png_bytes
+        from muscleopt.forces.plots import FILE_NAMES, figures
+
+        plots = plots_folder
+        if plots.exists() and not plots.is_dir():
+            raise UserError(f"{plots}: --plots must be a folder, and this is a file")
+        if not (plots.parent if str(plots.parent) else Path(".")).is_dir():
+            raise UserError(f"{plots}: the folder {plots.parent} does not exist")
+        if plots.is_dir():
+            checked += [("--plots", plots / file) for file in FILE_NAMES]
+    check_outputs(checked, inputs=[model_file, motion_file], force=force)
+    from muscleopt.forces.mujoco import read_motion_file, static_optimization
+    from muscleopt.io.models import read_model
+
+    model = read_model(model_file)
+    motion = read_motion_file(motion_file)
+    result = static_optimization(model, motion, criterion, 2.0 if exponent is None else exponent,
+                                 reserves, -1.0 if lowpass_cutoff is None else lowpass_cutoff)
+    sharing = result.sharing
+    for line in result.warnings:
+        click.echo(f"warning: {line}", err=True)
+    shown = sharing.missing_mask()
+    for f in sharing.infeasible_frames:
+        missing = ", ".join(f"{c} {m:.6g}" for c, m, s in zip(
+            sharing.coordinates, sharing.missing_moment[f], shown[f]) if s)
+        click.echo(f"warning: t = {sharing.time[f]:.6f} s: the muscles cannot produce the "
+                   f"moments; missing {missing}", err=True)
+    contents = [(outputs[0], activation_bytes(sharing, 8)),
+                (outputs[1], force_bytes(sharing, None, 8))]
+    written = f"{outputs[0]} and {outputs[1]}"
+    if plots is not None:
+        drawn = [(plots / file, png_bytes(make())) for file, make in figures(sharing)]
+        contents += drawn
+        written += f", and {len(drawn)} figures in {plots}"
+    for made in (folder, plots):  # only now: a refused or failed run leaves no folder
+        if made is not None:
+            made.mkdir(exist_ok=True)
+    write_all_atomically(contents, force=force)
+    click.echo(f"{len(sharing.time)} frames, {len(sharing.infeasible_frames)} infeasible; "
+               f"wrote {written}")

@@ -14,7 +14,11 @@ LT / LT = 1). LT is an offset, not a physical tendon: it may be zero or
 negative (the type's ``signed_tendon_length``).
 
 Forces: F = force (or scale / acc0 when force < 0, as the file says), active
-F a FL(l~) FV(0) with FV(0) = 1, passive F FP(l~).
+F a FL(l~) FV(0) with FV(0) = 1, passive F FP(l~). For force sharing
+(:func:`inextensible_tendon`): MuJoCo's actuator force is gain(l, v) act +
+bias(l), both negative (a pull shortens the actuator); here they are the
+tension per unit activation F FL(l~) FV(v~) and the passive tension F FP(l~),
+with v~ = v / (L0 vmax) and v the actuator's lengthening speed.
 
 The pose filter applies as to every muscle: poses with l~ <= 0.5 are left
 out of the fit (and --fiber-range narrows further). It rarely bites: the
@@ -32,6 +36,7 @@ import numpy as np
 
 from muscleopt.mechanics.curves import Curve
 from muscleopt.mechanics.equilibrium import MuscleMechanics
+from muscleopt.mechanics.inextensible_tendon import InextensibleTendonForces
 from muscleopt.mechanics.properties import common_parameters, number
 
 # mjMINVAL: MuJoCo's floor on divisors.
@@ -107,3 +112,33 @@ def build(muscle) -> MuscleMechanics:
         # (without pennation); the fiber length is floored at zero.
         pennation="rigid_tendon_muscle",
     )
+
+
+def force_velocity(normalized_velocity, fvmax: float) -> np.ndarray:
+    """mju_muscleGain's velocity curve: 0 at v~ <= -1, (v~ + 1)^2 up to 0,
+    then fvmax - (y - v~)^2 / y up to y = fvmax - 1, fvmax beyond."""
+    v = np.asarray(normalized_velocity, dtype=float)
+    y = fvmax - 1.0
+    return np.select([v <= -1.0, v <= 0.0, v <= y],
+                     [0.0 * v, (v + 1.0) * (v + 1.0),
+                      fvmax - (y - v) * (y - v) / max(MINIMUM_VALUE, y)], fvmax)
+
+
+def inextensible_tendon(muscle, mechanics, length, speed) -> InextensibleTendonForces:
+    """MuJoCo's muscle force at actuator length ``length`` and lengthening
+    speed ``speed`` (actuator units, gear included): ``active`` = -gain =
+    F FL FV per unit activation, ``passive`` = -bias = F FP, in MuJoCo's
+    arithmetic (mju_muscleGain, mju_muscleBias: normalized length
+    range0 + (l - lr0) / L0)."""
+    p = muscle.properties
+    range0, range1 = p["range"]
+    low, high = p["lengthrange"]
+    optimal = (high - low) / max(MINIMUM_VALUE, range1 - range0)
+    normalized = range0 + (np.asarray(length, dtype=float) - low) / max(MINIMUM_VALUE, optimal)
+    velocity = np.asarray(speed, dtype=float) / max(MINIMUM_VALUE, optimal * p["vmax"])
+    force = muscle.max_isometric_force
+    active = force * mechanics.active_force_length(normalized) * force_velocity(velocity,
+                                                                                p["fvmax"])
+    passive = force * mechanics.passive_force_length(normalized)
+    return InextensibleTendonForces(np.asarray(active, dtype=float),
+                                    np.asarray(passive, dtype=float))

@@ -232,7 +232,8 @@ MUSCLE_TYPE_REGISTRY: tuple[MuscleType, ...] = (
                inextensible_tendon=inextensible_tendon.hill),
     # MJCF <muscle> (muscleopt.io.formats.mjcf): L0 and LT from range and lengthrange.
     MuscleType("MuJoCoMuscle", mujoco_muscle.build, opensim=False, signed_tendon_length=True,
-               urdf=False, operating_bounds=mujoco_muscle.operating_bounds),
+               urdf=False, operating_bounds=mujoco_muscle.operating_bounds,
+               inextensible_tendon=mujoco_muscle.inextensible_tendon),
 )
 
 _BY_NAME = {t.name: t for t in MUSCLE_TYPE_REGISTRY}
