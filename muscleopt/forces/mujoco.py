@@ -337,6 +337,7 @@ def certificate(model, result: MujocoStaticOptimization) -> Certificate:
         produced = frames.coupling[f].T @ data.qfrc_actuator
         if reserves:  # reserve k acts on balanced joint k with an arm of 1
             produced = produced + sharing.forces[f, reserves]
+        data.qacc[:] = frames.qacc[f]
         mujoco.mj_inverse(mj_model, data)
         required = frames.coupling[f].T @ data.qfrc_inverse
         moment_residual[f] = np.abs(produced - required).max(initial=0.0)

@@ -1,0 +1,398 @@
+"""``muscleopt forces`` on MJCF models (muscleopt.forces.mujoco), checked by
+MuJoCo itself: its muscle gain and bias, its actuator forces with the
+activations set as ``act``, its inverse dynamics, its equality constraints'
+Jacobian; and the sharing's optimum against scipy solving the same problem."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from conftest import benchmark_script, mujoco_or_skip, myosim_model, run_cli
+
+ELBOW = "legacy/elbow/myoelbow_2dof6muscles.xml"
+
+
+def _smooth_motion(model, names, frames=41, duration=1.0, amplitude=0.05, centre=None):
+    """A smooth synthetic trajectory within the joint ranges: per joint a
+    sine of ``amplitude`` times its range about ``centre`` (default a point
+    inside the range near qpos0); (time, values, speeds, accelerations)."""
+    t = np.linspace(0.0, duration, frames)
+    q, u, a = [], [], []
+    for k, name in enumerate(names):
+        low, high = model.coordinates[name].range
+        middle = (centre or {}).get(name, min(max(model.coordinates[name].default_value,
+                                                  low + 0.3 * (high - low)),
+                                              high - 0.3 * (high - low)))
+        size, omega, phase = amplitude * (high - low), 2 * math.pi * (0.5 + 0.05 * k), k
+        q.append(middle + size * np.sin(omega * t + phase))
+        u.append(size * omega * np.cos(omega * t + phase))
+        a.append(-size * omega ** 2 * np.sin(omega * t + phase))
+    return t, np.column_stack(q), np.column_stack(u), np.column_stack(a)
+
+
+def _write_csv(path, names, time, values):
+    lines = [",".join(("time", *names))]
+    lines += [",".join(repr(float(v)) for v in (t, *row)) for t, row in zip(time, values)]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _write_mot(path, names, time, values):
+    header = (f"motion\nversion=1\nnRows={len(time)}\nnColumns={len(names) + 1}\n"
+              "inDegrees=no\nendheader\n")
+    rows = ["\t".join(("time", *names))]
+    rows += ["\t".join(repr(float(v)) for v in (t, *row)) for t, row in zip(time, values)]
+    path.write_text(header + "\n".join(rows) + "\n")
+    return path
+
+
+def _elbow_motion(model, frames=41):
+    return _smooth_motion(model, ("r_shoulder_elev", "r_elbow_flex"), frames, amplitude=0.05,
+                          centre={"r_shoulder_elev": -0.3, "r_elbow_flex": 0.9})
+
+
+@pytest.fixture(scope="module")
+def elbow():
+    from muscleopt.io.mjcf import read_mjcf
+    return read_mjcf(myosim_model(ELBOW))
+
+
+@pytest.fixture(scope="module")
+def myolegs(tmp_path_factory):
+    myosim_model("leg/assets/myolegs_chain.xml")
+    from muscleopt.io.mjcf import read_mjcf
+    path = benchmark_script("scale_mjcf").write_myosuite_top_level(
+        "myolegs", tmp_path_factory.mktemp("myolegs"))
+    return read_mjcf(path)
+
+
+def _motion(names, time, values, file="synthetic.csv"):
+    from muscleopt.io.motion import Motion
+    return Motion("synthetic", time, tuple(names), values, False, {}, file)
+
+
+def _mujoco_check(model, result, reserves=0.0):
+    """MuJoCo's own check, independent of muscleopt.forces.mujoco.certificate:
+    per frame (force residual N, generalized residual) where the generalized
+    residual is the part of qfrc_inverse - qfrc_actuator - reserves that the
+    active equality constraints cannot take (the distance from the range of
+    their Jacobian's transpose, MuJoCo's efc_J), at every dof."""
+    mujoco = mujoco_or_skip()
+    frames, sharing = result.frames, result.sharing
+    free = model.length_engine.mj_model.__copy__()
+    free.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    constrained = model.length_engine.mj_model.__copy__()
+    constrained.opt.jacobian = int(mujoco.mjtJacobian.mjJAC_DENSE)
+    data, kinematic = mujoco.MjData(free), mujoco.MjData(constrained)
+    actuators = [mujoco.mj_name2id(free, mujoco.mjtObj.mjOBJ_ACTUATOR, m)
+                 for m in sharing.muscles if m not in sharing.actuators]
+    columns = [sharing.muscles.index(m) for m in sharing.muscles if m not in sharing.actuators]
+    forces, generalized = [], []
+    for f in range(frames.time.size):
+        data.qpos[:], data.qvel[:], data.qacc[:] = frames.qpos[f], frames.qvel[f], frames.qacc[f]
+        data.ctrl[:] = 0.0
+        data.act[:] = 0.0
+        data.act[free.actuator_actadr[actuators]] = sharing.activations[f, columns]
+        mujoco.mj_forward(free, data)  # actuator_force, qfrc_actuator at these act
+        actuator_force = data.actuator_force[actuators].copy()
+        qfrc_actuator = data.qfrc_actuator.copy()
+        data.qacc[:] = frames.qacc[f]  # mj_forward wrote its own accelerations there
+        mujoco.mj_inverse(free, data)
+        residual = data.qfrc_inverse - qfrc_actuator
+        for k, name in enumerate(sharing.actuators):  # reserves act on their joint's dof
+            joint = mujoco.mj_name2id(free, mujoco.mjtObj.mjOBJ_JOINT, name[:-len("_reserve")])
+            residual[free.jnt_dofadr[joint]] -= sharing.forces[f, sharing.muscles.index(name)]
+        kinematic.qpos[:], kinematic.qvel[:] = frames.qpos[f], frames.qvel[f]
+        mujoco.mj_forward(constrained, kinematic)
+        rows = kinematic.efc_type[:kinematic.nefc] == int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+        jacobian = kinematic.efc_J[:kinematic.nefc * free.nv].reshape(-1, free.nv)[rows]
+        if jacobian.shape[0]:
+            taken = jacobian.T @ np.linalg.lstsq(jacobian.T, residual, rcond=None)[0]
+            residual = residual - taken
+        forces.append(np.abs(-actuator_force - sharing.forces[f, columns]).max())
+        generalized.append(np.abs(residual).max())
+    return np.array(forces), np.array(generalized)
+
+
+def test_muscle_gain_and_bias_are_mujocos(elbow, myolegs, rng):
+    """The tension per unit activation and the passive tension equal
+    -mju_muscleGain and -mju_muscleBias, over lengths beyond the lengthrange
+    and speeds beyond vmax both ways (every piece of the curves)."""
+    mujoco = mujoco_or_skip()
+    from muscleopt.mechanics.muscles import mechanics_of, muscle_type
+
+    for model in (elbow, myolegs):
+        m = model.length_engine.mj_model
+        for name, i in model.length_engine.actuator_index.items():
+            muscle = model.muscles[name]
+            low, high = (float(v) for v in m.actuator_lengthrange[i])
+            lengths = rng.uniform(low - 0.5 * (high - low), high + 1.5 * (high - low), 300)
+            speeds = rng.uniform(-2.0, 2.0, 300) * muscle.optimal_fiber_length * \
+                muscle.properties["vmax"]
+            ours = muscle_type(muscle.type).inextensible_tendon(muscle, mechanics_of(muscle),
+                                                                lengths, speeds)
+            lengthrange = np.array([low, high])
+            gain = np.array([mujoco.mju_muscleGain(l, v, lengthrange, m.actuator_acc0[i],
+                                                   m.actuator_gainprm[i, :9].copy())
+                             for l, v in zip(lengths, speeds)])
+            bias = np.array([mujoco.mju_muscleBias(l, lengthrange, m.actuator_acc0[i],
+                                                   m.actuator_biasprm[i, :9].copy())
+                             for l in lengths])
+            scale = muscle.max_isometric_force
+            assert np.abs(ours.active + gain).max() <= 1e-13 * scale, name
+            assert np.abs(ours.passive + bias).max() <= 1e-13 * scale, name
+            assert (gain < 0).any() and (bias < 0).any() and (gain == 0).any()
+
+
+def test_elbow_certificate_and_the_splines(elbow, tmp_path):
+    """myo-sim's elbow over a smooth motion: the splines give the motion's
+    q, q', q'' (to their interpolation error), every frame is feasible, and
+    with the activations as MuJoCo's act its actuator_force is the predicted
+    force and its qfrc_actuator the inverse dynamics, within 1e-9."""
+    from muscleopt.forces.mujoco import certificate, read_motion_file, static_optimization
+
+    names = ("r_shoulder_elev", "r_elbow_flex")
+    time, q, u, a = _elbow_motion(elbow, 81)
+    motion = read_motion_file(_write_csv(tmp_path / "elbow.csv", names, time, q))
+    result = static_optimization(elbow, motion)
+    frames, sharing = result.frames, result.sharing
+    assert sharing.feasible.all() and sharing.coordinates == names
+    assert sharing.activations.min() >= 0.001 - 1e-12  # the elbow's ctrlrange 0.001..1
+    inner = slice(10, -10)  # the spline's ends are free (natural), the sine's are not
+    np.testing.assert_allclose(frames.qpos[inner], q[inner], atol=1e-12)
+    np.testing.assert_allclose(frames.qvel[inner], u[inner], atol=1e-5)
+    np.testing.assert_allclose(frames.qacc[inner], a[inner], atol=1e-3)
+    forces, generalized = _mujoco_check(elbow, result)
+    assert forces.max() <= 1e-9 and generalized.max() <= 1e-9
+    assert np.abs(sharing.moments).max() > 1.0  # N m: a real load (gravity, the motion)
+    ours = certificate(elbow, result)
+    assert ours.force_residual.max() <= 1e-9 and ours.moment_residual.max() <= 1e-9
+
+
+def test_myoleg_certificate_with_the_knee_couplers(myolegs):
+    """MyoLeg (80 muscles, 14 joint equality constraints): the dependent
+    joints follow their polynomials (MuJoCo's equality residual efc_pos and
+    J q' are 0), and the muscles' generalized forces equal MuJoCo's inverse
+    dynamics up to what the equality constraints take, within 1e-9."""
+    mujoco = mujoco_or_skip()
+    from muscleopt.forces.mujoco import balanced_coordinates, static_optimization
+
+    names = balanced_coordinates(myolegs)
+    assert "knee_angle_r" in names and "knee_angle_translation2_r" not in names
+    time, q, _, _ = _smooth_motion(myolegs, names, 21, duration=0.5)
+    result = static_optimization(myolegs, _motion(names, time, q))
+    assert result.sharing.feasible.all() and not result.warnings
+    m = myolegs.length_engine.mj_model
+    data = mujoco.MjData(m)
+    for f in range(time.size):
+        data.qpos[:], data.qvel[:] = result.frames.qpos[f], result.frames.qvel[f]
+        mujoco.mj_forward(m, data)
+        rows = data.efc_type[:data.nefc] == int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+        assert rows.sum() == 14
+        assert np.abs(data.efc_pos[:data.nefc][rows]).max() <= 1e-12
+        assert np.abs(data.efc_vel[:data.nefc][rows]).max() <= 1e-12
+    forces, generalized = _mujoco_check(myolegs, result)
+    assert forces.max() <= 1e-9 and generalized.max() <= 1e-9
+    assert np.abs(result.sharing.moments).max() > 5.0  # N m: gravity on the legs
+
+
+def _reference_optimum(matrix, moments, low, high, exponent):
+    """scipy's answer to min sum |a|^p, A a = tau, low <= a <= high."""
+    from scipy.optimize import linprog, minimize
+
+    if exponent == 1:
+        return linprog(np.ones(matrix.shape[1]), A_eq=matrix, b_eq=moments,
+                       bounds=list(zip(low, high)), method="highs").fun
+    result = minimize(lambda x: np.sum(np.abs(x) ** exponent), 0.5 * (low + high),
+                      jac=lambda x: exponent * np.abs(x) ** (exponent - 1) * np.sign(x),
+                      constraints=[{"type": "eq", "fun": lambda x: matrix @ x - moments,
+                                    "jac": lambda x: matrix}],
+                      bounds=list(zip(low, high)), method="SLSQP",
+                      options={"ftol": 1e-15, "maxiter": 1000})
+    return result.fun
+
+
+@pytest.mark.parametrize("exponent", [2.0, 1.0])
+def test_the_criteria_are_the_optimum(elbow, exponent):
+    """Each frame's objective is no greater than scipy's on the same problem
+    (moment matrix from MuJoCo's arms and gains, bounds from ctrlrange)."""
+    from muscleopt.forces.mujoco import static_optimization
+
+    names = ("r_shoulder_elev", "r_elbow_flex")
+    time, q, _, _ = _elbow_motion(elbow, 11)
+    result = static_optimization(elbow, _motion(names, time, q), exponent=exponent)
+    sharing = result.sharing
+    assert sharing.criterion == ("activation" if exponent == 1 else "activation-squared")
+    from muscleopt.forces.mujoco import muscle_capacities
+
+    capacities = muscle_capacities(elbow, result.frames)
+    passive = np.einsum("fmc,fm->fc", capacities.moment_arms, capacities.passive_force)
+    matrix = capacities.moment_matrix()
+    for f in range(time.size):
+        ours = np.sum(np.abs(sharing.activations[f]) ** exponent)
+        theirs = _reference_optimum(matrix[f], sharing.moments[f] - passive[f],
+                                    capacities.minimum_activation,
+                                    capacities.maximum_activation, exponent)
+        assert ours <= theirs + 1e-9
+
+
+TWO_HINGES = """<mujoco model="two_hinges">
+  <compiler angle="radian"/>
+  <worldbody>
+    <body name="upper" pos="0 0 0">
+      <joint name="shoulder" type="hinge" axis="0 1 0" range="-1 1"/>
+      <geom type="capsule" fromto="0 0 0 0 0 -0.3" size="0.03" mass="2"/>
+      <site name="a" pos="0.04 0 -0.05"/>
+      <body name="lower" pos="0 0 -0.3">
+        <joint name="elbow" type="hinge" axis="0 1 0" range="0 2"/>
+        <geom type="capsule" fromto="0 0 0 0 0 -0.3" size="0.02" mass="1"/>
+        <site name="b" pos="0.03 0 -0.05"/>
+      </body>
+      <site name="c" pos="0.04 0 -0.25"/>
+      <site name="d" pos="-0.04 0 -0.25"/>
+      <site name="e" pos="-0.03 0 -0.35"/>
+    </body>
+  </worldbody>
+  <tendon>
+    <spatial name="flexor_path"><site site="c"/><site site="b"/></spatial>
+    <spatial name="extensor_path"><site site="d"/><site site="e"/></spatial>
+  </tendon>
+  <actuator>
+    <muscle name="flexor" tendon="flexor_path" force="400" lengthrange="0.05 0.4"/>
+    <general name="extensor" tendon="extensor_path" dyntype="muscle" gaintype="muscle"
+             biastype="muscle" gainprm="0.75 1.05 300 200 0.5 1.6 1.5 1.3 1.2"
+             biasprm="0.75 1.05 300 200 0.5 1.6 1.5 1.3 1.2"
+             lengthrange="0.05 0.4" ctrllimited="false"/>
+  </actuator>
+</mujoco>
+"""
+
+
+def test_a_joint_no_muscle_spans_gets_a_reserve_or_is_reported(tmp_path):
+    """The shoulder of a two-hinge arm has no muscle: without reserves every
+    frame is infeasible with the shoulder's inverse-dynamics moment missing
+    (the elbow still balanced); with --reserves the reserve carries exactly
+    that moment and MuJoCo's check holds. The extensor's ctrllimited false
+    keeps the default bounds [0, 1]; a joint without a column stays at qpos0."""
+    mujoco_or_skip()
+    from muscleopt.forces.mujoco import static_optimization
+    from muscleopt.io.mjcf import read_mjcf
+
+    path = tmp_path / "arm.xml"
+    path.write_text(TWO_HINGES)
+    model = read_mjcf(path)
+    time, q, _, _ = _smooth_motion(model, ("shoulder", "elbow"), 21, amplitude=0.1)
+    bare = static_optimization(model, _motion(("shoulder", "elbow"), time, q))
+    assert not bare.sharing.feasible.any()
+    np.testing.assert_allclose(bare.sharing.missing_moment[:, 0], bare.sharing.moments[:, 0],
+                               rtol=1e-9, atol=1e-12)
+    assert np.abs(bare.sharing.moments[:, 0]).min() > 0.1  # N m: gravity on the arm
+    helped = static_optimization(model, _motion(("shoulder", "elbow"), time, q), reserves=10.0)
+    sharing = helped.sharing
+    assert sharing.feasible.all()
+    assert sharing.muscles == ("flexor", "extensor", "shoulder_reserve", "elbow_reserve")
+    np.testing.assert_allclose(sharing.forces[:, 2], sharing.moments[:, 0], rtol=1e-9)
+    forces, generalized = _mujoco_check(model, helped)
+    assert forces.max() <= 1e-9 and generalized.max() <= 1e-9
+    from muscleopt.forces.mujoco import activation_bounds
+    engine = model.length_engine
+    low, high = activation_bounds(engine.mj_model, [engine.actuator_index["flexor"],
+                                                    engine.actuator_index["extensor"]])
+    assert low.tolist() == [0.0, 0.0] and high.tolist() == [1.0, 1.0]
+    elbow_only = static_optimization(model, _motion(("elbow",), time, q[:, 1:]), reserves=10.0)
+    assert np.all(elbow_only.frames.qpos[:, 0] == 0.0)  # the shoulder's qpos0
+
+
+def test_forces_command_on_the_elbow_csv_and_mot_agree(capsys, tmp_path, elbow):
+    """The command writes OpenSim's two files (made folder), the forces equal
+    the library's, and a .mot of the same motion gives the same numbers."""
+    from muscleopt.forces.mujoco import read_motion_file, static_optimization
+    from muscleopt.io.motion import read_motion
+
+    names = ("r_shoulder_elev", "r_elbow_flex")
+    time, q, _, _ = _elbow_motion(elbow, 31)
+    model = myosim_model(ELBOW)
+    csv = _write_csv(tmp_path / "elbow.csv", names, time, q)
+    mot = _write_mot(tmp_path / "elbow_mot.mot", names, time, q)
+    out = tmp_path / "results"
+    code, stdout, err = run_cli(capsys, "forces", model, "--motion", csv, "--results-dir", out)
+    assert code == 0, err
+    assert "31 frames, 0 infeasible" in stdout
+    activations = read_motion(out / "elbow_StaticOptimization_activation.sto")
+    written = read_motion(out / "elbow_StaticOptimization_force.sto")
+    expected = static_optimization(elbow, read_motion_file(csv)).sharing
+    assert written.labels == expected.muscles
+    np.testing.assert_allclose(written.values, expected.forces, rtol=0, atol=5e-9)
+    np.testing.assert_allclose(activations.values, expected.activations, rtol=0, atol=5e-9)
+    code, _, err = run_cli(capsys, "forces", model, "--motion", mot, "--results-dir", out,
+                           "--exponent", "1")
+    assert code == 0, err
+    lp = read_motion(out / "elbow_mot_StaticOptimization_activation.sto")
+    assert lp.values.sum(axis=1).max() <= activations.values.sum(axis=1).max() + 1e-6
+    code, _, err = run_cli(capsys, "forces", model, "--motion", mot, "--results-dir", out,
+                           "--force")
+    assert code == 0, err
+    again = read_motion(out / "elbow_mot_StaticOptimization_activation.sto")
+    np.testing.assert_array_equal(again.values, activations.values)
+
+
+def _refused(capsys, tmp_path, *args, says):
+    out = tmp_path / "never"
+    code, stdout, err = run_cli(capsys, "forces", *args, "--results-dir", out)
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and "Traceback" not in err, err
+    for word in says:
+        assert word in lines[0], lines[0]
+    assert not out.exists()
+    return lines[0]
+
+
+def test_forces_command_bad_mjcf_inputs(capsys, tmp_path, elbow):
+    model = myosim_model(ELBOW)
+    names = ("r_shoulder_elev", "r_elbow_flex")
+    time, q, _, _ = _elbow_motion(elbow, 12)
+    unknown = _write_csv(tmp_path / "unknown.csv", ("r_elbow_flex", "wrist", "hip"), time,
+                         np.column_stack([q[:, 1], q[:, 1], q[:, 1]]))
+    _refused(capsys, tmp_path, model, "--motion", unknown, says=("unknown.csv", "wrist, hip",
+                                                                 "2 columns"))
+    mot = _write_mot(tmp_path / "unknown.mot", ("r_elbow_flex", "pelvis_tx"), time,
+                     np.column_stack([q[:, 1], q[:, 1]]))
+    _refused(capsys, tmp_path, model, "--motion", mot, says=("pelvis_tx",))
+    for bad in ("nan", "inf", "1e999"):
+        values = q.astype(object)
+        values[5, 1] = bad
+        path = tmp_path / f"bad_{bad}.csv"
+        path.write_text("time,r_shoulder_elev,r_elbow_flex\n" + "".join(
+            f"{t!r},{row[0]!r},{row[1]}\n" for t, row in zip(time.tolist(), values.tolist())))
+        _refused(capsys, tmp_path, model, "--motion", path, says=(f"bad_{bad}.csv:7",))
+    nan_mot = _write_mot(tmp_path / "nan.mot", names, time, np.where(time[:, None] > 0.5,
+                                                                        np.nan, q))
+    _refused(capsys, tmp_path, model, "--motion", nan_mot, says=("nan.mot", "not finite"))
+    empty = tmp_path / "empty.csv"
+    empty.write_text("time,r_elbow_flex\n")
+    _refused(capsys, tmp_path, model, "--motion", empty, says=("empty.csv", "no frames"))
+    empty.write_text("")
+    _refused(capsys, tmp_path, model, "--motion", empty, says=("empty.csv", "empty"))
+    empty_mot = _write_mot(tmp_path / "empty.mot", names, time[:0], q[:0])
+    _refused(capsys, tmp_path, model, "--motion", empty_mot, says=("empty.mot", "no rows"))
+    short = _write_csv(tmp_path / "short.csv", names, time[:3], q[:3])
+    _refused(capsys, tmp_path, model, "--motion", short, says=("short.csv", "3 rows"))
+    only_time = tmp_path / "only_time.csv"
+    only_time.write_text("time\n0\n0.1\n0.2\n0.3\n0.4\n0.5\n")
+    _refused(capsys, tmp_path, model, "--motion", only_time, says=("no joint columns",))
+    good = _write_csv(tmp_path / "good.csv", names, time, q)
+    for exponent in ("0", "-1", "nan", "inf"):
+        _refused(capsys, tmp_path, model, "--motion", good, "--exponent", exponent,
+                 says=("--exponent",))
+    _refused(capsys, tmp_path, model, "--motion", good, "--reserves", "0", says=("--reserves",))
+    _refused(capsys, tmp_path, model, says=("--motion",))
+    _refused(capsys, tmp_path, model, "--motion", good, "--passive", says=("--passive",))
+    _refused(capsys, tmp_path, "--motion", good, says=("MODEL.xml",))
+    osim = tmp_path / "model.osim"
+    osim.write_text("<OpenSimDocument/>")
+    _refused(capsys, tmp_path, osim, "--motion", good, says=("not an MJCF model",))
+    backwards = _write_csv(tmp_path / "backwards.csv", names, time[::-1], q)
+    _refused(capsys, tmp_path, model, "--motion", backwards, says=("backwards.csv:3",
+                                                                   "times must increase"))
