@@ -173,9 +173,10 @@ def test_elbow_certificate_and_the_splines(elbow, tmp_path):
 
 def test_myoleg_certificate_with_the_knee_couplers(myolegs):
     """MyoLeg (80 muscles, 14 joint equality constraints): the dependent
-    joints follow their polynomials (MuJoCo's equality residual efc_pos and
-    J q' are 0), and the muscles' generalized forces equal MuJoCo's inverse
-    dynamics up to what the equality constraints take, within 1e-9."""
+    joints follow their polynomials (MuJoCo's equality residual efc_pos, J q'
+    and d/dt (J q') = J q'' + J' q' are 0; the last by a central difference
+    along q', q''), and the muscles' generalized forces equal MuJoCo's
+    inverse dynamics up to what the equality constraints take, within 1e-9."""
     mujoco = mujoco_or_skip()
     from muscleopt.forces.mujoco import balanced_coordinates, static_optimization
 
@@ -185,14 +186,25 @@ def test_myoleg_certificate_with_the_knee_couplers(myolegs):
     result = static_optimization(myolegs, _motion(names, time, q))
     assert result.sharing.feasible.all() and not result.warnings
     m = myolegs.length_engine.mj_model
+    assert m.nq == m.nv  # hinges and slides only: qpos + h qvel is a motion
     data = mujoco.MjData(m)
-    for f in range(time.size):
-        data.qpos[:], data.qvel[:] = result.frames.qpos[f], result.frames.qvel[f]
+
+    def equality(qpos, qvel):
+        data.qpos[:], data.qvel[:] = qpos, qvel
         mujoco.mj_forward(m, data)
         rows = data.efc_type[:data.nefc] == int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
         assert rows.sum() == 14
-        assert np.abs(data.efc_pos[:data.nefc][rows]).max() <= 1e-12
-        assert np.abs(data.efc_vel[:data.nefc][rows]).max() <= 1e-12
+        return data.efc_pos[:data.nefc][rows].copy(), data.efc_vel[:data.nefc][rows].copy()
+
+    h = 1e-4
+    frames = result.frames
+    for f in range(time.size):
+        q, u, a = frames.qpos[f], frames.qvel[f], frames.qacc[f]
+        position, velocity = equality(q, u)
+        assert np.abs(position).max() <= 1e-12 and np.abs(velocity).max() <= 1e-12
+        ahead = equality(q + h * u + 0.5 * h * h * a, u + h * a)[1]
+        behind = equality(q - h * u + 0.5 * h * h * a, u - h * a)[1]
+        assert np.abs(ahead - behind).max() / (2 * h) <= 1e-6
     forces, generalized = _mujoco_check(myolegs, result)
     assert forces.max() <= 1e-9 and generalized.max() <= 1e-9
     assert np.abs(result.sharing.moments).max() > 5.0  # N m: gravity on the legs
