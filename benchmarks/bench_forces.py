@@ -12,6 +12,14 @@ Cases:
   at 6 Hz, activation exponent 2. The benchmark writes the AnalyzeTool setup
   itself (into a temporary folder, absolute paths) and hands the very same
   file to both programs.
+* myolegs: MyoSuite's MyoLeg (myo-sim's files under benchmarks/scale_mjcf.py's
+  top level: 80 muscles, 14 knee couplers) over a synthetic motion of
+  ``--myolegs-frames`` (default 201) frames at 100 Hz, every independent joint
+  a sine of 5 % of its range; in this process, muscleopt only (OpenSim cannot
+  read MJCF): CPU time of reading the model and of the static optimization
+  (ms per frame), and MuJoCo's certificate (muscleopt.forces.mujoco.certificate:
+  the activations set as act) — the worst |actuator force - predicted| and
+  |generalized force - inverse dynamics| about the independent joints.
 * cohort: ``--cohort`` (default 10) trials of the gait case, each its own
   setup and outputs, in one process per program: ``muscleopt forces`` with
   one ``--setup`` per trial, and OpenSim's AnalyzeTool run on each setup in
@@ -39,6 +47,7 @@ Run:
     .venv/bin/python benchmarks/bench_forces.py [--gait-folder gait] [--repeat 3]
         [--case arm26 --case gait] [--no-opensim] [--gait-model MODEL.osim]
         [--no-external-loads] [--no-actuators] [--keep DIR]
+        [--case myolegs --myolegs-frames 201]
 
 Floor: muscleopt >= 10x faster than OpenSim end to end.
 Units: seconds (ms per frame), activations unitless, forces N.
@@ -288,9 +297,61 @@ def print_table(rows: list[dict]) -> None:
           "the interpreter and imports on both sides")
 
 
+def myolegs_case(frames: int, repeat: int) -> dict:
+    """The MyoLeg case (see the module notes): best CPU of ``repeat`` runs."""
+    import numpy as np
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import scale_mjcf
+
+    from muscleopt.forces.mujoco import balanced_coordinates, certificate, static_optimization
+    from muscleopt.io.mjcf import read_mjcf
+    from muscleopt.io.motion import Motion
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = scale_mjcf.write_myosuite_top_level("myolegs", folder)
+        cpu = time.process_time()
+        model = read_mjcf(path)
+        read_cpu = time.process_time() - cpu
+    names = balanced_coordinates(model)
+    t = np.arange(frames) * 0.01
+    columns = []
+    for k, name in enumerate(names):
+        low, high = model.coordinates[name].range
+        middle = min(max(model.coordinates[name].default_value, low + 0.3 * (high - low)),
+                     high - 0.3 * (high - low))
+        columns.append(middle + 0.05 * (high - low) * np.sin(2 * np.pi * (0.5 + 0.05 * k) * t + k))
+    motion = Motion("myolegs", t, names, np.column_stack(columns), False, {}, "synthetic")
+    runs = []
+    for _ in range(repeat):
+        cpu = time.process_time()
+        result = static_optimization(model, motion)
+        runs.append(time.process_time() - cpu)
+    check = certificate(model, result)
+    return {"frames": frames, "muscles": len(model.muscles), "joints": len(names),
+            "read_cpu": read_cpu, "cpu": min(runs),
+            "infeasible": int(result.sharing.infeasible_frames.size),
+            "force_residual": float(check.force_residual.max()),
+            "moment_residual": float(check.moment_residual.max()),
+            "largest_moment": float(np.abs(result.sharing.moments).max())}
+
+
+def print_myolegs(row: dict) -> None:
+    print(f"myolegs: {row['frames']} frames, {row['muscles']} muscles, {row['joints']} "
+          f"independent joints; read {row['read_cpu']:.2f} s CPU; static optimization "
+          f"{row['cpu']:.3f} s CPU = {1000 * row['cpu'] / row['frames']:.2f} ms/frame; "
+          f"{row['infeasible']} infeasible")
+    print(f"myolegs certificate (MuJoCo, act = the activations): max |force - predicted| = "
+          f"{row['force_residual']:.1e} N, max |generalized force - inverse dynamics| = "
+          f"{row['moment_residual']:.1e} N m (largest moment {row['largest_moment']:.1f} N m)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--case", choices=("arm26", "gait", "cohort"), action="append")
+    parser.add_argument("--case", choices=("arm26", "gait", "cohort", "myolegs"),
+                        action="append")
+    parser.add_argument("--myolegs-frames", type=int, default=201,
+                        help="frames of the MyoLeg motion (default 201)")
     parser.add_argument("--cohort", type=int, default=10,
                         help="trials in the cohort case (default 10)")
     parser.add_argument("--arm26-setup", type=Path, default=ARM26_SETUP)
@@ -315,6 +376,15 @@ def main() -> None:
         print(json.dumps(inner_opensim(args.inner_opensim[1:], args.inner_opensim[0])))
         return
     cases = args.case or (["arm26", "gait", "cohort"] if args.gait_folder else ["arm26"])
+    if args.case is None:
+        import importlib.util
+        if importlib.util.find_spec("myo_sim") and importlib.util.find_spec("mujoco"):
+            cases.append("myolegs")
+    if "myolegs" in cases:
+        print_myolegs(myolegs_case(args.myolegs_frames, args.repeat))
+        cases = [case for case in cases if case != "myolegs"]
+        if not cases:
+            return
     opensim = not args.no_opensim
     if opensim:
         try:

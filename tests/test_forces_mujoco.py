@@ -408,3 +408,32 @@ def test_forces_command_bad_mjcf_inputs(capsys, tmp_path, elbow):
     backwards = _write_csv(tmp_path / "backwards.csv", names, time[::-1], q)
     _refused(capsys, tmp_path, model, "--motion", backwards, says=("backwards.csv:3",
                                                                    "times must increase"))
+
+
+def test_exponent_replaces_the_setups_and_the_setup_refuses_mjcf_options(capsys, tmp_path):
+    """--exponent 1 with an OpenSim setup (whose exponent is 2) is the LP,
+    as --criterion activation; --lowpass-cutoff belongs to MJCF runs; no
+    model and no setup is one line."""
+    from conftest import shared_model
+    from muscleopt.io.motion import read_motion
+
+    setup = shared_model("opensim-static-optimization/arm26_Setup_StaticOptimization.xml")
+    results = {}
+    for name, option in (("exponent", ("--exponent", "1")),
+                         ("criterion", ("--criterion", "activation"))):
+        folder = tmp_path / name
+        folder.mkdir()
+        code, _, err = run_cli(capsys, "forces", "--setup", setup, "--results-dir", folder,
+                               *option)
+        assert code == 0, err
+        results[name] = read_motion(folder / "arm26_StaticOptimization_activation.sto").values
+    np.testing.assert_array_equal(results["exponent"], results["criterion"])
+    (tmp_path / "p2").mkdir()
+    code, _, err = run_cli(capsys, "forces", "--setup", setup, "--results-dir", tmp_path / "p2")
+    assert code == 0, err
+    squared = read_motion(tmp_path / "p2" / "arm26_StaticOptimization_activation.sto").values
+    assert np.abs(squared - results["exponent"]).max() > 1e-3  # the exponent did change
+    _refused(capsys, tmp_path, "--setup", setup, "--lowpass-cutoff", "6",
+             says=("--lowpass-cutoff",))
+    _refused(capsys, tmp_path, "--setup", setup, "--exponent", "0", says=("--exponent",))
+    _refused(capsys, tmp_path, says=("--setup", "MODEL.xml"))

@@ -245,7 +245,8 @@ def _forces_mjcf(model_file, setup_files, motion_file, exponent, lowpass_cutoff,
         plots = plots_folder
         if plots.exists() and not plots.is_dir():
             raise UserError(f"{plots}: --plots must be a folder, and this is a file")
-        if not (plots.parent if str(plots.parent) else Path(".")).is_dir():
+        parent = plots.parent if str(plots.parent) else Path(".")
+        if not parent.is_dir() and parent.resolve() != folder.resolve():
             raise UserError(f"{plots}: the folder {plots.parent} does not exist")
         if plots.is_dir():
             checked += [("--plots", plots / file) for file in FILE_NAMES]
