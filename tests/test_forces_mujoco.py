@@ -273,6 +273,10 @@ TWO_HINGES = """<mujoco model="two_hinges">
   </tendon>
   <actuator>
     <muscle name="flexor" tendon="flexor_path" force="400" lengthrange="0.05 0.4"/>
+    <general name="capped" tendon="extensor_path" dyntype="muscle" gaintype="muscle"
+             biastype="muscle" gainprm="0.75 1.05 100 200 0.5 1.6 1.5 1.3 1.2"
+             biasprm="0.75 1.05 100 200 0.5 1.6 1.5 1.3 1.2" lengthrange="0.05 0.4"
+             actlimited="true" actrange="0.1 0.6"/>
     <general name="extensor" tendon="extensor_path" dyntype="muscle" gaintype="muscle"
              biastype="muscle" gainprm="0.75 1.05 300 200 0.5 1.6 1.5 1.3 1.2"
              biasprm="0.75 1.05 300 200 0.5 1.6 1.5 1.3 1.2"
@@ -287,7 +291,8 @@ def test_a_joint_no_muscle_spans_gets_a_reserve_or_is_reported(tmp_path):
     frame is infeasible with the shoulder's inverse-dynamics moment missing
     (the elbow still balanced); with --reserves the reserve carries exactly
     that moment and MuJoCo's check holds. The extensor's ctrllimited false
-    keeps the default bounds [0, 1]; a joint without a column stays at qpos0."""
+    keeps the default bounds [0, 1], "capped" has actrange 0.1..0.6; a joint
+    without a column stays at qpos0."""
     mujoco_or_skip()
     from muscleopt.forces.mujoco import static_optimization
     from muscleopt.io.mjcf import read_mjcf
@@ -304,15 +309,17 @@ def test_a_joint_no_muscle_spans_gets_a_reserve_or_is_reported(tmp_path):
     helped = static_optimization(model, _motion(("shoulder", "elbow"), time, q), reserves=10.0)
     sharing = helped.sharing
     assert sharing.feasible.all()
-    assert sharing.muscles == ("flexor", "extensor", "shoulder_reserve", "elbow_reserve")
-    np.testing.assert_allclose(sharing.forces[:, 2], sharing.moments[:, 0], rtol=1e-9)
+    assert sharing.muscles == ("flexor", "capped", "extensor", "shoulder_reserve",
+                               "elbow_reserve")
+    np.testing.assert_allclose(sharing.forces[:, 3], sharing.moments[:, 0], rtol=1e-9)
     forces, generalized = _mujoco_check(model, helped)
     assert forces.max() <= 1e-9 and generalized.max() <= 1e-9
     from muscleopt.forces.mujoco import activation_bounds
     engine = model.length_engine
-    low, high = activation_bounds(engine.mj_model, [engine.actuator_index["flexor"],
-                                                    engine.actuator_index["extensor"]])
-    assert low.tolist() == [0.0, 0.0] and high.tolist() == [1.0, 1.0]
+    low, high = activation_bounds(engine.mj_model, [engine.actuator_index[m] for m in
+                                                    ("flexor", "capped", "extensor")])
+    assert low.tolist() == [0.0, 0.1, 0.0] and high.tolist() == [1.0, 0.6, 1.0]
+    assert np.all(sharing.activations[:, 1] >= 0.1 - 1e-12)
     elbow_only = static_optimization(model, _motion(("elbow",), time, q[:, 1:]), reserves=10.0)
     assert np.all(elbow_only.frames.qpos[:, 0] == 0.0)  # the shoulder's qpos0
 

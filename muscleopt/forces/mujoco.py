@@ -233,13 +233,25 @@ def mujoco_frames(model, motion: Motion, cutoff: float = -1.0, start: float = -m
 
 def activation_bounds(mj_model, actuators) -> tuple[np.ndarray, np.ndarray]:
     """(M,) [0, 1] (mju_muscleDynamics clamps the control to it), narrowed
-    by ctrlrange where ctrllimited."""
+    by ctrlrange where ctrllimited and by actrange where actlimited (MuJoCo
+    clamps act to it)."""
     low, high = np.zeros(len(actuators)), np.ones(len(actuators))
-    limited = np.asarray(mj_model.actuator_ctrllimited, dtype=bool)[actuators]
-    ranges = np.asarray(mj_model.actuator_ctrlrange, dtype=float)[actuators]
-    low[limited] = np.maximum(low[limited], ranges[limited, 0])
-    high[limited] = np.minimum(high[limited], ranges[limited, 1])
+    for flag, bounds in (("actuator_ctrllimited", "actuator_ctrlrange"),
+                         ("actuator_actlimited", "actuator_actrange")):
+        limited = np.asarray(getattr(mj_model, flag), dtype=bool)[actuators]
+        ranges = np.asarray(getattr(mj_model, bounds), dtype=float)[actuators]
+        low[limited] = np.maximum(low[limited], ranges[limited, 0])
+        high[limited] = np.minimum(high[limited], ranges[limited, 1])
+    empty = np.flatnonzero(low > high)
+    if empty.size:
+        raise ModelError(f"actuator {mujoco_name(mj_model, actuators[empty[0]])!r}: its "
+                         f"ctrlrange and actrange leave no activation within [0, 1]")
     return low, high
+
+
+def mujoco_name(mj_model, actuator: int) -> str:
+    import mujoco
+    return mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_ACTUATOR, int(actuator)) or str(actuator)
 
 
 def muscle_capacities(model, frames: MujocoFrames) -> MuscleCapacities:
