@@ -444,3 +444,29 @@ def test_exponent_replaces_the_setups_and_the_setup_refuses_mjcf_options(capsys,
              says=("--lowpass-cutoff",))
     _refused(capsys, tmp_path, "--setup", setup, "--exponent", "0", says=("--exponent",))
     _refused(capsys, tmp_path, says=("--setup", "MODEL.xml"))
+
+
+def test_a_ball_joint_is_held_and_its_forces_are_warned_about(tmp_path):
+    """A ball joint is held at qpos0 and not balanced: the warning gives its
+    largest generalized force, here gravity's torque on a 0.5 kg point 0.1 m
+    beside the pivot, m g r."""
+    mujoco_or_skip()
+    from muscleopt.forces.mujoco import static_optimization
+    from muscleopt.io.mjcf import read_mjcf
+
+    path = tmp_path / "arm_and_pendulum.xml"
+    path.write_text(TWO_HINGES.replace("  </worldbody>", """    <body name="pendulum" pos="0.5 0 0">
+      <joint name="swivel" type="ball"/>
+      <geom type="sphere" pos="0.1 0 0" size="0.02" mass="0.5"/>
+    </body>
+  </worldbody>"""))
+    model = read_mjcf(path)
+    assert "swivel" not in model.coordinates
+    time, q, _, _ = _smooth_motion(model, ("shoulder", "elbow"), 11, amplitude=0.1)
+    result = static_optimization(model, _motion(("shoulder", "elbow"), time, q), reserves=10.0)
+    assert result.sharing.feasible.all()
+    np.testing.assert_allclose(result.frames.held_forces, 0.5 * 9.81 * 0.1, rtol=1e-12)
+    assert len(result.warnings) == 1 and "0.4905" in result.warnings[0]
+    plain = static_optimization(read_mjcf(myosim_model(ELBOW)),
+                                _motion(("r_elbow_flex",), time, 0.9 + 0 * time[:, None]))
+    assert plain.warnings == ()  # no ball or free joint, no warning
