@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -125,8 +126,6 @@ def check_motion_columns(model, motion: Motion) -> None:
 
 def read_motion_file(path) -> Motion:
     """A .mot/.sto (OpenSim's Storage) or a .csv of qpos."""
-    from pathlib import Path
-
     if Path(path).suffix.lower() == ".csv":
         from muscleopt.io.qpos_csv import read_qpos_csv
         return read_qpos_csv(path)
@@ -134,15 +133,11 @@ def read_motion_file(path) -> Motion:
     return read_motion(path)
 
 
-def _held(model) -> set[str]:
-    return {name for name, c in model.coordinates.items() if c.locked}
-
-
 def balanced_coordinates(model) -> tuple[str, ...]:
     """Hinges and slides that are neither a coupler's dependent nor held."""
     dependent = {c.dependent for c in model.couplers}
-    held = _held(model)
-    return tuple(name for name in model.coordinates if name not in dependent | held)
+    return tuple(name for name, c in model.coordinates.items()
+                 if name not in dependent and not c.locked)
 
 
 def _coupled_motion(model, names, values, speeds, accelerations, balanced):
