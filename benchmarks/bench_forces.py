@@ -12,7 +12,7 @@ Cases:
   at 6 Hz, activation exponent 2. The benchmark writes the AnalyzeTool setup
   itself (into a temporary folder, absolute paths) and hands the very same
   file to both programs.
-* myolegs: MyoSuite's MyoLeg (myo-sim's files under benchmarks/scale_mjcf.py's
+* myolegs: MyoSuite's MyoLeg (myo-sim's files under tools/scale_mjcf.py's
   top level: 80 muscles, 14 knee couplers) over a synthetic motion of
   ``--myolegs-frames`` (default 201) frames at 100 Hz, every independent joint
   a sine of 5 % of its range; in this process, muscleopt only (OpenSim cannot
@@ -301,12 +301,12 @@ def myolegs_case(frames: int, repeat: int) -> dict:
     """The MyoLeg case (see the module notes): best CPU of ``repeat`` runs."""
     import numpy as np
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
     import scale_mjcf
 
     from muscleopt.forces.mujoco import balanced_coordinates, certificate, static_optimization
-    from muscleopt.io.mjcf import read_mjcf
-    from muscleopt.io.motion import Motion
+    from muscleopt.io.formats.mjcf import read_mjcf
+    from muscleopt.model.motion import Motion
 
     with tempfile.TemporaryDirectory() as folder:
         path = scale_mjcf.write_myosuite_top_level("myolegs", folder)

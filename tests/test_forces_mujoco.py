@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import benchmark_script, mujoco_or_skip, myosim_model, run_cli
+from conftest import mujoco_or_skip, myosim_model, run_cli, tool_script
 
 ELBOW = "legacy/elbow/myoelbow_2dof6muscles.xml"
 
@@ -55,21 +55,21 @@ def _elbow_motion(model, frames=41):
 
 @pytest.fixture(scope="module")
 def elbow():
-    from muscleopt.io.mjcf import read_mjcf
+    from muscleopt.io.formats.mjcf import read_mjcf
     return read_mjcf(myosim_model(ELBOW))
 
 
 @pytest.fixture(scope="module")
 def myolegs(tmp_path_factory):
     myosim_model("leg/assets/myolegs_chain.xml")
-    from muscleopt.io.mjcf import read_mjcf
-    path = benchmark_script("scale_mjcf").write_myosuite_top_level(
+    from muscleopt.io.formats.mjcf import read_mjcf
+    path = tool_script("scale_mjcf").write_myosuite_top_level(
         "myolegs", tmp_path_factory.mktemp("myolegs"))
     return read_mjcf(path)
 
 
 def _motion(names, time, values, file="synthetic.csv"):
-    from muscleopt.io.motion import Motion
+    from muscleopt.model.motion import Motion
     return Motion("synthetic", time, tuple(names), values, False, {}, file)
 
 
@@ -295,7 +295,7 @@ def test_a_joint_no_muscle_spans_gets_a_reserve_or_is_reported(tmp_path):
     without a column stays at qpos0."""
     mujoco_or_skip()
     from muscleopt.forces.mujoco import static_optimization
-    from muscleopt.io.mjcf import read_mjcf
+    from muscleopt.io.formats.mjcf import read_mjcf
 
     path = tmp_path / "arm.xml"
     path.write_text(TWO_HINGES)
@@ -355,6 +355,16 @@ def test_forces_command_on_the_elbow_csv_and_mot_agree(capsys, tmp_path, elbow):
     assert code == 0, err
     again = read_motion(out / "elbow_mot_StaticOptimization_activation.sto")
     np.testing.assert_array_equal(again.values, activations.values)
+    code, _, err = run_cli(capsys, "forces", model, "--motion", csv, "--results-dir", out,
+                           "--lowpass-cutoff", "2", "--force")
+    assert code == 0, err
+    filtered = read_motion(out / "elbow_StaticOptimization_activation.sto")
+    expected = static_optimization(elbow, read_motion_file(csv), cutoff=2.0).sharing
+    np.testing.assert_allclose(filtered.values, expected.activations, rtol=0, atol=5e-9)
+    # OpenSim's filter resamples a motion with rounded times at its smallest step
+    rows = [int(np.argmin(np.abs(filtered.time - t))) for t in activations.time]
+    assert np.abs(filtered.time[rows] - activations.time).max() < 1e-9
+    assert np.abs(filtered.values[rows] - activations.values).max() > 1e-4
 
 
 def _refused(capsys, tmp_path, *args, says):
@@ -452,7 +462,7 @@ def test_a_ball_joint_is_held_and_its_forces_are_warned_about(tmp_path):
     beside the pivot, m g r."""
     mujoco_or_skip()
     from muscleopt.forces.mujoco import static_optimization
-    from muscleopt.io.mjcf import read_mjcf
+    from muscleopt.io.formats.mjcf import read_mjcf
 
     path = tmp_path / "arm_and_pendulum.xml"
     path.write_text(TWO_HINGES.replace("  </worldbody>", """    <body name="pendulum" pos="0.5 0 0">

@@ -206,7 +206,7 @@ def _forces_mjcf(model_file, setup_files, motion_file, exponent, lowpass_cutoff,
     for an OpenSim setup, named after the motion's file."""
     from muscleopt.forces.storage import activation_bytes, force_bytes
     from muscleopt.io.files import check_outputs, write_all_atomically
-    from muscleopt.io.mjcf import root_element
+    from muscleopt.io.formats.mjcf import root_element
 
     if model_file is None:
         raise UserError("--motion goes with an MJCF MODEL.xml (an OpenSim setup names its "

@@ -7,7 +7,7 @@ sharing computed by MuJoCo itself.
   its derivatives (muscleopt.kinematics.motion, optionally low-pass filtered
   as OpenSim does). Joints without a column stay at qpos0.
 * Joint equality constraints (MyoLeg's knee couplers) are couplers, as
-  muscleopt.io.mjcf reads them: q_d = q_d0 + p(q_i - q_i0) for a
+  muscleopt.io.formats.mjcf reads them: q_d = q_d0 + p(q_i - q_i0) for a
   polynomial p, so q_d' = p' q_i' and q_d'' = p'' q_i'^2 + p' q_i''
   (exactly, from the coefficients). A dependent joint's column in the
   motion is replaced so.
@@ -45,8 +45,8 @@ import numpy as np
 
 from muscleopt.errors import ModelError, UserError
 from muscleopt.forces.sharing import CRITERIA, ForceSharing, MuscleCapacities, share_forces
-from muscleopt.io.mjcf import JointPolynomial, import_mujoco
-from muscleopt.io.motion import Motion
+from muscleopt.io.formats.mjcf import JointPolynomial, import_mujoco
+from muscleopt.model.motion import Motion
 from muscleopt.kinematics.motion import coordinate_trajectories
 from muscleopt.mechanics.muscles import mechanics_of, muscle_type
 

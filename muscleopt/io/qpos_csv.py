@@ -6,7 +6,7 @@ The values are MuJoCo's qpos of each joint (so a joint at its ``ref`` holds
 model's ``<compiler angle>``. Joints without a column stay at their qpos0.
 Read strictly: a header with ``time`` first and unique names, every row as
 many fields as the header, every field a finite decimal number, times
-increasing. The result is a muscleopt.io.motion.Motion (not in degrees),
+increasing. The result is a muscleopt.model.motion.Motion (not in degrees),
 so a .mot/.sto and a CSV take the same path afterwards.
 
 Units: seconds, radians, metres.
@@ -23,7 +23,7 @@ import numpy as np
 from muscleopt.errors import UserError
 from muscleopt.io.files import open_regular
 from muscleopt.io.limits import MAX_POSES_BYTES, check_size
-from muscleopt.io.motion import Motion
+from muscleopt.model.motion import Motion
 
 _NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
 
