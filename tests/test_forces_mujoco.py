@@ -325,8 +325,9 @@ def test_a_joint_no_muscle_spans_gets_a_reserve_or_is_reported(tmp_path):
 
 
 def test_forces_command_on_the_elbow_csv_and_mot_agree(capsys, tmp_path, elbow):
-    """The command writes OpenSim's two files (made folder), the forces equal
-    the library's, and a .mot of the same motion gives the same numbers."""
+    """The command writes OpenSim's two files and the figures (folders made),
+    the forces equal the library's, a .mot of the same motion gives the same
+    numbers, --exponent 1 the LP, --lowpass-cutoff OpenSim's filter."""
     from muscleopt.forces.mujoco import read_motion_file, static_optimization
     from muscleopt.io.motion import read_motion
 
@@ -336,9 +337,12 @@ def test_forces_command_on_the_elbow_csv_and_mot_agree(capsys, tmp_path, elbow):
     csv = _write_csv(tmp_path / "elbow.csv", names, time, q)
     mot = _write_mot(tmp_path / "elbow_mot.mot", names, time, q)
     out = tmp_path / "results"
-    code, stdout, err = run_cli(capsys, "forces", model, "--motion", csv, "--results-dir", out)
+    code, stdout, err = run_cli(capsys, "forces", model, "--motion", csv, "--results-dir", out,
+                                "--plots", out / "figures")  # both folders made, in order
     assert code == 0, err
     assert "31 frames, 0 infeasible" in stdout
+    assert sorted(p.name for p in (out / "figures").iterdir()) == ["activations.png",
+                                                                    "forces.png"]
     activations = read_motion(out / "elbow_StaticOptimization_activation.sto")
     written = read_motion(out / "elbow_StaticOptimization_force.sto")
     expected = static_optimization(elbow, read_motion_file(csv)).sharing
