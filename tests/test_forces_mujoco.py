@@ -423,6 +423,10 @@ def test_forces_command_bad_mjcf_inputs(capsys, tmp_path, elbow):
     _refused(capsys, tmp_path, model, says=("--motion",))
     _refused(capsys, tmp_path, model, "--motion", good, "--passive", says=("--passive",))
     _refused(capsys, tmp_path, "--motion", good, says=("MODEL.xml",))
+    _refused(capsys, tmp_path, model, "--motion", good, "--setup", good, says=("--setup",))
+    _refused(capsys, tmp_path, model, "--motion", good, "--moments", good, says=("--moments",))
+    _refused(capsys, tmp_path, model, "--motion", tmp_path / "none.csv", says=("none.csv",
+                                                                               "no such file"))
     osim = tmp_path / "model.osim"
     osim.write_text("<OpenSimDocument/>")
     _refused(capsys, tmp_path, osim, "--motion", good, says=("not an MJCF model",))
