@@ -39,9 +39,9 @@ def _write_csv(path, names, time, values):
     return path
 
 
-def _write_mot(path, names, time, values):
+def _write_mot(path, names, time, values, degrees=False):
     header = (f"motion\nversion=1\nnRows={len(time)}\nnColumns={len(names) + 1}\n"
-              "inDegrees=no\nendheader\n")
+              f"inDegrees={'yes' if degrees else 'no'}\nendheader\n")
     rows = ["\t".join(("time", *names))]
     rows += ["\t".join(repr(float(v)) for v in (t, *row)) for t, row in zip(time, values)]
     path.write_text(header + "\n".join(rows) + "\n")
@@ -314,7 +314,10 @@ def test_a_joint_no_muscle_spans_gets_a_reserve_or_is_reported(tmp_path):
     np.testing.assert_allclose(sharing.forces[:, 3], sharing.moments[:, 0], rtol=1e-9)
     forces, generalized = _mujoco_check(model, helped)
     assert forces.max() <= 1e-9 and generalized.max() <= 1e-9
-    from muscleopt.forces.mujoco import activation_bounds
+    from muscleopt.forces.mujoco import activation_bounds, certificate
+    ours = certificate(model, helped)
+    assert ours.force_residual.max() <= 1e-9 and ours.moment_residual.max() <= 1e-9
+    assert certificate(model, bare).moment_residual.min() > 0.1  # the missing shoulder moment
     engine = model.length_engine
     low, high = activation_bounds(engine.mj_model, [engine.actuator_index[m] for m in
                                                     ("flexor", "capped", "extensor")])
@@ -359,6 +362,11 @@ def test_forces_command_on_the_elbow_csv_and_mot_agree(capsys, tmp_path, elbow):
     assert code == 0, err
     again = read_motion(out / "elbow_mot_StaticOptimization_activation.sto")
     np.testing.assert_array_equal(again.values, activations.values)
+    degrees = _write_mot(tmp_path / "elbow_degrees.mot", names, time, np.degrees(q), True)
+    code, _, err = run_cli(capsys, "forces", model, "--motion", degrees, "--results-dir", out)
+    assert code == 0, err
+    in_degrees = read_motion(out / "elbow_degrees_StaticOptimization_activation.sto")
+    np.testing.assert_allclose(in_degrees.values, activations.values, rtol=0, atol=2e-8)  # 8 digits
     code, _, err = run_cli(capsys, "forces", model, "--motion", csv, "--results-dir", out,
                            "--lowpass-cutoff", "2", "--force")
     assert code == 0, err
