@@ -350,8 +350,8 @@ def test_forces_command_on_the_elbow_csv_and_mot_agree(capsys, tmp_path, elbow):
     written = read_motion(out / "elbow_StaticOptimization_force.sto")
     expected = static_optimization(elbow, read_motion_file(csv)).sharing
     assert written.labels == expected.muscles
-    np.testing.assert_allclose(written.values, expected.forces, rtol=0, atol=1e-8)  # 8 decimals
-    np.testing.assert_allclose(activations.values, expected.activations, rtol=0, atol=1e-8)  # 8 decimals
+    np.testing.assert_allclose(written.values, expected.forces, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(activations.values, expected.activations, rtol=0, atol=1e-8)
     code, _, err = run_cli(capsys, "forces", model, "--motion", mot, "--results-dir", out,
                            "--exponent", "1")
     assert code == 0, err
@@ -372,7 +372,7 @@ def test_forces_command_on_the_elbow_csv_and_mot_agree(capsys, tmp_path, elbow):
     assert code == 0, err
     filtered = read_motion(out / "elbow_StaticOptimization_activation.sto")
     expected = static_optimization(elbow, read_motion_file(csv), cutoff=2.0).sharing
-    np.testing.assert_allclose(filtered.values, expected.activations, rtol=0, atol=1e-8)  # 8 decimals
+    np.testing.assert_allclose(filtered.values, expected.activations, rtol=0, atol=1e-8)
     # OpenSim's filter resamples a motion with rounded times at its smallest step
     rows = [int(np.argmin(np.abs(filtered.time - t))) for t in activations.time]
     assert np.abs(filtered.time[rows] - activations.time).max() < 1e-9
