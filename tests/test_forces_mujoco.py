@@ -362,6 +362,13 @@ def test_forces_command_on_the_elbow_csv_and_mot_agree(capsys, tmp_path, elbow):
     assert code == 0, err
     again = read_motion(out / "elbow_mot_StaticOptimization_activation.sto")
     np.testing.assert_array_equal(again.values, activations.values)
+    code, _, err = run_cli(capsys, "forces", model, "--motion", csv, "--results-dir",
+                           tmp_path / "window", "--start", "0.2", "--end", "0.5")
+    assert code == 0, err
+    window = read_motion(tmp_path / "window" / "elbow_StaticOptimization_activation.sto")
+    inside = (time >= 0.2 - 1e-12) & (time <= 0.5 + 1e-12)
+    np.testing.assert_allclose(window.time, time[inside], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(window.values, activations.values[inside], rtol=0, atol=1e-8)
     degrees = _write_mot(tmp_path / "elbow_degrees.mot", names, time, np.degrees(q), True)
     code, _, err = run_cli(capsys, "forces", model, "--motion", degrees, "--results-dir", out)
     assert code == 0, err
@@ -428,6 +435,12 @@ def test_forces_command_bad_mjcf_inputs(capsys, tmp_path, elbow):
         _refused(capsys, tmp_path, model, "--motion", good, "--exponent", exponent,
                  says=("--exponent",))
     _refused(capsys, tmp_path, model, "--motion", good, "--reserves", "0", says=("--reserves",))
+    last = time[-1]
+    _refused(capsys, tmp_path, model, "--motion", good, "--start", str(last + 0.1),
+             says=("good.csv", "miss the window"))
+    _refused(capsys, tmp_path, model, "--motion", good, "--end", "-1", says=("miss the window",))
+    _refused(capsys, tmp_path, model, "--motion", good, "--start", "0.5", "--end", "0.2",
+             says=("not a time window",))
     _refused(capsys, tmp_path, model, says=("--motion",))
     _refused(capsys, tmp_path, model, "--motion", good, "--passive", says=("--passive",))
     _refused(capsys, tmp_path, "--motion", good, says=("MODEL.xml",))
@@ -469,6 +482,7 @@ def test_exponent_replaces_the_setups_and_the_setup_refuses_mjcf_options(capsys,
     _refused(capsys, tmp_path, "--setup", setup, "--lowpass-cutoff", "6",
              says=("--lowpass-cutoff",))
     _refused(capsys, tmp_path, "--setup", setup, "--exponent", "0", says=("--exponent",))
+    _refused(capsys, tmp_path, "--setup", setup, "--start", "0.1", says=("--start",))
     _refused(capsys, tmp_path, says=("--setup", "MODEL.xml"))
 
 

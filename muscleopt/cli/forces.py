@@ -3,6 +3,7 @@ setup, or of an MJCF model over a motion (a thin layer over
 muscleopt.forces; scipy.optimize is imported only when the command runs)."""
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import replace
 from pathlib import Path
@@ -30,6 +31,10 @@ from muscleopt.errors import UserError
 @click.option("--lowpass-cutoff", type=float, default=None, metavar="HZ",
               help="With MODEL.xml: low-pass filter the motion's coordinates as OpenSim does "
                    "(default: none).")
+@click.option("--start", "start_time", type=float, default=None, metavar="S",
+              help="With MODEL.xml: the first time (s) of the window (default: the motion's).")
+@click.option("--end", "end_time", type=float, default=None, metavar="S",
+              help="With MODEL.xml: the last time (s) of the window (default: the motion's).")
 @click.option("--results-dir", type=click.Path(file_okay=False), default=None,
               help="Folder for the outputs (default: each setup's results_directory; with "
                    "MODEL.xml the current folder; made if missing).")
@@ -62,8 +67,9 @@ from muscleopt.errors import UserError
                    "coordinates, a locked coordinate without a column.")
 @click.option("--force", is_flag=True, help="Overwrite existing outputs (never an input).")
 @click.pass_obj
-def forces(obj, mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff, results_dir,
-           criterion, passive, actuator_files, reserves, moments_file, plots_folder, strict, force):
+def forces(obj, mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff, start_time,
+           end_time, results_dir, criterion, passive, actuator_files, reserves, moments_file,
+           plots_folder, strict, force):
     """Muscle activations and forces that produce the motion's joint moments
     (OpenSim's static optimization), written as OpenSim writes them: from an
     OpenSim AnalyzeTool setup (--setup), or for an MJCF model and a motion
@@ -76,14 +82,17 @@ def forces(obj, mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff, 
     """
     if mjcf_model is not None or motion_file is not None:
         return _forces_mjcf(mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff,
-                            results_dir, criterion, passive, actuator_files, reserves,
-                            moments_file, plots_folder, force)
+                            (start_time, end_time), results_dir, criterion, passive,
+                            actuator_files, reserves, moments_file, plots_folder, force)
     if not setup_files:
         raise UserError("forces needs --setup SETUP.xml (OpenSim), or an MJCF MODEL.xml with "
                         "--motion")
     if lowpass_cutoff is not None:
         raise UserError("--lowpass-cutoff applies to MJCF models; an OpenSim setup gives "
                         "<lowpass_cutoff_frequency_for_coordinates>")
+    if start_time is not None or end_time is not None:
+        raise UserError(f"--{'start' if start_time is not None else 'end'} applies to MJCF "
+                        "models; an OpenSim setup gives <initial_time> and <final_time>")
     if exponent is not None and not (exponent > 0 and exponent < float("inf")):
         raise UserError(f"--exponent {exponent:g}: must be a positive number")
     from muscleopt.forces.setup import (read_static_optimization_setup,
@@ -200,8 +209,9 @@ def forces(obj, mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff, 
             click.echo(line)
 
 
-def _forces_mjcf(model_file, setup_files, motion_file, exponent, lowpass_cutoff, results_dir,
-                 criterion, passive, actuator_files, reserves, moments_file, plots_folder, force):
+def _forces_mjcf(model_file, setup_files, motion_file, exponent, lowpass_cutoff, window,
+                 results_dir, criterion, passive, actuator_files, reserves, moments_file,
+                 plots_folder, force):
     """``forces MODEL.xml --motion M``: muscleopt.forces.mujoco, written as
     for an OpenSim setup, named after the motion's file."""
     from muscleopt.forces.storage import activation_bytes, force_bytes
@@ -256,8 +266,11 @@ def _forces_mjcf(model_file, setup_files, motion_file, exponent, lowpass_cutoff,
 
     model = read_model(model_file)
     motion = read_motion_file(motion_file)
+    start, end = (-math.inf if window[0] is None else window[0],
+                  math.inf if window[1] is None else window[1])
     result = static_optimization(model, motion, criterion, 2.0 if exponent is None else exponent,
-                                 reserves, -1.0 if lowpass_cutoff is None else lowpass_cutoff)
+                                 reserves, -1.0 if lowpass_cutoff is None else lowpass_cutoff,
+                                 start, end)
     sharing = result.sharing
     for line in result.warnings:
         click.echo(f"warning: {line}", err=True)

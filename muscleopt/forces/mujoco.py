@@ -124,6 +124,16 @@ def check_motion_columns(model, motion: Motion) -> None:
         raise UserError(f"{motion.file}: no joint columns (only time)")
 
 
+def check_time_window(motion: Motion, start: float, end: float) -> None:
+    """One line when [start, end] is empty or misses the motion's times."""
+    first, last = float(motion.time[0]), float(motion.time[-1])
+    if math.isnan(start) or math.isnan(end) or start > end:
+        raise UserError(f"--start {start:g} --end {end:g}: not a time window")
+    if start > last or end < first:
+        raise UserError(f"{motion.file}: its times {first:g}..{last:g} s miss the window "
+                        f"{start:g}..{end:g} s")
+
+
 def read_motion_file(path) -> Motion:
     """A .mot/.sto (OpenSim's Storage) or a .csv of qpos."""
     if Path(path).suffix.lower() == ".csv":
@@ -181,6 +191,7 @@ def mujoco_frames(model, motion: Motion, cutoff: float = -1.0, start: float = -m
     engine = model.length_engine
     mujoco = import_mujoco(model.file, "static optimization of MJCF models needs")
     check_motion_columns(model, motion)
+    check_time_window(motion, start, end)
     trajectories = coordinate_trajectories(model, motion, cutoff, start, end)
     names = trajectories.coordinates
     balanced = balanced_coordinates(model)
