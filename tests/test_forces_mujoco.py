@@ -489,7 +489,8 @@ def test_exponent_replaces_the_setups_and_the_setup_refuses_mjcf_options(capsys,
 def test_a_ball_joint_is_held_and_its_forces_are_warned_about(tmp_path):
     """A ball joint is held at qpos0 and not balanced: the warning gives its
     largest generalized force, here gravity's torque on a 0.5 kg point 0.1 m
-    beside the pivot, m g r."""
+    beside the pivot, m g r; a hinge an equality holds passes its torque to
+    the constraint; an unlimited slide is held and its force (m g) counted."""
     mujoco_or_skip()
     from muscleopt.forces.mujoco import static_optimization
     from muscleopt.io.formats.mjcf import read_mjcf
@@ -499,14 +500,32 @@ def test_a_ball_joint_is_held_and_its_forces_are_warned_about(tmp_path):
       <joint name="swivel" type="ball"/>
       <geom type="sphere" pos="0.1 0 0" size="0.02" mass="0.5"/>
     </body>
-  </worldbody>"""))
+    <body name="lever" pos="-0.5 0 0">
+      <joint name="held" type="hinge" axis="0 1 0" range="-1 1"/>
+      <geom type="sphere" pos="0.2 0 0" size="0.02" mass="3"/>
+    </body>
+  </worldbody>
+  <equality><joint joint1="held" polycoef="0.1 0 0 0 0"/></equality>"""))
     model = read_mjcf(path)
     assert "swivel" not in model.coordinates
     time, q, _, _ = _smooth_motion(model, ("shoulder", "elbow"), 11, amplitude=0.1)
     result = static_optimization(model, _motion(("shoulder", "elbow"), time, q), reserves=10.0)
     assert result.sharing.feasible.all()
+    # the held hinge's gravity torque (about 5.9 N m) is the equality's, not warned about
     np.testing.assert_allclose(result.frames.held_forces, 0.5 * 9.81 * 0.1, rtol=1e-12)
     assert len(result.warnings) == 1 and "0.4905" in result.warnings[0]
+    slider = tmp_path / "arm_and_slider.xml"
+    slider.write_text(TWO_HINGES.replace("  </worldbody>", """    <body name="cart" pos="0.5 0 0">
+      <joint name="rail" type="slide" axis="0 0 1"/>
+      <geom type="sphere" size="0.02" mass="0.25"/>
+    </body>
+  </worldbody>"""))
+    unlimited = read_mjcf(slider)
+    assert unlimited.coordinates["rail"].locked  # held at qpos0: not sampled, not balanced
+    result = static_optimization(unlimited, _motion(("shoulder", "elbow"), time, q),
+                                 reserves=10.0)
+    assert "rail" not in result.sharing.coordinates
+    np.testing.assert_allclose(result.frames.held_forces, 0.25 * 9.81, rtol=1e-12)
     plain = static_optimization(read_mjcf(myosim_model(ELBOW)),
                                 _motion(("r_elbow_flex",), time, 0.9 + 0 * time[:, None]))
     assert plain.warnings == ()  # no ball or free joint, no warning

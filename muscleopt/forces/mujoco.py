@@ -30,8 +30,9 @@ sharing computed by MuJoCo itself.
 * A dof no muscle reaches gets its moment from ``reserves`` (a
   CoordinateActuator of that optimal force on every balanced joint), or the
   frame is reported infeasible with its missing moment. Ball and free
-  joints are held at qpos0 and not balanced (a warning gives their largest
-  generalized force).
+  joints (and unlimited slides) are held at qpos0 and not balanced (a
+  warning gives their largest generalized force); joints an equality holds
+  or couples pass their force to the constraint.
 
 Units: metres, radians, seconds, newtons, N m.
 """
@@ -60,7 +61,8 @@ class MujocoFrames:
     the coupled motion; ``muscles`` and their actuator ids ``actuators``;
     ``actuator_length``/``actuator_velocity`` (F, M) and
     ``actuator_moment`` (F, M, nv) dense; ``held_forces`` (F,) the largest
-    |generalized force| at the dofs of ball and free joints (not balanced)."""
+    |generalized force| at the dofs nothing balances (ball and free joints,
+    unlimited slides held at qpos0; not the joints equality constraints hold)."""
 
     time: np.ndarray
     coordinates: tuple[str, ...]
@@ -229,9 +231,18 @@ def mujoco_frames(model, motion: Motion, cutoff: float = -1.0, start: float = -m
         mujoco.mju_sparse2dense(dense, data.actuator_moment, data.moment_rownnz,
                                 data.moment_rowadr, data.moment_colind)
         moment[f] = dense
-    scalar = np.zeros(nv, dtype=bool)
-    scalar[dof] = True
-    held = np.abs(generalized[:, ~scalar]).max(axis=1, initial=0.0)
+    # Dofs whose generalized force nothing takes: not balanced, not a
+    # coupler's dependent, not held by an active joint equality (ball and
+    # free joints, an unlimited slide muscleopt holds at qpos0).
+    taken = np.zeros(nv, dtype=bool)
+    taken[dof] = [name in balanced for name in names]
+    dependent = {c.dependent for c in model.couplers}
+    for e in range(mj_model.neq):
+        if (mj_model.eq_active0[e] and mj_model.eq_type[e] == int(mujoco.mjtEq.mjEQ_JOINT)):
+            dependent.add(mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_JOINT,
+                                            int(mj_model.eq_obj1id[e])))
+    taken[dof] |= [name in dependent for name in names]
+    held = np.abs(generalized[:, ~taken]).max(axis=1, initial=0.0)
     return MujocoFrames(trajectories.time, balanced, qpos, qvel, qacc, generalized, coupling,
                         muscles, actuators, length[:, actuators], velocity[:, actuators],
                         moment[:, actuators], held)
@@ -318,8 +329,9 @@ def static_optimization(model, motion: Motion, criterion: str | None = None,
     warnings = []
     worst = float(frames.held_forces.max(initial=0.0))
     if worst > 0.0:
-        warnings.append(f"{model.file}: the ball and free joints are held at qpos0 and not "
-                        f"balanced (their generalized forces reach {worst:.6g})")
+        warnings.append(f"{model.file}: the ball and free joints (and unlimited slides) are "
+                        f"held at qpos0 and not balanced (their generalized forces reach "
+                        f"{worst:.6g})")
     return MujocoStaticOptimization(sharing, frames, tuple(warnings))
 
 
