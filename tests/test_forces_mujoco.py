@@ -357,9 +357,9 @@ def test_forces_command_on_the_elbow_csv_and_mot_agree(capsys, tmp_path, elbow):
     assert code == 0, err
     lp = read_motion(out / "elbow_mot_StaticOptimization_activation.sto")
     assert lp.values.sum(axis=1).max() <= activations.values.sum(axis=1).max() + 1e-6
-    code, _, err = run_cli(capsys, "forces", model, "--motion", mot, "--results-dir", out,
-                           "--force")
-    assert code == 0, err
+    code, stdout, err = run_cli(capsys, "forces", model, "--motion", mot, "--results-dir", out,
+                                "--force", "-q")
+    assert code == 0 and stdout == "", err
     again = read_motion(out / "elbow_mot_StaticOptimization_activation.sto")
     np.testing.assert_array_equal(again.values, activations.values)
     code, _, err = run_cli(capsys, "forces", model, "--motion", csv, "--results-dir",

@@ -83,7 +83,8 @@ def forces(obj, mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff, 
     if mjcf_model is not None or motion_file is not None:
         return _forces_mjcf(mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff,
                             (start_time, end_time), results_dir, criterion, passive,
-                            actuator_files, reserves, moments_file, plots_folder, force)
+                            actuator_files, reserves, moments_file, plots_folder, force,
+                            obj.quiet)
     if not setup_files:
         raise UserError("forces needs --setup SETUP.xml (OpenSim), or an MJCF MODEL.xml with "
                         "--motion")
@@ -211,7 +212,7 @@ def forces(obj, mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff, 
 
 def _forces_mjcf(model_file, setup_files, motion_file, exponent, lowpass_cutoff, window,
                  results_dir, criterion, passive, actuator_files, reserves, moments_file,
-                 plots_folder, force):
+                 plots_folder, force, quiet=False):
     """``forces MODEL.xml --motion M``: muscleopt.forces.mujoco, written as
     for an OpenSim setup, named after the motion's file."""
     from muscleopt.forces.storage import activation_bytes, force_bytes
@@ -291,5 +292,6 @@ def _forces_mjcf(model_file, setup_files, motion_file, exponent, lowpass_cutoff,
         if made is not None:
             made.mkdir(exist_ok=True)
     write_all_atomically(contents, force=force)
-    click.echo(f"{len(sharing.time)} frames, {len(sharing.infeasible_frames)} infeasible; "
-               f"wrote {written}")
+    if not quiet:
+        click.echo(f"{len(sharing.time)} frames, {len(sharing.infeasible_frames)} infeasible; "
+                   f"wrote {written}")
