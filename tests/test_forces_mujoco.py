@@ -486,7 +486,7 @@ def test_exponent_replaces_the_setups_and_the_setup_refuses_mjcf_options(capsys,
     _refused(capsys, tmp_path, says=("--setup", "MODEL.xml"))
 
 
-def test_a_ball_joint_is_held_and_its_forces_are_warned_about(tmp_path):
+def test_a_ball_joint_is_held_and_its_forces_are_warned_about(capsys, tmp_path):
     """A ball joint is held at qpos0 and not balanced: the warning gives its
     largest generalized force, here gravity's torque on a 0.5 kg point 0.1 m
     beside the pivot, m g r; a hinge an equality holds passes its torque to
@@ -514,6 +514,9 @@ def test_a_ball_joint_is_held_and_its_forces_are_warned_about(tmp_path):
     # the held hinge's gravity torque (about 5.9 N m) is the equality's, not warned about
     np.testing.assert_allclose(result.frames.held_forces, 0.5 * 9.81 * 0.1, rtol=1e-12)
     assert len(result.warnings) == 1 and "0.4905" in result.warnings[0]
+    good = _write_csv(tmp_path / "good.csv", ("shoulder", "elbow"), time, q)
+    _refused(capsys, tmp_path, path, "--motion", good, "--reserves", "10", "--strict",
+             says=("0.4905", "--strict"))
     slider = tmp_path / "arm_and_slider.xml"
     slider.write_text(TWO_HINGES.replace("  </worldbody>", """    <body name="cart" pos="0.5 0 0">
       <joint name="rail" type="slide" axis="0 0 1"/>

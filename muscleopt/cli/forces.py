@@ -84,7 +84,7 @@ def forces(obj, mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff, 
         return _forces_mjcf(mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff,
                             (start_time, end_time), results_dir, criterion, passive,
                             actuator_files, reserves, moments_file, plots_folder, force,
-                            obj.quiet)
+                            obj.quiet, strict)
     if not setup_files:
         raise UserError("forces needs --setup SETUP.xml (OpenSim), or an MJCF MODEL.xml with "
                         "--motion")
@@ -212,7 +212,7 @@ def forces(obj, mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff, 
 
 def _forces_mjcf(model_file, setup_files, motion_file, exponent, lowpass_cutoff, window,
                  results_dir, criterion, passive, actuator_files, reserves, moments_file,
-                 plots_folder, force, quiet=False):
+                 plots_folder, force, quiet=False, strict=False):
     """``forces MODEL.xml --motion M``: muscleopt.forces.mujoco, written as
     for an OpenSim setup, named after the motion's file."""
     from muscleopt.forces.storage import activation_bytes, force_bytes
@@ -274,6 +274,8 @@ def _forces_mjcf(model_file, setup_files, motion_file, exponent, lowpass_cutoff,
                                  start, end)
     sharing = result.sharing
     for line in result.warnings:
+        if strict:
+            raise UserError(f"{line} (--strict)")
         click.echo(f"warning: {line}", err=True)
     shown = sharing.missing_mask()
     for f in sharing.infeasible_frames:
@@ -288,10 +290,20 @@ def _forces_mjcf(model_file, setup_files, motion_file, exponent, lowpass_cutoff,
         drawn = [(plots / file, png_bytes(make())) for file, make in figures(sharing)]
         contents += drawn
         written += f", and {len(drawn)} figures in {plots}"
-    for made in (folder, plots):  # only now: a refused or failed run leaves no folder
-        if made is not None:
-            made.mkdir(exist_ok=True)
-    write_all_atomically(contents, force=force)
+    made = []
+    try:
+        for wanted in (folder, plots):  # only now: a refused or failed run leaves no folder
+            if wanted is not None and not wanted.is_dir():
+                wanted.mkdir()
+                made.append(wanted)
+        write_all_atomically(contents, force=force)
+    except BaseException:
+        for wanted in reversed(made):
+            try:
+                wanted.rmdir()  # empty: write_all_atomically leaves nothing on failure
+            except OSError:
+                pass
+        raise
     if not quiet:
         click.echo(f"{len(sharing.time)} frames, {len(sharing.infeasible_frames)} infeasible; "
                    f"wrote {written}")
