@@ -23,10 +23,12 @@ import io
 import json
 import os
 import re
+import stat
 import sys
 import tempfile
 import time
 import warnings
+import zipfile
 from pathlib import Path
 from typing import Callable, Mapping
 
@@ -34,14 +36,15 @@ import numpy as np
 
 from muscleopt import __version__
 from muscleopt.errors import UserError
-from muscleopt.mapping.coordinates import SpannedCoordinates
-from muscleopt.mapping.design import PoseDesign
-from muscleopt.mapping.sampling import ReferenceSample
-from muscleopt.mapping.scale import ReferencePlan, plan_reference
+from muscleopt.io.files import file_kind, new_file_mode, open_regular
+from muscleopt.io.limits import (MAX_CACHE_DOCUMENT_BYTES, MAX_CACHE_DOCUMENT_DEPTH,
+                                 MAX_CACHE_ENTRY_BYTES)
+from muscleopt.mapping.sampling import ReferenceSample, minimum_normalized_fiber_length
+from muscleopt.mapping.scale import ReferencePlan, plan_layout, plan_reference
 from muscleopt.mapping.settings import ScaleSettings
 
 # Bump when the layout of an entry changes: old entries then simply miss.
-ENTRY_FORMAT = 3
+ENTRY_FORMAT = 4
 ENTRY_PREFIX, ENTRY_SUFFIX = "plan-", ".npz"
 _META, _CHECKSUM = "__meta__", "__checksum__"
 # The per-pose arrays of a ReferenceSample, stored as they are.
@@ -144,41 +147,85 @@ def plan_to_data(plan: ReferencePlan) -> tuple[dict, dict[str, np.ndarray]]:
 
 def plan_from_data(model, settings: ScaleSettings, meta: Mapping, arrays: Mapping[str, np.ndarray],
                    seconds: float = 0.0) -> ReferencePlan:
-    """The inverse of ``plan_to_data``, given the reference model read again."""
-    spans = {name: SpannedCoordinates(name, tuple(span["coordinates"]),
-                                      tuple((c, r) for c, r in span["skipped"]))
-             for name, span in meta["spans"].items()}
-    groups, designs, design_list = {}, {}, []
-    values = arrays["grid_values"]
-    for group in meta["groups"]:
-        coordinates = tuple(group["coordinates"])
-        stored = group["design"]
-        design = PoseDesign(tuple(stored["coordinates"]), str(stored["kind"]), int(stored["size"]),
-                            tuple(tuple(r) for r in stored["ranges"]),
-                            tuple(values[start:stop] for start, stop in stored["values"]),
-                            int(stored["seed"]))
-        groups[coordinates] = tuple(group["muscles"])
-        designs[coordinates] = design
-        design_list.append(design)
-    samples = {}
-    for sample in meta["samples"]:
-        poses = slice(*sample["poses"])
-        column = {field: arrays[f"samples_{field}"][poses] for field in _SAMPLE_ARRAYS}
-        samples[sample["muscle"]] = ReferenceSample(
-            muscle=sample["muscle"], design=design_list[sample["group"]],
-            minimum_normalized_fiber_length=float(sample["minimum_normalized_fiber_length"]),
-            not_converged=int(sample["not_converged"]), **column)
-    unknown = [name for name in meta["muscles"] if name not in model.muscles]
-    if unknown:
-        raise CorruptEntry(f"muscles {', '.join(unknown[:3])} are not in the reference model")
-    return ReferencePlan(model, settings, tuple(meta["muscles"]), spans, groups, designs, samples,
-                         seconds)
+    """The inverse of ``plan_to_data``, given the reference model read again.
+    Nothing stored is taken on trust: the layout (muscles, spans, groups,
+    designs) is recomputed from the model and the settings (cheap: no
+    equilibrium) and must equal the stored one exactly; the samples must have
+    the designs' sizes, float64 and bool arrays, finite values wherever a pose
+    is used and the used poses must obey the settings' rules. Any doubt is a
+    ``CorruptEntry``. The plan is built from the recomputed layout."""
+    layout = plan_layout(model, settings)
+    expected_meta, _ = plan_to_data(ReferencePlan(model, settings, layout.muscles, layout.spans,
+                                                  layout.groups, layout.designs, {}, 0.0))
+    for name in ("muscles", "spans", "groups"):
+        if meta.get(name) != expected_meta[name]:
+            raise CorruptEntry(f"its {name} are not those of the reference and the settings")
+    grid_values = [np.asarray(v, dtype=float) for d in layout.designs.values() for v in d.values]
+    expected_grid = np.concatenate(grid_values) if grid_values else np.zeros(0)
+    stored_grid = arrays.get("grid_values")
+    if (not isinstance(stored_grid, np.ndarray) or stored_grid.dtype != np.float64
+            or not np.array_equal(stored_grid, expected_grid)):
+        raise CorruptEntry("its grid values are not those of the settings")
+    sampled = [(name, index) for index, muscles in enumerate(layout.groups.values())
+               for name in muscles]
+    design_list = list(layout.designs.values())
+    stored = meta.get("samples")
+    if not isinstance(stored, list) or len(stored) != len(sampled):
+        raise CorruptEntry(f"{_count(stored)} samples for {len(sampled)} sampled muscles")
+    total = sum(design_list[index].size for _, index in sampled)
+    expected_names = {f"samples_{field}" for field in _SAMPLE_ARRAYS} | {"grid_values"}
+    if set(arrays) != expected_names:
+        raise CorruptEntry("its arrays are not a plan's")
+    columns = {}
+    for field in _SAMPLE_ARRAYS:
+        array = arrays[f"samples_{field}"]
+        dtype = np.bool_ if field == "used" else np.float64
+        if array.dtype != dtype or array.shape != (total,):
+            raise CorruptEntry(f"{field} is {array.dtype}{list(array.shape)}, not "
+                               f"{np.dtype(dtype)}[{total}]")
+        columns[field] = array
+    used_all = columns["used"]
+    for field, array in columns.items():
+        if field != "used" and not np.all(np.isfinite(array[used_all])):
+            raise CorruptEntry(f"{field} is not finite at a used pose")
+    samples, offset = {}, 0
+    fiber_range = settings.fiber_range
+    for sample, (name, index) in zip(stored, sampled):
+        design = design_list[index]
+        muscle = model.muscles[name]
+        lowest = minimum_normalized_fiber_length(muscle.pennation_angle_at_optimal)
+        poses = [offset, offset + design.size]
+        if (not isinstance(sample, dict) or sample.get("muscle") != name
+                or sample.get("group") != index or sample.get("poses") != poses
+                or sample.get("minimum_normalized_fiber_length") != lowest
+                or type(sample.get("not_converged")) is not int
+                or not 0 <= sample["not_converged"] <= design.size):
+            raise CorruptEntry(f"the sample of {name} is not the plan's")
+        window = slice(*poses)
+        column = {field: columns[field][window] for field in _SAMPLE_ARRAYS}
+        fiber = column["normalized_fiber_length"][column["used"]]
+        if not np.all(fiber > lowest) or (fiber_range is not None and not np.all(
+                (fiber >= fiber_range[0]) & (fiber <= fiber_range[1]))):
+            raise CorruptEntry(f"the sample of {name} uses poses its rules drop")
+        samples[name] = ReferenceSample(
+            muscle=name, design=design, minimum_normalized_fiber_length=lowest,
+            not_converged=sample["not_converged"], **column)
+        offset += design.size
+    return ReferencePlan(model, settings, layout.muscles, layout.spans, layout.groups,
+                         layout.designs, samples, seconds)
+
+
+def _count(value) -> str:
+    return str(len(value)) if isinstance(value, list) else "no list of"
 
 
 # -- entries on disk ------------------------------------------------------------------------------
 
-def _checksum(meta_bytes: bytes, arrays: Mapping[str, np.ndarray]) -> str:
-    digest = hashlib.sha256(meta_bytes)
+def _checksum(key: str, meta_bytes: bytes, arrays: Mapping[str, np.ndarray]) -> str:
+    """SHA-256 over the key (what the entry claims to be: the reference's content and the
+    settings, hashed), the document, and each array's name, dtype, shape and bytes."""
+    digest = hashlib.sha256(f"{key}\0".encode())
+    digest.update(meta_bytes)
     for name in sorted(arrays):
         array = np.ascontiguousarray(arrays[name])
         digest.update(f"\0{name}\0{array.dtype.str}\0{array.shape}\0".encode())
@@ -193,30 +240,107 @@ def entry_path(cache_dir, key: str) -> Path:
 def entry_bytes(key: str, meta: dict, arrays: Mapping[str, np.ndarray]) -> bytes:
     meta = dict(meta, key=key)
     meta_bytes = json.dumps(meta, sort_keys=True).encode()
-    checksum = _checksum(meta_bytes, arrays)
+    checksum = _checksum(key, meta_bytes, arrays)
     buffer = io.BytesIO()
     np.savez(buffer, **{_META: np.frombuffer(meta_bytes, dtype=np.uint8),
                         _CHECKSUM: np.frombuffer(checksum.encode(), dtype=np.uint8)}, **arrays)
     return buffer.getvalue()
 
 
+# What an entry's arrays may be: 1-D, of these dtypes (np.savez of the plan's arrays).
+_DTYPES = {np.dtype("<f8"), np.dtype("|b1"), np.dtype("|u1")}
+_MEMBER = re.compile(r"[A-Za-z_]{1,64}\.npy")
+_MAX_MEMBERS = 64
+
+
+def _stored_arrays(stream, size: int) -> dict[str, np.ndarray]:
+    """The arrays of an entry's zip archive, read without trusting it: only
+    uncompressed members (np.savez writes no other), so what is read is
+    bounded by the file's size; each header checked (1-D, a known dtype, as
+    many bytes as it says) before its data are read."""
+    with zipfile.ZipFile(stream) as archive:
+        members = archive.infolist()
+        if len(members) > _MAX_MEMBERS:
+            raise CorruptEntry(f"{len(members)} members")
+        names = set()
+        for member in members:
+            if member.compress_type != zipfile.ZIP_STORED or member.file_size != member.compress_size:
+                raise CorruptEntry(f"{member.filename[:80]!r} is compressed (muscleopt "
+                                   "stores none)")
+            if not _MEMBER.fullmatch(member.filename) or member.filename in names:
+                raise CorruptEntry(f"an unexpected member {member.filename[:80]!r}")
+            names.add(member.filename)
+        if sum(m.file_size for m in members) > size:
+            raise CorruptEntry("its members are larger than the file")
+        arrays = {}
+        for member in members:
+            with archive.open(member) as data:
+                version = np.lib.format.read_magic(data)
+                if version == (1, 0):
+                    shape, fortran, dtype = np.lib.format.read_array_header_1_0(data)
+                elif version == (2, 0):
+                    shape, fortran, dtype = np.lib.format.read_array_header_2_0(data)
+                else:
+                    raise CorruptEntry(f"{member.filename}: .npy version {version}")
+                header = data.tell()
+                if dtype not in _DTYPES or len(shape) != 1:
+                    raise CorruptEntry(f"{member.filename}: a {dtype} array of shape {shape}")
+                count = shape[0] * dtype.itemsize
+                if count != member.file_size - header:
+                    raise CorruptEntry(f"{member.filename}: {member.file_size - header} bytes "
+                                       f"for {shape[0]} values")
+                buffer = bytearray(count)
+                if data.readinto(buffer) != count:
+                    raise CorruptEntry(f"{member.filename}: truncated")
+            arrays[member.filename[:-4]] = np.frombuffer(buffer, dtype=dtype)
+    return arrays
+
+
+def _depth(value, limit: int) -> bool:
+    """Whether a JSON value nests at most ``limit`` levels."""
+    if limit < 0:
+        return False
+    if isinstance(value, dict):
+        return all(_depth(v, limit - 1) for v in value.values())
+    if isinstance(value, list):
+        return all(_depth(v, limit - 1) for v in value)
+    return True
+
+
 def read_entry(path, key: str | None = None) -> tuple[dict, dict[str, np.ndarray]]:
     """The verified document and arrays of an entry; ``CorruptEntry`` if it
-    is unreadable, fails its checksum or belongs to another key."""
+    is not a regular file, is larger than ``MAX_CACHE_ENTRY_BYTES``, is
+    unreadable, fails its checksum or belongs to another key. ``key`` None
+    (``cache info``) takes the key the entry's name claims."""
+    key = key if key is not None else Path(path).name[len(ENTRY_PREFIX):-len(ENTRY_SUFFIX)]
     try:
-        with np.load(path, allow_pickle=False) as stored:
-            arrays = {name: stored[name] for name in stored.files}
-        meta_bytes = arrays.pop(_META).tobytes()
-        checksum = arrays.pop(_CHECKSUM).tobytes().decode("ascii")
-    except Exception as error:  # zipfile, numpy and decoding errors alike: not trusted
-        raise CorruptEntry(f"unreadable ({type(error).__name__}: {error})") from None
-    if _checksum(meta_bytes, arrays) != checksum:
+        stream = open_regular(path, "cache entry")  # without blocking: a FIFO is refused
+    except UserError as error:
+        raise CorruptEntry(str(error).split(": ", 1)[-1]) from None
+    with stream:
+        size = os.fstat(stream.fileno()).st_size
+        if size > MAX_CACHE_ENTRY_BYTES:
+            raise CorruptEntry(f"{size:,} bytes, more than the {MAX_CACHE_ENTRY_BYTES:,} an "
+                               "entry may hold")
+        try:
+            arrays = _stored_arrays(stream, size)
+            meta_bytes = arrays.pop(_META).tobytes()
+            checksum = arrays.pop(_CHECKSUM).tobytes().decode("ascii")
+        except CorruptEntry:
+            raise
+        except Exception as error:  # zipfile, numpy and decoding errors alike: not trusted
+            raise CorruptEntry(f"unreadable ({type(error).__name__}: {error})") from None
+    if len(meta_bytes) > MAX_CACHE_DOCUMENT_BYTES:
+        raise CorruptEntry(f"a document of {len(meta_bytes):,} bytes")
+    if _checksum(key, meta_bytes, arrays) != checksum:
         raise CorruptEntry("checksum mismatch")
     try:
         meta = json.loads(meta_bytes)
-    except ValueError as error:
-        raise CorruptEntry(f"unreadable document ({error})") from None
-    if key is not None and meta.get("key") != key:
+    except (ValueError, RecursionError) as error:
+        raise CorruptEntry(f"unreadable document ({type(error).__name__})") from None
+    if not isinstance(meta, dict) or not _depth(meta, MAX_CACHE_DOCUMENT_DEPTH):
+        raise CorruptEntry("its document is not a plan's")
+    if meta.get("key") != key:
         raise CorruptEntry("stored under another key")
     return meta, arrays
 
@@ -228,6 +352,7 @@ def write_entry(path: Path, data: bytes) -> None:
     handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(handle, "wb") as stream:
+            os.fchmod(stream.fileno(), new_file_mode())  # as every other output: the umask's
             stream.write(data)
         os.replace(temporary, path)
     except BaseException:
@@ -236,6 +361,15 @@ def write_entry(path: Path, data: bytes) -> None:
         except FileNotFoundError:
             pass
         raise
+
+
+def _not_an_entry(path: Path) -> str:
+    """What occupies an entry's name if not a regular file ("" when free or regular)."""
+    try:
+        mode = os.lstat(path).st_mode
+    except OSError:  # missing, or a folder that cannot be: storing will say so
+        return ""
+    return "" if stat.S_ISREG(mode) else file_kind(mode)
 
 
 def cached_plan(reference, settings: ScaleSettings, *, muscles_file=None, cache_dir=None,
@@ -259,11 +393,18 @@ def cached_plan(reference, settings: ScaleSettings, *, muscles_file=None, cache_
         return plan_reference(model, settings, progress=progress, designs_known=designs_known)
     key = plan_key(reference, settings, muscles_file)
     path = entry_path(cache_dir, key)
-    if path.exists():
+    foreign = _not_an_entry(path)
+    if foreign:
+        # Not a file muscleopt wrote (a FIFO, a folder, a link): never opened nor replaced.
+        warn(f"cache entry {path} is {foreign}, not a regular file: computing the reference "
+             "plan without the cache")
+        plan = plan_reference(model, settings, progress=progress, designs_known=designs_known)
+        return dataclasses.replace(plan, seconds=time.perf_counter() - started)
+    if os.path.lexists(path):
         try:
             meta, arrays = read_entry(path, key)
             plan = plan_from_data(model, settings, meta, arrays, time.perf_counter() - started)
-        except (CorruptEntry, KeyError, IndexError, TypeError, ValueError) as error:
+        except CorruptEntry as error:
             warn(f"cache entry {path} is corrupt ({error}); recomputing it")
         else:
             if note:

@@ -31,8 +31,12 @@ _KINDS = {stat.S_IFIFO: "a FIFO", stat.S_IFCHR: "a character device", stat.S_IFB
           stat.S_IFSOCK: "a socket", stat.S_IFDIR: "a folder", stat.S_IFLNK: "a symlink"}
 
 
-def _kind(mode: int) -> str:
+def file_kind(mode: int) -> str:
+    """What a file of this st_mode is, in words ("a FIFO", "a symlink", ...)."""
     return _KINDS.get(stat.S_IFMT(mode), "not a regular file")
+
+
+_kind = file_kind
 
 
 # -- reading ---------------------------------------------------------------------------
@@ -145,6 +149,11 @@ def _umask() -> int:
     return mask
 
 
+def new_file_mode() -> int:
+    """The mode a new file gets from the umask (0o666 & ~umask)."""
+    return 0o666 & ~_umask()
+
+
 def _temporary(folder: Path, suffix: str) -> tuple[int, str]:
     """A new file in ``folder`` with a short name (within NAME_MAX whatever the
     output's name is)."""
@@ -219,7 +228,7 @@ def write_all_atomically(outputs: Sequence[tuple[object, Content]], *, force: bo
     outputs = [(Path(path), content) for path, content in outputs]
     check_outputs([("output", path) for path, _ in outputs], force=force)
     destinations = [_destination(path, force) for path, _ in outputs]
-    mode = 0o666 & ~_umask()
+    mode = new_file_mode()
     temporaries: list[str] = []
     try:
         for (path, content), destination in zip(outputs, destinations):

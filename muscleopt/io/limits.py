@@ -28,6 +28,17 @@ MAX_POSES = 1_000_000
 # A coordinate value beyond this (radians or metres) is no pose: refused rather than
 # computed into overflows.
 MAX_COORDINATE_VALUE = 1e6
+# Bytes of a batch manifest, and its rows (targets): a cohort of 100,000 subjects reads
+# in about a second (0.3 KB a row in memory).
+MAX_MANIFEST_BYTES = 64 * 1024 * 1024
+MAX_MANIFEST_ROWS = 100_000
+# Bytes of one cache entry (a reference plan): 41 bytes a pose and muscle, so 300 muscles
+# at the default budget of 65,536 poses stay below it. Entries are stored uncompressed:
+# what is read is never more than the file holds.
+MAX_CACHE_ENTRY_BYTES = 1024 * 1024 * 1024
+# Bytes of an entry's JSON document (spans, groups, slices; ~0.5 KB a muscle), and its depth.
+MAX_CACHE_DOCUMENT_BYTES = 16 * 1024 * 1024
+MAX_CACHE_DOCUMENT_DEPTH = 8
 
 
 def _mib(count: int) -> str:
@@ -96,3 +107,9 @@ def check_forces_size(name: str, frames: int, unknowns: int, coordinates: int) -
                         f"{coordinates} coordinates = {cells:,}, more than the "
                         f"{MAX_FORCES_CELLS:,} muscleopt solves in one run (MAX_FORCES_CELLS; "
                         "split the trial or use a step_interval)")
+
+
+def check_rows(name: str, rows: int, limit: int, what: str) -> None:
+    if rows > limit:
+        raise UserError(f"{name}: more than {limit:,} {what}, the most muscleopt accepts in one "
+                        "file (split it)")

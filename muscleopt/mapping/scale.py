@@ -71,6 +71,41 @@ def plan_reference(reference, settings: ScaleSettings | None = None, *,
     started = time.perf_counter()
     settings = resolve_settings(settings, options)
     model = _load(reference)
+    layout = plan_layout(model, settings, progress)
+    skeleton, chosen, spans, groups, designs = (layout.skeleton, layout.muscles, layout.spans,
+                                                layout.groups, layout.designs)
+    if designs_known is not None:
+        designs_known(designs)
+    samples = {}
+    for coordinate_names, names in groups.items():
+        samples.update(sample_reference(skeleton, designs[coordinate_names], names,
+                                        settings.activation, settings.fiber_range))
+        if progress is not None:  # muscles without a span count as sampled
+            progress(2 * len(chosen) - sum(len(n) for n in groups.values()) + len(samples),
+                     2 * len(chosen))
+    return ReferencePlan(model, settings, chosen, spans, groups, designs, samples,
+                         time.perf_counter() - started)
+
+
+@dataclass(frozen=True)
+class PlanLayout:
+    """What a plan is before any sampling: the chosen muscles, their spanned
+    coordinates, the groups and the groups' pose designs. Cheap to compute
+    (no equilibrium), so a cached plan is checked against it."""
+
+    skeleton: object  # muscleopt.kinematics.skeleton.Skeleton
+    muscles: tuple[str, ...]
+    spans: Mapping[str, SpannedCoordinates]
+    groups: Mapping[tuple[str, ...], tuple[str, ...]]
+    designs: Mapping[tuple[str, ...], PoseDesign]
+
+
+def plan_layout(model: Model, settings: ScaleSettings,
+                progress: Callable[[int, int], None] | None = None) -> PlanLayout:
+    """The layout ``plan_reference`` samples: muscles chosen by the settings,
+    grouped by the coordinates they span, one pose design a group (the grid's
+    pose budget checked before any sampling). ``progress(done, 2 * muscles)``
+    counts the muscles whose spans are known (the first half of a plan)."""
     where = "the reference model"
     chosen = select_names(list(model.muscles), settings.muscles, "muscle", where)
     restrict = None
@@ -93,18 +128,8 @@ def plan_reference(reference, settings: ScaleSettings | None = None, *,
                                              settings.min_increment, settings.sampling,
                                              settings.max_poses)
                for coordinate_names in groups}
-    if designs_known is not None:
-        designs_known(designs)
-    samples = {}
-    for coordinate_names, names in groups.items():
-        samples.update(sample_reference(skeleton, designs[coordinate_names], names,
-                                        settings.activation, settings.fiber_range))
-        if progress is not None:  # muscles without a span count as sampled
-            progress(2 * len(chosen) - sum(len(n) for n in groups.values()) + len(samples),
-                     2 * len(chosen))
-    return ReferencePlan(model, settings, tuple(chosen), spans,
-                         {k: tuple(v) for k, v in groups.items()}, designs, samples,
-                         time.perf_counter() - started)
+    return PlanLayout(skeleton, tuple(chosen), spans, {k: tuple(v) for k, v in groups.items()},
+                      designs)
 
 
 def _check_budget(model: Model, groups: Mapping[tuple[str, ...], Sequence[str]],
