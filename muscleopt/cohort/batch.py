@@ -372,16 +372,26 @@ def jobs_from_manifest(manifest, out_dir, warn=None) -> list[Job]:
     (``warn`` says so); anything else wrong is a ``UserError`` naming the
     file and line."""
     import csv
+    import io
+
+    from muscleopt.io.files import read_regular
+    from muscleopt.io.limits import MAX_MANIFEST_BYTES, MAX_MANIFEST_ROWS, check_rows
 
     manifest = str(manifest)
     folder = os.path.dirname(os.path.abspath(manifest))
+    # A regular file of bounded size only: a FIFO or /dev/zero is refused before any read.
+    data = read_regular(manifest, MAX_MANIFEST_BYTES, "manifest")
+    check_rows(manifest, data.count(b"\n") - 1, MAX_MANIFEST_ROWS, "manifest rows")
     try:
-        with open(manifest, newline="", encoding="utf-8-sig") as stream:
-            rows = list(csv.reader(stream))
-    except OSError as error:
-        raise UserError(f"{manifest}: cannot read ({error.strerror or error})") from None
-    except (UnicodeDecodeError, csv.Error) as error:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as error:
+        raise UserError(f"{manifest}: not a CSV table (not UTF-8 text: {error.reason} at byte "
+                        f"{error.start})") from None
+    try:
+        rows = list(csv.reader(io.StringIO(text, newline="")))
+    except csv.Error as error:
         raise UserError(f"{manifest}: not a CSV table ({error})") from None
+    del data, text
     if not rows:
         raise UserError(f"{manifest}: empty (expected a header with a 'target' column)")
     header = [name.strip() for name in rows[0]]
@@ -397,6 +407,10 @@ def jobs_from_manifest(manifest, out_dir, warn=None) -> list[Job]:
         if len(row) > len(header):
             raise UserError(f"{manifest}:{line}: {len(row)} fields, the header has {len(header)}")
         values = {name: cell.strip() for name, cell in zip(header, row)}
+        for name, cell in values.items():
+            if "\0" in cell and name in MANIFEST_COLUMNS:
+                raise UserError(f"{manifest}:{line}: {name} holds a NUL byte, which no file name "
+                                "or number can")
         if not values.get("target"):
             raise UserError(f"{manifest}:{line}: no target")
         numbers = {}

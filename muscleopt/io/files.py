@@ -80,13 +80,27 @@ def _resolved(path: Path) -> Path:
     return Path(os.path.realpath(path))
 
 
-def _same_file(first: Path, second: Path) -> bool:
-    if _resolved(first) == _resolved(second):
-        return True
+def _identities(path: Path, folders: dict) -> tuple:
+    """What names one file: the path after symlinks and ``..``, and, if it
+    exists, its (device, inode) (hard links). ``folders`` caches resolved
+    folders: a cohort's outputs share one."""
     try:
-        return os.path.samefile(first, second)  # hard links
-    except OSError:
-        return False
+        info = os.lstat(path)
+    except (OSError, ValueError):
+        info = None
+    if (info is not None and stat.S_ISLNK(info.st_mode)) or path.name in ("", ".", ".."):
+        resolved = _resolved(path)
+    else:
+        folder = str(path.parent)
+        if folder not in folders:
+            folders[folder] = _resolved(path.parent)
+        resolved = folders[folder] / path.name
+    if info is not None and stat.S_ISLNK(info.st_mode):
+        try:
+            info = os.stat(path)
+        except OSError:
+            info = None
+    return (resolved,) if info is None else (resolved, (info.st_dev, info.st_ino))
 
 
 def _destination(path: Path, force: bool) -> Path:
@@ -118,19 +132,28 @@ def _destination(path: Path, force: bool) -> Path:
 def check_outputs(outputs: Sequence[tuple[str, object]], inputs: Iterable = (),
                   force: bool = False) -> None:
     """Refuse, before any work, outputs that cannot be written: an output
-    equal to an input or to another output (after symlinks and ``..``), a
-    missing folder, an existing file without ``force``, anything but a
-    regular file with it. ``outputs`` are (option, path) pairs (None paths
-    are skipped), named by option in messages."""
+    equal to an input or to another output (after symlinks and ``..``, or a
+    hard link), a missing folder, an existing file without ``force``,
+    anything but a regular file with it. ``outputs`` are (option, path)
+    pairs (None paths are skipped), named by option in messages. Linear in
+    outputs and inputs (a cohort has 10,000 of each)."""
     given = [(option, Path(path)) for option, path in outputs if path is not None]
-    sources = [Path(p) for p in inputs if p is not None]
-    for index, (option, path) in enumerate(given):
-        for source in sources:
-            if _same_file(path, source):
-                raise UserError(f"{path}: {option} would overwrite the input {source}")
-        for other_option, other in given[:index]:
-            if _same_file(path, other):
-                raise UserError(f"{path}: given as both {other_option} and {option}")
+    sources: dict = {}
+    folders: dict = {}
+    for source in (Path(p) for p in inputs if p is not None):
+        for identity in _identities(source, folders):
+            sources.setdefault(identity, source)
+    written: dict = {}
+    for option, path in given:
+        identities = _identities(path, folders)
+        for identity in identities:
+            if identity in sources:
+                raise UserError(f"{path}: {option} would overwrite the input {sources[identity]}")
+        for identity in identities:
+            if identity in written:
+                raise UserError(f"{path}: given as both {written[identity]} and {option}")
+        for identity in identities:
+            written.setdefault(identity, option)
         _destination(path, force)
 
 

@@ -28,10 +28,10 @@ MAX_POSES = 1_000_000
 # A coordinate value beyond this (radians or metres) is no pose: refused rather than
 # computed into overflows.
 MAX_COORDINATE_VALUE = 1e6
-# Bytes of a batch manifest, and its rows (targets): a cohort of 100,000 subjects reads
-# in about a second (0.3 KB a row in memory).
-MAX_MANIFEST_BYTES = 64 * 1024 * 1024
-MAX_MANIFEST_ROWS = 100_000
+# Bytes of a batch manifest, and its rows (targets): the checks before any work (every
+# output against every input) take about 0.1 ms of CPU a row; split larger cohorts.
+MAX_MANIFEST_BYTES = 16 * 1024 * 1024
+MAX_MANIFEST_ROWS = 10_000
 # Bytes of one cache entry (a reference plan): 41 bytes a pose and muscle, so 300 muscles
 # at the default budget of 65,536 poses stay below it. Entries are stored uncompressed:
 # what is read is never more than the file holds.

@@ -27,7 +27,9 @@ Units: metres, radians, newtons (as MuJoCo's, for a model in SI units).
 """
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -127,10 +129,12 @@ def root_element(path) -> str | None:
     """The name of the root element of an XML file, read from its first
     bytes (declaration, comments, processing instructions and a doctype
     skipped); None when the file cannot be read or the name is not found."""
+    from muscleopt.io.files import open_regular
+
     try:
-        with open(path, "rb") as stream:
+        with open_regular(path) as stream:  # without blocking: a FIFO is no MJCF file
             head = stream.read(1 << 16)
-    except OSError:
+    except (OSError, UserError):
         return None
     if head.startswith(b"\xef\xbb\xbf"):
         head = head[3:]
@@ -167,13 +171,14 @@ def included_files(path) -> list[Path]:
         return []
     found: list[Path] = []
 
+    from muscleopt.io.files import read_regular
+
     def walk(file: Path) -> None:
         try:
-            text = file.read_bytes()
-        except OSError:
+            text = read_regular(file)
+        except UserError:
             return
-        # MuJoCo's parser accepts "--" in comments, libxml2 does not: a scan, not a parse.
-        text = re.sub(rb"<!--.*?-->", b"", text, flags=re.DOTALL)
+        text = _without_comments(text)
         for match in _INCLUDE.finditer(text):
             included = (file.parent / match.group(2).decode("utf-8", "replace")).resolve()
             if included not in found and included.is_file():
@@ -182,6 +187,103 @@ def included_files(path) -> list[Path]:
 
     walk(Path(path).resolve())
     return found
+
+
+def _without_comments(text: bytes) -> bytes:
+    # MuJoCo's parser accepts "--" in comments, libxml2 does not: a scan, not a parse.
+    # Each comment becomes its newlines, so that line numbers still hold.
+    return re.sub(rb"<!--.*?-->", lambda m: b"\n" * m.group(0).count(b"\n"), text,
+                  flags=re.DOTALL)
+
+
+# Included files one model may have (myoarm has ~20), and how deep includes may nest.
+MAX_INCLUDES = 1000
+_DTD = re.compile(rb"<!\s*(DOCTYPE|ENTITY)\b")
+
+
+def check_files(path) -> None:
+    """Refuse, before MuJoCo opens anything, what it would block on or should
+    not read: the file and every file it includes (recursively, at the names
+    MuJoCo tries: the top-level file's folder first, then the including
+    file's) must be regular files within the input limits (io/limits.py), and
+    none may hold a DTD or entity declarations (MuJoCo's parser would read
+    them; the README promises they are refused)."""
+    from muscleopt.io.files import read_regular
+    from muscleopt.io.limits import check_tags
+
+    top = Path(path)
+    seen: set[Path] = set()
+    pending = [top]
+    while pending:
+        file = pending.pop()
+        data = read_regular(file)  # a FIFO, a device or a huge file: one line
+        check_tags(data, str(file))
+        text = _without_comments(data)
+        declaration = _DTD.search(text)
+        if declaration is not None:
+            line = text.count(b"\n", 0, declaration.start()) + 1
+            raise ModelError("refusing an MJCF file with a DTD or entity declarations "
+                             "(<!DOCTYPE>, <!ENTITY>): a model file needs neither", str(file),
+                             line)
+        _check_muscle_numbers(text, str(file))
+        for match in _INCLUDE.finditer(text):
+            name = match.group(2).decode("utf-8", "replace")
+            if "\0" in name:
+                raise ModelError(f"<include file={name!r}> holds a NUL byte", str(file))
+            candidates = [top.parent / name, file.parent / name]
+            found = next((c for c in candidates if os.path.lexists(c)), None)
+            if found is None:
+                continue  # MuJoCo says it is missing
+            key = Path(os.path.realpath(found))
+            if key not in seen:
+                seen.add(key)
+                if len(seen) > MAX_INCLUDES:
+                    raise ModelError(f"more than {MAX_INCLUDES} included files", str(top))
+                pending.append(found)
+
+
+_ACTUATOR_TAG = re.compile(rb"<(muscle|general)\b[^>]*>", re.DOTALL)
+# The numeric attributes of <muscle> and <general> (MuJoCo's XML reference).
+_MUSCLE_NUMBERS = {b"range", b"force", b"scale", b"lmin", b"lmax", b"vmax", b"fpmax", b"fvmax",
+                   b"lengthrange", b"gear", b"ctrlrange", b"forcerange", b"actrange",
+                   b"timeconst", b"tausmooth", b"gainprm", b"biasprm", b"dynprm",
+                   b"cranklength"}
+_ATTRIBUTE = re.compile(rb"""([A-Za-z_][\w.-]*)\s*=\s*(["'])(.*?)\2""", re.DOTALL)
+_NOT_FINITE = re.compile(rb"(?<![\w.])[+-]?(nan|inf(inity)?)(?![\w.])", re.IGNORECASE)
+
+
+def _check_muscle_numbers(text: bytes, name: str) -> None:
+    """MuJoCo reads "nan" in an attribute with a warning and keeps the
+    default, and the writer would copy it: a numeric attribute of a muscle
+    (or of its default) that is not finite is refused, as .osim NaN
+    parameters are."""
+    for tag in _ACTUATOR_TAG.finditer(text):
+        for attribute in _ATTRIBUTE.finditer(tag.group(0)):
+            if attribute.group(1) in _MUSCLE_NUMBERS and _NOT_FINITE.search(attribute.group(3)):
+                line = text.count(b"\n", 0, tag.start() + attribute.start()) + 1
+                raise ModelError(f"<{tag.group(1).decode()}> {attribute.group(1).decode()}="
+                                 f"{attribute.group(3).decode('utf-8', 'replace')!r} is not a "
+                                 "finite number", name, line)
+
+
+@contextlib.contextmanager
+def mujoco_warnings(mujoco, notes: list[str]):
+    """MuJoCo's warnings, which it prints to stderr and appends to
+    MUJOCO_LOG.TXT in the working folder, become notes of the model instead
+    (one line each, said once). MuJoCo's handler is process-wide: the
+    previous one is restored."""
+    previous = mujoco.get_mju_user_warning()
+
+    def noted(message: str) -> None:
+        line = f"MuJoCo warned: {' '.join(str(message).split())}"
+        if line not in notes:
+            notes.append(line)
+
+    mujoco.set_mju_user_warning(noted)
+    try:
+        yield notes
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 # ---------------------------------------------------------------------------
@@ -202,7 +304,13 @@ def compile_mjcf(path) -> tuple[list, str, Any, tuple[str, ...]]:
     MjModel, notes): MuJoCo's parse and compile
     of the file; a missing mesh compiles the model without meshes."""
     mujoco = import_mujoco(path)
-    name = str(path)
+    warned: list[str] = []
+    with mujoco_warnings(mujoco, warned):
+        parsed, model_name, compiled, notes = _compile_mjcf(mujoco, str(path))
+    return parsed, model_name, compiled, tuple(notes) + tuple(warned)
+
+
+def _compile_mjcf(mujoco, name: str) -> tuple[list, str, Any, tuple[str, ...]]:
     try:
         spec = mujoco.MjSpec.from_file(name)
     except Exception as error:  # mujoco raises ValueError with its parser's message
@@ -438,6 +546,15 @@ class _Reader:
             prm = [float(v) for v in m.actuator_gainprm[i, :9]]
             range0, range1, force, scale, lmin, lmax, vmax, fpmax, fvmax = prm
             low, high = (float(v) for v in m.actuator_lengthrange[i])
+            # MuJoCo accepts "nan" (with a warning): refused, as .osim NaN parameters are.
+            values = {"range": range0 + range1, "force": force, "scale": scale, "lmin": lmin,
+                      "lmax": lmax, "vmax": vmax, "fpmax": fpmax, "fvmax": fvmax,
+                      "lengthrange": low + high, "gear": float(m.actuator_gear[i, 0])}
+            bad = [attribute for attribute, value in values.items() if not math.isfinite(value)]
+            if bad:
+                raise ModelError(f"muscle {name!r}: {', '.join(bad)} "
+                                 f"{'is' if len(bad) == 1 else 'are'} not a finite "
+                                 "number", self.file, None, source.element)
             if not range1 > range0:
                 raise ModelError(f"muscle range [{range0:g}, {range1:g}] is empty", self.file,
                                  None, source.element)
@@ -509,10 +626,7 @@ def read_mjcf(path, muscles_file=None) -> Model:
     name = str(path)
     if muscles_file is not None:
         raise UserError(f"{name}: --muscles-file applies to URDF models only")
-    from muscleopt.io.files import read_regular
-    from muscleopt.io.limits import check_tags
-
-    check_tags(read_regular(name), name)  # a regular file within the input limits
+    check_files(name)  # it and its includes: regular files within the limits, no DTD
     mujoco = import_mujoco(name)
     parsed, model_name, compiled, notes = compile_mjcf(name)
     reader = _Reader(name, mujoco, compiled, list(notes))
