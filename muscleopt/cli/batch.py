@@ -39,6 +39,10 @@ def _with_force_scaling(jobs, manifest, method, reference_height, reference_mass
     if unused:
         raise UserError(f"{', '.join(unused)} {'has' if len(unused) == 1 else 'have'} no effect "
                         f"with --force-scaling {method}")
+    try:  # once for the cohort, as scale checks it (with every method)
+        ForceSettings("none", specific_tension=specific_tension)
+    except SettingError as error:
+        raise UserError(error.say(FORCE_OPTIONS[error.field])) from None
     if method == "none":
         return jobs
     out = []

@@ -389,6 +389,8 @@ def cached_plan(reference, settings: ScaleSettings, *, muscles_file=None, cache_
     warn = warn or (lambda message: warnings.warn(message, stacklevel=3))
     started = time.perf_counter()
     model = read_model(reference, muscles_file)
+    if not model.muscles:  # refused before any work (a cohort would fail every target)
+        raise UserError(f"{model.file}: the reference has no muscles to map")
     if cache_dir is None:
         return plan_reference(model, settings, progress=progress, designs_known=designs_known)
     key = plan_key(reference, settings, muscles_file)
