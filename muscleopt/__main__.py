@@ -1,4 +1,4 @@
 """``python -m muscleopt``: the command line."""
-from muscleopt.cli import console
+from muscleopt import console
 
 console()

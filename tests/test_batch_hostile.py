@@ -113,3 +113,46 @@ def test_a_batch_reference_without_muscles(folder):
     empty = make.no_muscles(folder)
     refuse(folder, "batch", empty, make.LEG_TARGET, "--out-dir", folder / "out", "--no-cache",
            words=(str(empty), "the reference has no muscles"))
+
+
+def test_a_dangling_symlink_as_out_dir(folder):
+    os.symlink(folder / "nowhere", folder / "out")
+    refuse(folder, "batch", make.LEG_REFERENCE, make.LEG_TARGET, "--out-dir", folder / "out",
+           "--no-cache", "--n-eval", "2", words=(str(folder / "out"), "symlink to nothing"))
+
+
+# -- assess ------------------------------------------------------------------------------
+
+def test_a_dangling_symlink_as_plots(folder):
+    os.symlink(folder / "nowhere", folder / "figs")
+    refuse(folder, "assess", make.LEG_REFERENCE, make.LEG_TARGET, "--n-error", "2", "--plots",
+           folder / "figs", words=(str(folder / "figs"), "symlink to nothing"))
+
+
+def test_a_300_character_muscle_name_in_assess_plots(folder):
+    """The figure's file name is too long for the file system: one line, and
+    neither figs/ nor the report is left behind."""
+    long = "soleus_" + "r" * 293
+    pair = ('Muscle name="soleus_r"', f'Muscle name="{long}"')
+    reference = make.replaced(folder, "reference.osim", make.LEG_REFERENCE, pair)
+    target = make.replaced(folder, "target.osim", make.LEG_TARGET, pair)
+    refuse(folder, "assess", reference, target, "--n-error", "2", "--plots", folder / "figs",
+           "--report", folder / "r.csv", words=("File name too long",))
+
+
+def test_assess_convergence_has_a_limit(folder):
+    from muscleopt.io.limits import MAX_CONVERGENCE_STEPS
+
+    refuse(folder, "assess", make.LEG_REFERENCE, make.LEG_TARGET, "--convergence", "3:1000000",
+           words=("--convergence 3:1000000", "999,998 scalings",
+                  f"more than the {MAX_CONVERGENCE_STEPS}", "MAX_CONVERGENCE_STEPS"))
+    refuse(folder, "assess", make.LEG_REFERENCE, make.LEG_TARGET, "--convergence",
+           f"2:{MAX_CONVERGENCE_STEPS + 2}", words=(f"{MAX_CONVERGENCE_STEPS + 1} scalings",))
+
+
+def test_assess_convergence_at_the_limit_is_accepted():
+    from muscleopt.assess.convergence import parse_range
+    from muscleopt.io.limits import MAX_CONVERGENCE_STEPS
+
+    assert len(parse_range(f"2:{MAX_CONVERGENCE_STEPS + 1}")) == MAX_CONVERGENCE_STEPS
+    assert parse_range("3:1000000:40000") == tuple(range(3, 1000001, 40000))

@@ -78,6 +78,10 @@ def _nan_lengths(meta, arrays):
     arrays["samples_normalized_fiber_length"][:] = np.nan
 
 
+def _nan_tendon_lengths(meta, arrays):
+    arrays["samples_musculotendon_length"][:] = np.nan
+
+
 def _one_muscle(meta, arrays):
     meta["muscles"] = meta["muscles"][:1]
 
@@ -116,7 +120,8 @@ def _grid_shifted(meta, arrays):
     arrays["grid_values"] = arrays["grid_values"] + 1e-9
 
 
-@pytest.mark.parametrize("change", [_kind_pickle, _grid_as_strings, _nan_lengths, _one_muscle,
+@pytest.mark.parametrize("change", [_kind_pickle, _grid_as_strings, _nan_lengths,
+                                    _nan_tendon_lengths, _one_muscle,
                                     _one_sample, _bad_slices, _huge_slice, _empty_list,
                                     _float32, _used_everywhere, _not_converged_negative,
                                     _grid_shifted])

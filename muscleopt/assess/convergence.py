@@ -20,6 +20,7 @@ import pandas as pd
 
 from muscleopt.assess.metrics import ASSESSED, _load, assess_model, assessment_plan
 from muscleopt.errors import UserError
+from muscleopt.io.limits import MAX_CONVERGENCE_STEPS
 from muscleopt.mapping.result import OPTIMIZED
 from muscleopt.mapping.scale import map_onto, plan_reference
 from muscleopt.mapping.settings import ScaleSettings, resolve_settings
@@ -75,7 +76,12 @@ def parse_range(text: str) -> tuple[int, ...]:
         raise UserError(f"--convergence must be FIRST:LAST[:STEP] with 2 <= FIRST < LAST, "
                         f"got {text!r}")
     step = parts[2] if len(parts) == 3 else 1
-    return tuple(range(parts[0], parts[1] + 1, step))
+    n_evals = range(parts[0], parts[1] + 1, step)
+    if len(n_evals) > MAX_CONVERGENCE_STEPS:
+        raise UserError(f"--convergence {text} asks for {len(n_evals):,} scalings, more than the "
+                        f"{MAX_CONVERGENCE_STEPS} muscleopt runs in one assessment "
+                        "(MAX_CONVERGENCE_STEPS); give a STEP or a shorter range")
+    return tuple(n_evals)
 
 
 def relative_changes(values: np.ndarray, floor: float = 0.0) -> np.ndarray:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from pathlib import Path
 
@@ -192,8 +193,9 @@ def assess(obj, reference, models, n_error, sampling, max_poses, activation, mus
     if write_baseline is not None:  # written in the format of the first MODEL's edited file
         check_model_suffix(write_baseline, muscles_files[0] or models[0], "--write-baseline")
     if plots_folder is not None:
-        if plots_folder.exists() and not plots_folder.is_dir():
-            raise UserError(f"{plots_folder}: --plots must be a folder, and this is a file")
+        if os.path.lexists(plots_folder) and not plots_folder.is_dir():
+            raise UserError(f"{plots_folder}: --plots must be a folder, and this is "
+                            f"{'a symlink to nothing' if not plots_folder.exists() else 'a file'}")
         if not (plots_folder.parent if str(plots_folder.parent) else Path(".")).is_dir():
             raise UserError(f"{plots_folder}: the folder {plots_folder.parent} does not exist")
 
@@ -215,16 +217,25 @@ def assess(obj, reference, models, n_error, sampling, max_poses, activation, mus
     if write_baseline is not None:
         outputs.append((write_baseline, scaletool_model_bytes(reference_model, loaded[0])))
     files = len(outputs)  # before the figures
-    if plots_folder is not None:
-        from muscleopt.assess.plots import figures, png_bytes
+    created = plots_folder is not None and not os.path.lexists(plots_folder)
+    try:
+        if plots_folder is not None:
+            from muscleopt.assess.plots import figures, png_bytes
 
-        plots_folder.mkdir(exist_ok=True)
-        listed = figures(assessment, profile)
-        check_outputs([("--plots", plots_folder / name) for name, _ in listed]
-                        + [("--report", report), ("--write-baseline", write_baseline)],
-                        inputs, force)
-        outputs.extend((plots_folder / name, png_bytes(make())) for name, make in listed)
-    write_all_atomically(outputs, force=force)
+            plots_folder.mkdir(exist_ok=True)
+            listed = figures(assessment, profile)
+            check_outputs([("--plots", plots_folder / name) for name, _ in listed]
+                            + [("--report", report), ("--write-baseline", write_baseline)],
+                            inputs, force)
+            outputs.extend((plots_folder / name, png_bytes(make())) for name, make in listed)
+        write_all_atomically(outputs, force=force)
+    except BaseException:  # a refused name, Ctrl-C while drawing: no folder left behind
+        if created:
+            try:
+                plots_folder.rmdir()  # only when empty: never what another run put there
+            except OSError:
+                pass
+        raise
 
     if output_format == "json":
         document = {"muscles": json.loads(frame.to_json(orient="records")),

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -170,8 +171,9 @@ def batch(obj, reference, targets, manifest, out_dir, n_eval, min_increment, sam
             raise UserError("--dask needs dask.distributed: pip install 'muscleopt[dask]'") from None
 
     # Refuse before any work what cannot be written.
-    if out_dir.exists() and not out_dir.is_dir():
-        raise UserError(f"{out_dir}: exists and is not a folder")
+    if os.path.lexists(out_dir) and not out_dir.is_dir():
+        raise UserError(f"{out_dir}: --out-dir is a symlink to nothing" if not out_dir.exists()
+                        else f"{out_dir}: exists and is not a folder")
     summary = out_dir / "summary.csv"
     outputs = [summary] + ([junit] if junit is not None else [])
     outputs += [Path(p) for job in jobs for p in (job.output, job.report)]
@@ -196,10 +198,13 @@ def batch(obj, reference, targets, manifest, out_dir, n_eval, min_increment, sam
             raise UserError(f"--dask {dask_address}: cannot connect to the scheduler "
                             f"({error})") from None
     plan_progress = Progress(not obj.quiet, "sampling the reference")
+    interrupted = False
     try:
         plan = cached_plan(reference, settings, muscles_file=reference_muscles_file,
                            cache_dir=cache_folder(cache_dir, no_cache), progress=plan_progress,
                            warn=warn, note=obj.info if obj.verbose else None)
+    except KeyboardInterrupt:  # no target has run: the summary says so
+        interrupted, plan = True, None
     except BaseException:
         if client is not None:
             client.close()
@@ -210,8 +215,12 @@ def batch(obj, reference, targets, manifest, out_dir, n_eval, min_increment, sam
 
     outcomes: dict[str, cohort.Outcome] = {}
     progress = Progress(not obj.quiet, "batch")
-    results = cohort.run_cohort(plan, jobs, workers=workers, client=client)
-    interrupted = False
+    results = iter(()) if plan is None else cohort.run_cohort(plan, jobs, workers=workers,
+                                                                client=client)
+    if interrupted:
+        click.echo("muscleopt: interrupted while sampling the reference; no target was run",
+                   err=True)
+    stopped = False
     try:
         for result in results:
             outcome = cohort.outcome_of(result, gates)
@@ -228,13 +237,14 @@ def batch(obj, reference, targets, manifest, out_dir, n_eval, min_increment, sam
                 obj.info(f"{result.job.id}: failed: {outcome.message}")
             progress(len(outcomes), len(jobs))
     except KeyboardInterrupt:
-        interrupted = True
+        interrupted = stopped = True
     finally:
         progress.close()
-        if interrupted:
+        if stopped:
             click.echo("muscleopt: interrupted; stopping the workers", err=True)
         try:
-            results.close()  # cancels what has not started, waits for the running ones
+            if plan is not None:
+                results.close()  # cancels what has not started, waits for the running ones
         except KeyboardInterrupt:
             pass
         if client is not None:

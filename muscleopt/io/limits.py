@@ -39,6 +39,8 @@ MAX_CACHE_ENTRY_BYTES = 1024 * 1024 * 1024
 # Bytes of an entry's JSON document (spans, groups, slices; ~0.5 KB a muscle), and its depth.
 MAX_CACHE_DOCUMENT_BYTES = 16 * 1024 * 1024
 MAX_CACHE_DOCUMENT_DEPTH = 8
+# n_eval values one `assess --convergence` scales at (each a full reference sampling).
+MAX_CONVERGENCE_STEPS = 30
 
 
 def _mib(count: int) -> str:
