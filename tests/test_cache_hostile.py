@@ -14,11 +14,11 @@ import zipfile
 import numpy as np
 import pytest
 
-from muscleopt import cache
+from muscleopt.cohort import cache
 from muscleopt.mapping import scale as scale_module
 from muscleopt.mapping.scale import map_onto
 from muscleopt.mapping.settings import ScaleSettings
-from muscleopt.report import report_bytes
+from muscleopt.mapping.report import report_bytes
 from test_hostile import muscleopt
 
 from conftest import SAMPLE_MODELS

@@ -142,7 +142,7 @@ def test_mujocos_warnings_are_one_note_and_no_log_file(tmp_path):
 def test_the_warning_handler_is_restored():
     import mujoco
 
-    from muscleopt.io.mjcf import mujoco_warnings
+    from muscleopt.io.formats.mjcf import mujoco_warnings
 
     seen = []
     mujoco.set_mju_user_warning(seen.append)
