@@ -3,6 +3,7 @@ each mutation either gives a valid model or a clean user error.
 
     python benchmarks/fuzz.py --count 5000 --seed 1 [--models all|small] [--save DIR]
     python benchmarks/fuzz.py --resources     # large inputs: exit code, time, peak memory
+    python benchmarks/fuzz.py --hostile       # the hostile-input test classes: run, clean, broken
 
 A mutation deletes an element, empties or replaces a value (NaN, inf, huge,
 negative, zero, words, wrong counts), swaps two values, duplicates an
@@ -313,6 +314,41 @@ def run_resources(memory: int, timeout: float) -> int:
     return 1 if failures else 0
 
 
+# The hostile-input classes (issue 26 and before): each test is one case, in its own process.
+HOSTILE_TESTS = ("tests/test_hostile.py", "tests/test_cache_hostile.py",
+                 "tests/test_batch_hostile.py", "tests/test_mjcf_hostile.py",
+                 "tests/test_interrupts.py")
+
+
+def run_hostile(timeout: float) -> int:
+    """Run the hostile-input tests (pytest, JUnit XML) and count per file the
+    cases run, handled cleanly (passed) and broken (failed or errored)."""
+    import subprocess
+    from xml.etree import ElementTree
+
+    with tempfile.TemporaryDirectory() as scratch:
+        junit = Path(scratch) / "junit.xml"
+        subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                        f"--junitxml={junit}", *HOSTILE_TESTS], cwd=REPO, timeout=timeout,
+                       capture_output=True, text=True,
+                       env={**__import__("os").environ, "PYTHONPATH": str(REPO)})
+        cases = ElementTree.parse(junit).getroot().iter("testcase")
+        counts: dict[str, Counter] = {}
+        for case in cases:
+            outcome = ("broken" if case.find("failure") is not None or case.find("error")
+                       is not None else "skipped" if case.find("skipped") is not None
+                       else "clean")
+            counts.setdefault(case.get("classname", "").rsplit(".", 1)[-1], Counter())[outcome] += 1
+    total = Counter()
+    for name, count in counts.items():
+        total.update(count)
+        print(f"{name:<22} {sum(count.values()):4d} run {count['clean']:4d} clean "
+              f"{count['broken']:3d} broken {count['skipped']:3d} skipped")
+    print(f"{'all':<22} {sum(total.values()):4d} run {total['clean']:4d} clean "
+          f"{total['broken']:3d} broken {total['skipped']:3d} skipped")
+    return 1 if total["broken"] else 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--count", type=int, default=2000, help="number of mutated models")
@@ -329,8 +365,12 @@ def main(argv=None) -> int:
     parser.add_argument("--memory", type=float, default=2.0, help="address-space limit (GiB) "
                         "for --resources")
     parser.add_argument("--timeout", type=float, default=120.0, help="seconds per --resources case")
+    parser.add_argument("--hostile", action="store_true",
+                        help="instead: the hostile-input tests, counted per class")
     args = parser.parse_args(argv)
     sys.path.insert(0, str(REPO))
+    if args.hostile:
+        return run_hostile(timeout=3600)
     if args.resources:
         return run_resources(int(args.memory * 1024 ** 3), args.timeout)
     started = time.perf_counter()
