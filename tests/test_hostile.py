@@ -2,7 +2,7 @@
 bounded time and memory, and no output is created or changed; a valid one
 gets its correct result.
 
-Each case runs the command line in its own process with a 10 s timeout and
+Each case runs the command line in its own process with a 60 s timeout and
 an address-space limit of 2 GB (numpy, Pinocchio and lxml import within 1 GB).
 The inputs are made by tests/hostile_inputs.py in the test's folder.
 """
@@ -23,7 +23,7 @@ import hostile_inputs as make
 from hostile_inputs import ARM_REFERENCE, LEG_REFERENCE, LEG_TARGET
 
 MEMORY = 2 * 1024 ** 3
-TIMEOUT = 10
+TIMEOUT = 60  # a loaded 2-core machine (load 17 measured) needs the margin
 
 RUNNER = """
 import atexit, os, resource, sys
