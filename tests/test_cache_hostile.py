@@ -8,6 +8,7 @@ import dataclasses
 import io
 import json
 import os
+import signal
 import stat
 import zipfile
 
@@ -308,6 +309,10 @@ def test_arrays_of_another_kind_are_refused_before_reading(tmp_path, header):
         cache.read_entry(path, "k")
 
 
+def _no_hang(signum, frame):
+    raise TimeoutError("read_entry blocked on a FIFO")
+
+
 def test_a_fifo_at_an_entry_name(tmp_path):
     """Refused without blocking: scale computes with one warning and leaves the
     FIFO alone; cache info lists no entry."""
@@ -316,8 +321,14 @@ def test_a_fifo_at_an_entry_name(tmp_path):
     key = cache.plan_key(LEG_REFERENCE, ScaleSettings(n_eval=2))
     fifo = cache.entry_path(folder, key)
     os.mkfifo(fifo)
-    with pytest.raises(cache.CorruptEntry, match="FIFO"):
-        cache.read_entry(fifo, key)
+    previous = signal.signal(signal.SIGALRM, _no_hang)
+    signal.alarm(60)  # a reader that opened the FIFO blocking would wait forever
+    try:
+        with pytest.raises(cache.CorruptEntry, match="FIFO"):
+            cache.read_entry(fifo, key)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
     result = muscleopt("scale", LEG_REFERENCE, LEG_TARGET, "--n-eval", "2", "--cache", folder,
                        "-o", tmp_path / "o.osim", "-q", cwd=tmp_path, timeout=60)
     assert result.returncode == 0, result.stderr
