@@ -62,6 +62,9 @@ class Mutation:
     file: str  # relative to the repository
     snippet: str  # exact source text, found exactly once
     replacement: str
+    # The tests that cover it (files or node ids), when not the fast subset: the
+    # subsystems of issue 28 have their own, so each run stays short.
+    tests: tuple[str, ...] = ()
 
 
 MUTATIONS = (
@@ -207,6 +210,35 @@ MUTATIONS = (
              "    if rows > MAX_MOTION_ROWS:", "    if rows > 2 * MAX_MOTION_ROWS:"),
 )
 
+# Issue 28: cohort gates, assess, force scaling, design, MJCF, dynamics, forces inputs.
+BATCH_GATES = ("tests/test_batch.py::test_a_target_exactly_at_a_limit_is_ok_and_just_over_it_is_gate",
+               "tests/test_batch.py::test_a_large_decrease_breaches_the_change_gate",
+               "tests/test_batch.py::test_a_nan_assessment_never_passes_the_assessment_gates")
+MUTATIONS += (
+    Mutation("batch_rmse_gate_at_the_limit", "muscleopt/batch.py",
+             "metrics.worst_rmse_mm > gates.max_rmse_mm:", "metrics.worst_rmse_mm >= gates.max_rmse_mm:",
+             BATCH_GATES),
+    Mutation("batch_change_gate_at_the_limit", "muscleopt/batch.py",
+             "if value > gates.max_change_percent:", "if value >= gates.max_change_percent:",
+             BATCH_GATES),
+    Mutation("batch_change_without_abs", "muscleopt/batch.py",
+             "values = [abs(v) for v in values if math.isfinite(v)]",
+             "values = [v for v in values if math.isfinite(v)]", BATCH_GATES),
+    Mutation("batch_nan_rmse_passes", "muscleopt/batch.py",
+             "not metrics.worst_fiber_rmse <= gates.max_fiber_rmse:",
+             "metrics.worst_fiber_rmse > gates.max_fiber_rmse:", BATCH_GATES),
+    Mutation("batch_nan_mean_error_passes", "muscleopt/batch.py",
+             "and not metrics.worst_mean_error_percent <= gates.max_mean_error_percent):",
+             "and metrics.worst_mean_error_percent > gates.max_mean_error_percent):", BATCH_GATES),
+    Mutation("batch_change_from_the_new_value", "muscleopt/batch.py",
+             "change = lambda after, before: 100.0 * (after - before) / before if before else math.nan",
+             "change = lambda after, before: 100.0 * (after - before) / after if before else math.nan",
+             BATCH_GATES),
+    Mutation("batch_rmse_in_metres", "muscleopt/batch.py",
+             "worst_rmse_mm=largest(1000.0 * m.fit.rmse for m in optimized),",
+             "worst_rmse_mm=largest(m.fit.rmse for m in optimized),", BATCH_GATES),
+)
+
 
 def _copy_tree(destination: Path) -> None:
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".pytest_cache", ".hypothesis")
@@ -238,7 +270,10 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--only", help="comma-separated mutation names")
     parser.add_argument("--tests", nargs="*", default=list(FAST_TESTS),
-                        help="test files to run (default: the fast subset)")
+                        help="test files to run for mutations that name no tests of their own "
+                             "(default: the fast subset)")
+    parser.add_argument("--own-tests-off", action="store_true",
+                        help="run --tests for every mutation, also those that name their own")
     parser.add_argument("--timeout", type=float, default=300.0, help="seconds per test run")
     parser.add_argument("--with-shared", action="store_true",
                         help="let the tests see ../shared/models (hidden by default)")
@@ -259,7 +294,9 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="muscleopt-mutate-") as folder:
         root = Path(folder)
         _copy_tree(root)
-        status, seconds, tail = _run_tests(root, args.tests, args.timeout, args.with_shared)
+        tests_of = lambda m: list(m.tests) if m.tests and not args.own_tests_off else args.tests
+        unmutated = list(dict.fromkeys(t for m in chosen for t in tests_of(m)))
+        status, seconds, tail = _run_tests(root, unmutated, args.timeout, args.with_shared)
         print(f"unmutated: {status} in {seconds:.1f} s", flush=True)
         if status != "passed":
             print(tail)
@@ -277,7 +314,8 @@ def main(argv=None) -> int:
                 continue
             path.write_text(original.replace(mutation.snippet, mutation.replacement))
             try:
-                status, seconds, tail = _run_tests(root, args.tests, args.timeout, args.with_shared)
+                status, seconds, tail = _run_tests(root, tests_of(mutation), args.timeout,
+                                                   args.with_shared)
             finally:
                 path.write_text(original)
             outcome = {"failed": "killed", "passed": "survived", "timeout": "killed (timeout)"}[status]

@@ -548,3 +548,75 @@ def test_a_file_another_run_writes_meanwhile_is_not_replaced_without_force(
     assert (out / "short_opt.osim").read_text() == "the other run's"
     assert summary.status["short"] == "failed" and "exists" in summary.message["short"]
     assert summary.status["medium"] == "ok" and (out / "medium_opt.osim").exists()
+
+
+# -- the gates at their edges (issue 28) -------------------------------------------------------
+
+def _scaled(cohort, name):
+    from muscleopt.mapping.scale import scale
+    return scale(REFERENCE, next(path for path in cohort[0] if path.stem == name),
+                 n_eval=int(N_EVAL))
+
+
+@pytest.fixture(scope="module")
+def tall_result(cohort):
+    return _scaled(cohort, "tall")
+
+
+def test_a_target_exactly_at_a_limit_is_ok_and_just_over_it_is_gate(tall_result):
+    """The help says 'worse than': a target whose worst muscle sits exactly at
+    --max-rmse-mm or --max-change-percent passes; the next float below fails."""
+    import math
+
+    from muscleopt.batch import Gates, gate_breaches, metrics_of
+
+    metrics = metrics_of(tall_result)
+    # The worst rmse, recomputed from the fits themselves.
+    worst = max(1000.0 * m.fit.rmse for m in tall_result.optimized)
+    assert metrics.worst_rmse_mm == worst > 0
+    assert gate_breaches(metrics, Gates(max_rmse_mm=worst)) == []
+    below = math.nextafter(worst, 0.0)
+    assert gate_breaches(metrics, Gates(max_rmse_mm=below)) == [
+        f"rmse {worst:.3g} mm > {below:g} mm"]
+    change = max(abs(100.0 * (m.optimal_fiber_length - m.target_optimal_fiber_length_before)
+                     / m.target_optimal_fiber_length_before) for m in tall_result.optimized)
+    assert metrics.max_change_percent_optimal_fiber_length == pytest.approx(change, rel=1e-12)
+    at_limit = max(metrics.max_change_percent_optimal_fiber_length,
+                   metrics.max_change_percent_tendon_slack_length)
+    assert gate_breaches(metrics, Gates(max_change_percent=at_limit)) == []
+    assert len(gate_breaches(metrics, Gates(max_change_percent=math.nextafter(at_limit, 0)))) >= 1
+
+
+def test_a_large_decrease_breaches_the_change_gate(cohort):
+    """-45 % of l_o is a change of 45 %: over a 40 % gate, whatever its sign."""
+    from dataclasses import replace
+
+    from muscleopt.batch import Gates, gate_breaches, metrics_of
+
+    short = _scaled(cohort, "short")
+    assert gate_breaches(metrics_of(short), Gates(max_change_percent=20)) == []
+    first = short.optimized[0]
+    shrunk = replace(first, fit=replace(
+        first.fit, optimal_fiber_length=0.55 * first.target_optimal_fiber_length_before))
+    result = replace(short, muscles=tuple(shrunk if m is first else m for m in short.muscles))
+    metrics = metrics_of(result)
+    assert metrics.max_change_percent_optimal_fiber_length == pytest.approx(45.0, rel=1e-12)
+    assert gate_breaches(metrics, Gates(max_change_percent=40)) == ["|change of l_o| 45 % > 40 %"]
+
+
+def test_a_nan_assessment_never_passes_the_assessment_gates(tall_result):
+    """Nothing assessed (NaN) shows nothing passes: --max-rmse and
+    --max-mean-error-percent breach; a finite value within them does not."""
+    import math
+    from dataclasses import replace
+
+    from muscleopt.batch import Gates, gate_breaches, metrics_of
+
+    metrics = metrics_of(tall_result)
+    unassessed = replace(metrics, worst_fiber_rmse=math.nan, worst_mean_error_percent=math.nan)
+    assert gate_breaches(unassessed, Gates(max_fiber_rmse=0.5)) == [
+        "normalized fiber length rmse nan > 0.5"]
+    assert gate_breaches(unassessed, Gates(max_mean_error_percent=50)) == [
+        "mean fiber length error nan % > 50 %"]
+    assessed = replace(metrics, worst_fiber_rmse=0.5, worst_mean_error_percent=50.0)
+    assert gate_breaches(assessed, Gates(max_fiber_rmse=0.5, max_mean_error_percent=50)) == []
