@@ -239,6 +239,54 @@ MUTATIONS += (
              "worst_rmse_mm=largest(m.fit.rmse for m in optimized),", BATCH_GATES),
 )
 
+ASSESS = ("tests/test_assess.py::test_parameter_changes_are_relative_to_the_reference",
+          "tests/test_assess.py::test_metrics_are_the_toolbox_formulas_on_known_values")
+FORCE = ("tests/test_force.py",)
+SOBOL = ("tests/test_design.py::test_sobol_design_is_scipys_scrambled_sobol_at_the_documented_seed",
+         "tests/test_design.py::test_sobol_design_is_deterministic_in_its_ranges_and_the_same_in_blocks")
+MJCF = ("tests/test_mjcf.py",)
+MUTATIONS += (
+    Mutation("assess_change_over_the_model", "muscleopt/assess/metrics.py",
+             "return 100.0 * (value - reference) / reference if reference else math.nan",
+             "return 100.0 * (value - reference) / value if reference else math.nan", ASSESS),
+    Mutation("assess_error_over_the_model", "muscleopt/assess/metrics.py",
+             "error = 100.0 * np.abs(difference) / reference", "error = 100.0 * np.abs(difference) / model",
+             ASSESS),
+    Mutation("assess_error_signed", "muscleopt/assess/metrics.py",
+             "error = 100.0 * np.abs(difference) / reference", "error = 100.0 * difference / reference",
+             ASSESS),
+    Mutation("assess_sd_population", "muscleopt/assess/metrics.py",
+             "sd_error_percent=float(np.std(error, ddof=1))", "sd_error_percent=float(np.std(error))",
+             ASSESS),
+    Mutation("force_volume_from_the_targets_force", "muscleopt/mapping/force.py",
+             "force = volume_scaled_force(reference.max_isometric_force,",
+             "force = volume_scaled_force(before,", FORCE),
+    Mutation("force_volume_from_the_targets_fiber", "muscleopt/mapping/force.py",
+             "reference.optimal_fiber_length, length, ratio)", "length_before, length, ratio)", FORCE),
+    Mutation("force_volume_ratio_inverted", "muscleopt/mapping/force.py",
+             "return reference_force * volume_ratio * (reference_optimal_fiber_length / optimal_fiber_length)",
+             "return reference_force / volume_ratio * (reference_optimal_fiber_length / optimal_fiber_length)",
+             FORCE),
+    Mutation("force_mass_from_the_targets_force", "muscleopt/mapping/force.py",
+             "force = mass_scaled_force(reference.max_isometric_force, settings.mass,",
+             "force = mass_scaled_force(before, settings.mass,", FORCE),
+    Mutation("force_skipped_muscles_scaled", "muscleopt/mapping/force.py",
+             "if not settings.enabled or muscle.status != OPTIMIZED:", "if not settings.enabled:", FORCE),
+    Mutation("sobol_unscrambled", "muscleopt/mapping/design.py",
+             "engine = qmc.Sobol(dimension, scramble=True, rng=seed)",
+             "engine = qmc.Sobol(dimension, scramble=False, rng=seed)", SOBOL),
+    Mutation("sobol_blocks_not_fast_forwarded", "muscleopt/mapping/design.py",
+             "            engine.fast_forward(start)\n", "            pass\n", SOBOL),
+    Mutation("mjcf_general_force_written", "muscleopt/io/mjcf_write.py",
+             'if element is not None and element.tag != "muscle":', "if False:", MJCF),
+    Mutation("mjcf_cylinder_height_halved", "muscleopt/io/mjcf.py",
+             "CylinderDimensions(float(size[0]), 2 * float(size[1]))",
+             "CylinderDimensions(float(size[0]), float(size[1]))", MJCF),
+    Mutation("mjcf_wrap_rotation_transposed", "muscleopt/io/mjcf.py",
+             "Transform(_rotation(mj, m.geom_quat[geom]),", "Transform(_rotation(mj, m.geom_quat[geom]).T,",
+             MJCF),
+)
+
 
 def _copy_tree(destination: Path) -> None:
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".pytest_cache", ".hypothesis")

@@ -166,6 +166,26 @@ def test_report_has_the_issue_columns_one_row_per_muscle_and_model(leg_assessmen
     assert list(frame.model.unique()) == ["leg_target.osim", "scaletool:leg_target.osim"]
 
 
+def test_parameter_changes_are_relative_to_the_reference(leg_assessment):
+    """l_o and l_s change % = (model - reference) / reference x 100, with both
+    values read from the files themselves; the report carries the same."""
+    reference = read_model(LEG_REFERENCE)
+    [optimized, baseline] = leg_assessment.models
+    frame = leg_assessment.report().set_index(["model", "muscle"])
+    checked = 0
+    for model in (optimized, baseline):
+        for muscle in model.assessed:
+            own, theirs = model.model.muscles[muscle.muscle], reference.muscles[muscle.muscle]
+            for field in ("optimal_fiber_length", "tendon_slack_length"):
+                expected = 100.0 * (getattr(own, field) - getattr(theirs, field)) / getattr(theirs, field)
+                got = getattr(muscle, f"{field}_change_percent")
+                assert got == pytest.approx(expected, rel=1e-12, abs=1e-12), (muscle.muscle, field)
+                assert frame.loc[(model.name, muscle.muscle), f"{field}_change_percent"] == got
+            checked += 1
+    # The leg's target differs from the reference: the changes are not all zero.
+    assert checked == 26 and frame.optimal_fiber_length_change_percent.abs().max() > 1
+
+
 def test_models_can_be_named_in_the_report():
     assessment = assess_models(LEG_REFERENCE, [LEG_TARGET], n_error=2, names=["as scaled"],
                                baseline="scaletool")

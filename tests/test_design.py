@@ -61,6 +61,24 @@ def test_grid_rows_by_index_are_the_meshgrid_rows_first_coordinate_slowest(leg):
         np.testing.assert_array_equal(design.poses(start, stop), expected[start:stop])
 
 
+def test_sobol_design_is_scipys_scrambled_sobol_at_the_documented_seed(leg):
+    """The design is scipy's Owen-scrambled Sobol' sequence at seed 20161 (the
+    documented one), mapped onto each coordinate's range."""
+    from scipy.stats import qmc
+
+    try:
+        engine = qmc.Sobol(3, scramble=True, rng=20161)
+    except TypeError:  # scipy < 1.15
+        engine = qmc.Sobol(3, scramble=True, seed=20161)
+    unit = engine.random(256)
+    low, high = np.array([leg.coordinates[name].range for name in HIP]).T
+    design = sobol_design(leg, HIP, 256)
+    assert design.seed == 20161
+    np.testing.assert_allclose(design.poses(), low + unit * (high - low), rtol=0, atol=1e-15)
+    # Unscrambled, the first point would be the corner (0, 0, 0).
+    assert np.all(unit[0] > 0)
+
+
 def test_sobol_design_is_deterministic_in_its_ranges_and_the_same_in_blocks(leg):
     design = sobol_design(leg, HIP, 1024)
     again = sobol_design(read_osim(REFERENCE), HIP, 1024)

@@ -212,6 +212,25 @@ def test_forces_come_from_the_reference_and_a_different_target_force_is_said(leg
                                                                    abs=1e-5)
 
 
+def test_the_volume_method_starts_from_the_references_force_and_fiber(leg):
+    """A target whose glut_med_r has another F_o and l_o before: the volume
+    method scales the reference's F_o and l_o (1365 N, 0.067 m), not the
+    target's, as the mass method does."""
+    muscles = dict(leg.target.muscles)
+    muscles["glut_med_r"] = replace(muscles["glut_med_r"], max_isometric_force=2000.0,
+                                    optimal_fiber_length=0.09)
+    target = replace(leg.target, muscles=muscles)
+    entries = tuple(replace(m, target_optimal_fiber_length_before=0.09)
+                    if m.muscle == "glut_med_r" else m for m in leg.muscles)
+    result = scale_forces(replace(leg, target=target, muscles=entries), VOLUME)
+    glut = result.forces.of("glut_med_r")
+    new_length = result.parameters()["glut_med_r"]["optimal_fiber_length"]
+    assert glut.max_isometric_force == pytest.approx(
+        1365 * (V_SUBJECT / V_REFERENCE) * (0.067 / new_length), rel=1e-12)
+    assert glut.max_isometric_force_before == 2000.0
+    assert glut.volume_before == pytest.approx(2000 / 60 * 9.0, rel=1e-12)
+
+
 def _expected_bytes(data: bytes, values) -> bytes:
     """``data`` with, in each muscle's element, the text of each named child
     replaced: an edit made independently of muscleopt's writer."""
