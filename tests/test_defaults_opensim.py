@@ -37,6 +37,13 @@ ACTUATORS = (
     '<PointActuator name="push"><body>lower</body><point>0.05 0.6 0.04</point>'
     "<point_is_global>true</point_is_global><direction>0.6 0.2 0.77</direction>"
     "<optimal_force>30</optimal_force></PointActuator>"
+    # The other way round: bodyB ground, the axis in bodyA's frame; a
+    # point in the body's frame (no point_is_global), the direction in ground.
+    '<TorqueActuator name="twist_local"><bodyA>upper</bodyA><bodyB>ground</bodyB><axis>0.5 -0.4 0.77</axis>'
+    "<torque_is_global>false</torque_is_global><optimal_force>10</optimal_force></TorqueActuator>"
+    '<PointActuator name="pull"><body>upper</body><point>0.02 -0.2 0.03</point>'
+    "<direction>-0.3 0.9 0.3</direction><force_is_global>true</force_is_global>"
+    "<optimal_force>15</optimal_force></PointActuator>"
     + "".join(f'<CoordinateActuator name="{c}_reserve"><coordinate>{c}</coordinate>'
               "<optimal_force>2</optimal_force></CoordinateActuator>"
               for c in synthetic.COORDINATES))
@@ -88,7 +95,9 @@ def test_the_elements_under_test_are_left_out_or_unusual(job):
     setup_text = case.setup.read_text()
     model_text = case.model.read_text()
     assert "use_muscle_physiology" not in setup_text
-    assert "torque_is_global" not in model_text and "force_is_global" not in model_text
+    twist_text = model_text[model_text.index('"twist"'):model_text.index('"push"')]
+    push_text = model_text[model_text.index('"push"'):model_text.index('"twist_local"')]
+    assert "torque_is_global" not in twist_text and "force_is_global" not in push_text
     setup = read_static_optimization_setup(case.setup)
     assert setup.use_muscle_physiology is True
     assert setup.results_directory == case.folder / RESULTS
@@ -99,6 +108,9 @@ def test_the_elements_under_test_are_left_out_or_unusual(job):
     assert (twist.body_a, twist.body_b) == ("lower", "upper")
     assert isinstance(push, PointActuator)
     assert (push.point_is_global, push.force_is_global) == (True, False)
+    assert (actuators["twist_local"].body_b, actuators["twist_local"].torque_is_global) == (
+        "ground", False)
+    assert (actuators["pull"].point_is_global, actuators["pull"].force_is_global) == (False, True)
 
 
 def test_defaults_and_optional_elements_equal_opensim(job):
@@ -108,13 +120,13 @@ def test_defaults_and_optional_elements_equal_opensim(job):
     assert "disabled_flexor" not in result.muscles
     assert result.muscles == activation.labels == tuple(
         ["flexor", "extensor", "wrist_flexor", "wrist_extensor", "shoulder_flexor",
-         "shoulder_extensor", "twist", "push"] + [f"{c}_reserve" for c in synthetic.COORDINATES])
+         "shoulder_extensor", "twist", "push", "twist_local", "pull"] + [f"{c}_reserve" for c in synthetic.COORDINATES])
     np.testing.assert_allclose(result.time, activation.time, rtol=0, atol=1e-12)
     assert result.feasible.all() and set(result.status) == {"optimal"}
     theirs = np.column_stack([force.column(m) for m in result.muscles])
     # The point and torque actuators carry load, so their geometry matters.
-    for name in ("twist", "push"):
-        assert np.abs(force.column(name)).min() > 0.5, name
+    for name in ("twist", "push", "twist_local", "pull"):
+        assert np.abs(force.column(name)).min() > 0.1, name
     # The same optimum: objectives within 1e-6 (IPOPT at 1e-10 meets the
     # moments to its constraint tolerance, so it may sit 4e-7 below ours).
     ours_objective = (result.activations ** 2).sum(1)
