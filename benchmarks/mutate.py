@@ -363,6 +363,49 @@ MUTATIONS += (
              "                      else np.swapaxes(rotation, -1, -2) @ axis)", DEFAULTS),
 )
 
+CACHE = ("tests/test_cache.py",)
+SPLINES = ("tests/test_splines.py",)
+BATCH_ASSESS = ("tests/test_batch.py::test_assess_gates_fail_a_poor_mapping",)
+BATCH_FAST = BATCH_GATES + (
+    "tests/test_batch.py::test_a_target_over_a_gate_is_gate_and_the_others_ok",
+    "tests/test_batch.py::test_a_target_nothing_could_be_optimized_in_fails_as_scale_refuses_it")
+MUTATIONS += (
+    Mutation("batch_skips_not_gated", "muscleopt/batch.py",
+             "if gates.fail_on_skip and metrics.skipped:", "if False:", BATCH_FAST),
+    Mutation("batch_assessment_best_not_worst", "muscleopt/batch.py",
+             "worst = lambda column: float(assessed[column].max()) if len(assessed) else math.nan",
+             "worst = lambda column: float(assessed[column].min()) if len(assessed) else math.nan",
+             BATCH_ASSESS),
+    Mutation("cache_key_without_the_muscles_file", "muscleopt/cache.py",
+             '"muscles_file": _file_digest(muscles_file) if muscles_file is not None else None,',
+             '"muscles_file": None,', CACHE),
+    Mutation("cache_key_without_fiber_range", "muscleopt/cache.py",
+             '"settings": settings_data(settings),',
+             '"settings": {k: v for k, v in settings_data(settings).items() if k != "fiber_range"},',
+             CACHE),
+    Mutation("cache_key_without_the_version", "muscleopt/cache.py",
+             '"format": ENTRY_FORMAT, "muscleopt": __version__,', '"format": ENTRY_FORMAT,', CACHE),
+    Mutation("cache_key_without_the_reference", "muscleopt/cache.py",
+             '"reference": _file_digest(reference),', '"reference": str(reference),', CACHE),
+    Mutation("cache_checksum_without_dtype_and_shape", "muscleopt/cache.py",
+             'digest.update(f"\\0{name}\\0{array.dtype.str}\\0{array.shape}\\0".encode())',
+             'digest.update(f"\\0{name}\\0".encode())', CACHE),
+    Mutation("cache_checksum_not_checked", "muscleopt/cache.py",
+             "if _checksum(meta_bytes, arrays) != checksum:", "if False:", CACHE),
+    Mutation("cache_entry_of_another_key_trusted", "muscleopt/cache.py",
+             'if key is not None and meta.get("key") != key:', "if False:", CACHE),
+    Mutation("spline_cubic_continues_its_end_pieces", "muscleopt/model/splines.py",
+             "return BSpline(knots, coefficients.reshape((n + 2,) + y.shape[1:]), 3, 1)",
+             "return BSpline(knots, coefficients.reshape((n + 2,) + y.shape[1:]), 3, None)", SPLINES),
+    Mutation("spline_taylor_without_factorial", "muscleopt/model/splines.py",
+             "term = term * distance / (power + 1)", "term = term * distance", SPLINES),
+    Mutation("spline_wrong_end_derivatives", "muscleopt/model/splines.py",
+             "orders = list(range(half, k))", "orders = list(range(half - 1, k - 1))", SPLINES),
+    Mutation("spline_cubic_moments_pivots_unrefined", "muscleopt/model/splines.py",
+             "        for _ in range(64):\n            updated = diagonal.copy()",
+             "        for _ in range(1):\n            updated = diagonal.copy()", SPLINES),
+)
+
 
 def _copy_tree(destination: Path) -> None:
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".pytest_cache", ".hypothesis")

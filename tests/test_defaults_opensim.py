@@ -39,14 +39,18 @@ ACTUATORS = (
     "<optimal_force>30</optimal_force></PointActuator>"
     # The other way round: bodyB ground, the axis in bodyA's frame; a
     # point in the body's frame (no point_is_global), the direction in ground.
-    '<TorqueActuator name="twist_local"><bodyA>upper</bodyA><bodyB>ground</bodyB><axis>0.5 -0.4 0.77</axis>'
+    '<TorqueActuator name="twist_local"><bodyA>upper</bodyA><bodyB>ground</bodyB>'
+    "<axis>0.5 -0.4 0.77</axis>"
     "<torque_is_global>false</torque_is_global><optimal_force>10</optimal_force></TorqueActuator>"
     '<PointActuator name="pull"><body>upper</body><point>0.02 -0.2 0.03</point>'
     "<direction>-0.3 0.9 0.3</direction><force_is_global>true</force_is_global>"
     "<optimal_force>15</optimal_force></PointActuator>"
     + "".join(f'<CoordinateActuator name="{c}_reserve"><coordinate>{c}</coordinate>'
               "<optimal_force>2</optimal_force></CoordinateActuator>"
-              for c in synthetic.COORDINATES))
+              for c in synthetic.COORDINATES)
+    # A strong actuator that does not apply force: no unknown either.
+    + '<CoordinateActuator name="disabled_reserve"><appliesForce>false</appliesForce>'
+    "<coordinate>elbow_angle</coordinate><optimal_force>500</optimal_force></CoordinateActuator>")
 # A strong muscle that would take load if it were an unknown.
 DISABLED = synthetic._muscle(
     "disabled_flexor", [synthetic._point("df-o", "/bodyset/upper", "0.04 -0.05 0.0"),
@@ -116,8 +120,9 @@ def test_the_elements_under_test_are_left_out_or_unusual(job):
 def test_defaults_and_optional_elements_equal_opensim(job):
     case, _, (activation, force) = job
     result = static_optimization(read_static_optimization_setup(case.setup))
-    # The disabled muscle is no unknown and no column; the actuators follow the muscles.
-    assert "disabled_flexor" not in result.muscles
+    # The disabled muscle and actuator are no unknowns and no columns; the
+    # actuators follow the muscles.
+    assert "disabled_flexor" not in result.muscles and "disabled_reserve" not in result.muscles
     assert result.muscles == activation.labels == tuple(
         ["flexor", "extensor", "wrist_flexor", "wrist_extensor", "shoulder_flexor",
          "shoulder_extensor", "twist", "push", "twist_local", "pull"] + [f"{c}_reserve" for c in synthetic.COORDINATES])
