@@ -7,12 +7,17 @@ are copied once into a temporary folder; each mutation is applied to that copy
 (never to the working tree), the chosen tests run there with PYTHONPATH
 pointing at the copy and a timeout, and the file is restored. A mutation is
 *killed* when the tests fail, *survived* when they pass; a snippet that is no
-longer in the source is reported as *stale* (update the list).
+longer in the source is reported as *stale* (update the list). A mutation may
+name its own covering tests (files or node ids: the forces, cohort, cache,
+assess and MJCF ones of issue 28, some with OpenSim on synthetic models); the
+others run the fast subset.
 
     .venv/bin/python benchmarks/mutate.py                # all, ../shared hidden
     .venv/bin/python benchmarks/mutate.py --with-shared  # let the tests see ../shared
     .venv/bin/python benchmarks/mutate.py --only fiber_range_ignored,activation_ignored
     .venv/bin/python benchmarks/mutate.py --list
+    .venv/bin/python benchmarks/mutate.py --files muscleopt/batch.py,muscleopt/forces/
+    .venv/bin/python benchmarks/mutate.py --own-tests-off --tests tests/test_batch.py
 
 Exit status: 0 when every mutation is killed, 1 otherwise.
 """
@@ -436,6 +441,8 @@ def _run_tests(root: Path, tests, timeout: float, shared: bool) -> tuple[str, fl
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--only", help="comma-separated mutation names")
+    parser.add_argument("--files", help="comma-separated path prefixes: the mutations of those "
+                                        "files (e.g. muscleopt/forces/,muscleopt/batch.py)")
     parser.add_argument("--tests", nargs="*", default=list(FAST_TESTS),
                         help="test files to run for mutations that name no tests of their own "
                              "(default: the fast subset)")
@@ -453,6 +460,9 @@ def main(argv=None) -> int:
         if unknown:
             parser.error(f"unknown mutations: {', '.join(sorted(unknown))}")
         chosen = [m for m in MUTATIONS if m.name in wanted]
+    if args.files:
+        prefixes = tuple(args.files.split(","))
+        chosen = [m for m in chosen if m.file.startswith(prefixes)]
     if args.list:
         for mutation in chosen:
             print(f"{mutation.name:<36} {mutation.file}")

@@ -9,6 +9,9 @@ tests/synthetic_osim.py moving in all three joints:
 - a PointActuator with <point_is_global> true and no <force_is_global>
   (default false): the point in ground, the direction in the body;
 - a muscle with <appliesForce> false: not an unknown, not a column;
+- no <replace_force_set> (AnalyzeTool's default: false) and no
+  <use_model_force_set> (true), with the reserves in a <force_set_files>
+  file named relative to the setup's folder;
 - a relative <results_directory>, resolved from the setup's folder while
   the working folder is elsewhere.
 """
@@ -45,12 +48,15 @@ ACTUATORS = (
     '<PointActuator name="pull"><body>upper</body><point>0.02 -0.2 0.03</point>'
     "<direction>-0.3 0.9 0.3</direction><force_is_global>true</force_is_global>"
     "<optimal_force>15</optimal_force></PointActuator>"
-    + "".join(f'<CoordinateActuator name="{c}_reserve"><coordinate>{c}</coordinate>'
-              "<optimal_force>2</optimal_force></CoordinateActuator>"
-              for c in synthetic.COORDINATES)
     # A strong actuator that does not apply force: no unknown either.
-    + '<CoordinateActuator name="disabled_reserve"><appliesForce>false</appliesForce>'
+    '<CoordinateActuator name="disabled_reserve"><appliesForce>false</appliesForce>'
     "<coordinate>elbow_angle</coordinate><optimal_force>500</optimal_force></CoordinateActuator>")
+# The reserves come from a force set file, in a folder of its own.
+RESERVES = ("<OpenSimDocument Version='40000'><ForceSet><objects>"
+            + "".join(f'<CoordinateActuator name="{c}_reserve"><coordinate>{c}</coordinate>'
+                      "<optimal_force>2</optimal_force></CoordinateActuator>"
+                      for c in synthetic.COORDINATES)
+            + "</objects></ForceSet></OpenSimDocument>")
 # A strong muscle that would take load if it were an unknown.
 DISABLED = synthetic._muscle(
     "disabled_flexor", [synthetic._point("df-o", "/bodyset/upper", "0.04 -0.05 0.0"),
@@ -75,9 +81,14 @@ def job(tmp_path_factory):
                                    forces=DISABLED + ACTUATORS)
     job = so.prepare(folder / "case", "defaults", source, synthetic.COORDINATES,
                      start=0.3, end=0.4)
+    (job.folder / "forces").mkdir()
+    (job.folder / "forces" / "reserves.xml").write_text(RESERVES)
     text = job.setup.read_text()
-    text, removed = re.subn(r"<use_muscle_physiology>[^<]*</use_muscle_physiology>\n?", "", text)
-    assert removed == 1
+    for tag in ("use_muscle_physiology", "replace_force_set", "use_model_force_set"):
+        text, removed = re.subn(rf"<{tag}>[^<]*</{tag}>\n?", "", text)
+        assert removed == 1, tag
+    text = text.replace("<force_set_files></force_set_files>",
+                        "<force_set_files>forces/reserves.xml</force_set_files>")
     text = text.replace("<results_directory>.</results_directory>",
                         f"<results_directory>{RESULTS}</results_directory>")
     job.setup.write_text(text)
@@ -98,12 +109,17 @@ def test_the_elements_under_test_are_left_out_or_unusual(job):
     case, _, _ = job
     setup_text = case.setup.read_text()
     model_text = case.model.read_text()
-    assert "use_muscle_physiology" not in setup_text
+    for tag in ("use_muscle_physiology", "replace_force_set", "use_model_force_set"):
+        assert tag not in setup_text
     twist_text = model_text[model_text.index('"twist"'):model_text.index('"push"')]
     push_text = model_text[model_text.index('"push"'):model_text.index('"twist_local"')]
     assert "torque_is_global" not in twist_text and "force_is_global" not in push_text
     setup = read_static_optimization_setup(case.setup)
+    # OpenSim's defaults: physiology on; AnalyzeTool keeps the model's forces
+    # (AbstractTool's replace_force_set would be true) and adds the file's.
     assert setup.use_muscle_physiology is True
+    assert (setup.replace_force_set, setup.use_model_force_set) == (False, True)
+    assert setup.force_set_files == (case.folder / "forces" / "reserves.xml",)
     assert setup.results_directory == case.folder / RESULTS
     model = read_osim(case.model)
     actuators = {a.name: a for a in model_force_set(model).actuators}
