@@ -411,6 +411,32 @@ MUTATIONS += (
              "        for _ in range(1):\n            updated = diagonal.copy()", SPLINES),
 )
 
+MUTATIONS += (
+    Mutation("setup_replace_force_set_default_true", "muscleopt/forces/setup.py",
+             'replace_force_set=flag(tool, "replace_force_set", False),',
+             'replace_force_set=flag(tool, "replace_force_set", True),', DEFAULTS),
+    Mutation("setup_use_model_force_set_default_false", "muscleopt/forces/setup.py",
+             'use_model_force_set=flag(analysis, "use_model_force_set", True),',
+             'use_model_force_set=flag(analysis, "use_model_force_set", False),', DEFAULTS),
+    Mutation("setup_force_set_files_from_the_working_folder", "muscleopt/forces/setup.py",
+             'force_set_files=tuple(path.parent / f for f in (force_sets or "").split()),',
+             'force_set_files=tuple(Path(f) for f in (force_sets or "").split()),', DEFAULTS),
+    Mutation("inputs_force_set_file_first", "muscleopt/forces/inputs.py",
+             "        entries += read_force_set_file(file, model.ground).entries\n",
+             "        entries = read_force_set_file(file, model.ground).entries + entries\n", DEFAULTS),
+    Mutation("inputs_model_force_set_replaced", "muscleopt/forces/inputs.py",
+             "entries = () if replace_force_set else model_force_set(model).entries",
+             "entries = ()", DEFAULTS),
+)
+
+MUTATIONS += (
+    Mutation("mujoco_passive_tail_slope_halved", "muscleopt/mechanics/mujoco_muscle.py",
+             "np.where(x <= b, 0.5 * t * t, 0.5 + (x - b) / width))",
+             "np.where(x <= b, 0.5 * t * t, 0.5 + 0.5 * (x - b) / width))", MJCF),
+    Mutation("mujoco_passive_width_off", "muscleopt/mechanics/mujoco_muscle.py",
+             "width = max(MINIMUM_VALUE, b - 1.0)", "width = max(MINIMUM_VALUE, b - 0.9)", MJCF),
+)
+
 
 def _copy_tree(destination: Path) -> None:
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".pytest_cache", ".hypothesis")
