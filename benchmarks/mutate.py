@@ -218,7 +218,8 @@ MUTATIONS = (
 # Issue 28: cohort gates, assess, force scaling, design, MJCF, dynamics, forces inputs.
 BATCH_GATES = ("tests/test_batch.py::test_a_target_exactly_at_a_limit_is_ok_and_just_over_it_is_gate",
                "tests/test_batch.py::test_a_large_decrease_breaches_the_change_gate",
-               "tests/test_batch.py::test_a_nan_assessment_never_passes_the_assessment_gates")
+               "tests/test_batch.py::test_a_nan_assessment_never_passes_the_assessment_gates",
+               "tests/test_batch.py::test_a_skipped_muscle_or_a_fallback_breaches_only_its_gate")
 MUTATIONS += (
     Mutation("batch_rmse_gate_at_the_limit", "muscleopt/batch.py",
              "metrics.worst_rmse_mm > gates.max_rmse_mm:", "metrics.worst_rmse_mm >= gates.max_rmse_mm:",
@@ -375,6 +376,10 @@ BATCH_FAST = BATCH_GATES + (
     "tests/test_batch.py::test_a_target_over_a_gate_is_gate_and_the_others_ok",
     "tests/test_batch.py::test_a_target_nothing_could_be_optimized_in_fails_as_scale_refuses_it")
 MUTATIONS += (
+    Mutation("batch_fallbacks_not_gated", "muscleopt/batch.py",
+             "            if count:\n", "            if False:\n", BATCH_FAST),
+    Mutation("batch_skips_not_counted", "muscleopt/batch.py",
+             "skipped=len(result.muscles) - len(optimized),", "skipped=0,", BATCH_FAST),
     Mutation("batch_skips_not_gated", "muscleopt/batch.py",
              "if gates.fail_on_skip and metrics.skipped:", "if False:", BATCH_FAST),
     Mutation("batch_assessment_best_not_worst", "muscleopt/batch.py",

@@ -620,3 +620,27 @@ def test_a_nan_assessment_never_passes_the_assessment_gates(tall_result):
         "mean fiber length error nan % > 50 %"]
     assessed = replace(metrics, worst_fiber_rmse=0.5, worst_mean_error_percent=50.0)
     assert gate_breaches(assessed, Gates(max_fiber_rmse=0.5, max_mean_error_percent=50)) == []
+
+
+def test_a_skipped_muscle_or_a_fallback_breaches_only_its_gate(cohort):
+    """--fail-on-skip counts the skipped muscles, --fail-on-fallback the
+    muscles fitted by each fallback; neither gate sees the other's."""
+    from dataclasses import replace
+
+    from muscleopt.batch import Gates, gate_breaches, metrics_of
+    from muscleopt.mapping.scale import SKIPPED
+
+    short = _scaled(cohort, "short")
+    both = Gates(fail_on_skip=True, fail_on_fallback=True)
+    assert gate_breaches(metrics_of(short), both) == []
+    first, second = short.optimized[:2]
+    skipped = replace(first, status=SKIPPED, reason="for this test")
+    fallback = replace(second, fit=replace(second.fit, method="tendon_fraction"))
+    changed = {first.muscle: skipped, second.muscle: fallback}
+    result = replace(short, muscles=tuple(changed.get(m.muscle, m) for m in short.muscles))
+    metrics = metrics_of(result)
+    assert (metrics.skipped, metrics.fallbacks["tendon_fraction"]) == (1, 1)
+    assert gate_breaches(metrics, Gates(fail_on_skip=True)) == ["1 muscles skipped"]
+    assert gate_breaches(metrics, Gates(fail_on_fallback=True)) == [
+        "1 muscles through the tendon_fraction fallback"]
+    assert gate_breaches(metrics, Gates()) == []
