@@ -568,7 +568,7 @@ def test_a_target_exactly_at_a_limit_is_ok_and_just_over_it_is_gate(tall_result)
     --max-rmse-mm or --max-change-percent passes; the next float below fails."""
     import math
 
-    from muscleopt.batch import Gates, gate_breaches, metrics_of
+    from muscleopt.cohort.batch import Gates, gate_breaches, metrics_of
 
     metrics = metrics_of(tall_result)
     # The worst rmse, recomputed from the fits themselves.
@@ -591,7 +591,7 @@ def test_a_large_decrease_breaches_the_change_gate(cohort):
     """-45 % of l_o is a change of 45 %: over a 40 % gate, whatever its sign."""
     from dataclasses import replace
 
-    from muscleopt.batch import Gates, gate_breaches, metrics_of
+    from muscleopt.cohort.batch import Gates, gate_breaches, metrics_of
 
     short = _scaled(cohort, "short")
     assert gate_breaches(metrics_of(short), Gates(max_change_percent=20)) == []
@@ -610,7 +610,7 @@ def test_a_nan_assessment_never_passes_the_assessment_gates(tall_result):
     import math
     from dataclasses import replace
 
-    from muscleopt.batch import Gates, gate_breaches, metrics_of
+    from muscleopt.cohort.batch import Gates, gate_breaches, metrics_of
 
     metrics = metrics_of(tall_result)
     unassessed = replace(metrics, worst_fiber_rmse=math.nan, worst_mean_error_percent=math.nan)
@@ -627,7 +627,7 @@ def test_a_skipped_muscle_or_a_fallback_breaches_only_its_gate(cohort):
     muscles fitted by each fallback; neither gate sees the other's."""
     from dataclasses import replace
 
-    from muscleopt.batch import Gates, gate_breaches, metrics_of
+    from muscleopt.cohort.batch import Gates, gate_breaches, metrics_of
     from muscleopt.mapping.scale import SKIPPED
 
     short = _scaled(cohort, "short")

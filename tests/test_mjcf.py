@@ -259,7 +259,7 @@ def test_force_scaling_of_a_general_muscle_is_refused_in_one_line(tmp_path):
     """A <general> muscle keeps its force in gainprm and biasprm: writing a new
     max_isometric_force is refused with the file, line and element; its
     lengthrange and a <muscle>'s force are written."""
-    from muscleopt.io.mjcf_write import write_mjcf_parameters
+    from muscleopt.io.formats.mjcf_write import write_mjcf_parameters
 
     text = ARM.replace(
         "  </actuator>",
