@@ -116,7 +116,8 @@ def model_text(muscles: str | None = None, forces: str = "") -> str:
 <gravity>0 -9.8066499999999994 0</gravity>
 <Ground name="ground"/>
 <BodySet name="bodyset"><objects>
-<Body name="upper"><mass>2.5</mass><mass_center>0.01 -0.12 0.02</mass_center><inertia>{UPPER_INERTIA}</inertia></Body>
+<Body name="upper"><mass>2.5</mass><mass_center>0.01 -0.12 0.02</mass_center>
+<inertia>{UPPER_INERTIA}</inertia></Body>
 <Body name="link"><mass>0</mass><mass_center>0.01 0.02 0</mass_center><inertia>{LINK_INERTIA}</inertia></Body>
 <Body name="lower"><mass>1.2</mass><mass_center>0.02 -0.1 0.01</mass_center><inertia>{LOWER_INERTIA}</inertia>
 <components>{_offset("rotated", "..", "0.01 -0.05 0.02", "0.3 -0.5 0.8")}</components></Body>

@@ -141,7 +141,8 @@ def test_defaults_and_optional_elements_equal_opensim(job):
     assert "disabled_flexor" not in result.muscles and "disabled_reserve" not in result.muscles
     assert result.muscles == activation.labels == tuple(
         ["flexor", "extensor", "wrist_flexor", "wrist_extensor", "shoulder_flexor",
-         "shoulder_extensor", "twist", "push", "twist_local", "pull"] + [f"{c}_reserve" for c in synthetic.COORDINATES])
+         "shoulder_extensor", "twist", "push", "twist_local", "pull"]
+        + [f"{c}_reserve" for c in synthetic.COORDINATES])
     np.testing.assert_allclose(result.time, activation.time, rtol=0, atol=1e-12)
     assert result.feasible.all() and set(result.status) == {"optimal"}
     theirs = np.column_stack([force.column(m) for m in result.muscles])
