@@ -572,12 +572,12 @@ def test_a_target_exactly_at_a_limit_is_ok_and_just_over_it_is_gate(tall_result)
 
     metrics = metrics_of(tall_result)
     # The worst rmse, recomputed from the fits themselves.
-    worst = max(1000.0 * m.fit.rmse for m in tall_result.optimized)
-    assert metrics.worst_rmse_mm == worst > 0
+    worst, muscle = max((1000.0 * m.fit.rmse, m.muscle) for m in tall_result.optimized)
+    assert (metrics.worst_rmse_mm, metrics.worst_rmse_muscle) == (worst, muscle) and worst > 0
     assert gate_breaches(metrics, Gates(max_rmse_mm=worst)) == []
     below = math.nextafter(worst, 0.0)
     assert gate_breaches(metrics, Gates(max_rmse_mm=below)) == [
-        f"rmse {worst:.3g} mm > {below:g} mm"]
+        f"{muscle}: rmse {worst:.3g} mm > {below:g} mm"]
     change = max(abs(100.0 * (m.optimal_fiber_length - m.target_optimal_fiber_length_before)
                      / m.target_optimal_fiber_length_before) for m in tall_result.optimized)
     assert metrics.max_change_percent_optimal_fiber_length == pytest.approx(change, rel=1e-12)
@@ -601,7 +601,8 @@ def test_a_large_decrease_breaches_the_change_gate(cohort):
     result = replace(short, muscles=tuple(shrunk if m is first else m for m in short.muscles))
     metrics = metrics_of(result)
     assert metrics.max_change_percent_optimal_fiber_length == pytest.approx(45.0, rel=1e-12)
-    assert gate_breaches(metrics, Gates(max_change_percent=40)) == ["|change of l_o| 45 % > 40 %"]
+    assert gate_breaches(metrics, Gates(max_change_percent=40)) == [
+        f"{first.muscle}: |change of l_o| 45 % > 40 %"]
 
 
 def test_a_nan_assessment_never_passes_the_assessment_gates(tall_result):
@@ -615,9 +616,9 @@ def test_a_nan_assessment_never_passes_the_assessment_gates(tall_result):
     metrics = metrics_of(tall_result)
     unassessed = replace(metrics, worst_fiber_rmse=math.nan, worst_mean_error_percent=math.nan)
     assert gate_breaches(unassessed, Gates(max_fiber_rmse=0.5)) == [
-        "normalized fiber length rmse nan > 0.5"]
+        "no muscle assessed: normalized fiber length rmse nan > 0.5"]
     assert gate_breaches(unassessed, Gates(max_mean_error_percent=50)) == [
-        "mean fiber length error nan % > 50 %"]
+        "no muscle assessed: mean fiber length error nan % > 50 %"]
     assessed = replace(metrics, worst_fiber_rmse=0.5, worst_mean_error_percent=50.0)
     assert gate_breaches(assessed, Gates(max_fiber_rmse=0.5, max_mean_error_percent=50)) == []
 
@@ -640,7 +641,7 @@ def test_a_skipped_muscle_or_a_fallback_breaches_only_its_gate(cohort):
     result = replace(short, muscles=tuple(changed.get(m.muscle, m) for m in short.muscles))
     metrics = metrics_of(result)
     assert (metrics.skipped, metrics.fallbacks["tendon_fraction"]) == (1, 1)
-    assert gate_breaches(metrics, Gates(fail_on_skip=True)) == ["1 muscles skipped"]
+    assert gate_breaches(metrics, Gates(fail_on_skip=True)) == [f"1 muscles skipped ({first.muscle})"]
     assert gate_breaches(metrics, Gates(fail_on_fallback=True)) == [
         "1 muscles through the tendon_fraction fallback"]
     assert gate_breaches(metrics, Gates()) == []
