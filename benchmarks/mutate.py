@@ -370,7 +370,7 @@ MUTATIONS += (
              "                      else np.swapaxes(rotation, -1, -2) @ axis)", DEFAULTS),
 )
 
-CACHE = ("tests/test_cache.py",)
+CACHE = ("tests/test_cache.py", "tests/test_cache_keys.py")
 SPLINES = ("tests/test_splines.py",)
 BATCH_ASSESS = ("tests/test_batch.py::test_assess_gates_fail_a_poor_mapping",)
 BATCH_FAST = BATCH_GATES + (
