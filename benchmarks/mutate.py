@@ -16,7 +16,7 @@ others run the fast subset.
     .venv/bin/python benchmarks/mutate.py --with-shared  # let the tests see ../shared
     .venv/bin/python benchmarks/mutate.py --only fiber_range_ignored,activation_ignored
     .venv/bin/python benchmarks/mutate.py --list
-    .venv/bin/python benchmarks/mutate.py --files muscleopt/batch.py,muscleopt/forces/
+    .venv/bin/python benchmarks/mutate.py --files muscleopt/cohort/,muscleopt/forces/
     .venv/bin/python benchmarks/mutate.py --own-tests-off --tests tests/test_batch.py
 
 Exit status: 0 when every mutation is killed, 1 otherwise.
@@ -474,7 +474,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--only", help="comma-separated mutation names")
     parser.add_argument("--files", help="comma-separated path prefixes: the mutations of those "
-                                        "files (e.g. muscleopt/forces/,muscleopt/batch.py)")
+                                        "files (e.g. muscleopt/forces/,muscleopt/cohort/batch.py)")
     parser.add_argument("--tests", nargs="*", default=list(FAST_TESTS),
                         help="test files to run for mutations that name no tests of their own "
                              "(default: the fast subset)")
