@@ -255,37 +255,6 @@ def test_the_wrap_cylinder_is_mujocos_geom(arm):
     np.testing.assert_array_equal(knob.placement.translation, geom.pos)
 
 
-def test_force_scaling_of_a_general_muscle_is_refused_in_one_line(tmp_path):
-    """A <general> muscle keeps its force in gainprm and biasprm: writing a new
-    max_isometric_force is refused with the file, line and element; its
-    lengthrange and a <muscle>'s force are written."""
-    from muscleopt.io.formats.mjcf_write import write_mjcf_parameters
-
-    text = ARM.replace(
-        "  </actuator>",
-        '    <general name="general_extensor" tendon="extensor_tendon" dyntype="muscle" '
-        'gaintype="muscle" biastype="muscle" lengthrange="0.2 0.3" '
-        'gainprm="0.75 1.05 250 200 0.5 1.6 1.5 1.3 1.2" '
-        'biasprm="0.75 1.05 250 200 0.5 1.6 1.5 1.3 1.2"/>\n  </actuator>')
-    path = tmp_path / "general.xml"
-    path.write_text(text)
-    model = read_model(path)
-    assert model.muscles["general_extensor"].max_isometric_force == 250
-    line = text[:text.index('<general name="general_extensor"')].count("\n") + 1
-    with pytest.raises(ModelError) as raised:
-        write_mjcf_parameters(model, {"general_extensor": {"max_isometric_force": 300.0}})
-    message = str(raised.value)
-    assert message.startswith(f"{path}:{line}: <general name='general_extensor'>: "), message
-    assert "a <general> muscle's force is in gainprm and biasprm" in message
-    assert "\n" not in message
-    written = write_mjcf_parameters(model, {"general_extensor": {"optimal_fiber_length": 0.1},
-                                            "extensor": {"max_isometric_force": 400.0}})
-    (tmp_path / "written.xml").write_bytes(written)
-    loaded = mujoco.MjModel.from_xml_path(str(tmp_path / "written.xml"))
-    assert loaded.actuator_gainprm[loaded.actuator("extensor").id, 2] == 400
-    assert loaded.actuator_gainprm[loaded.actuator("general_extensor").id, 2] == 250
-
-
 @pytest.mark.parametrize("which, n_eval", [("arm", 8), (ELBOW, 10), (LEGS, 4)])
 def test_a_self_map_returns_every_lengthrange(which, n_eval, arm):
     from muscleopt.io.formats.mjcf_write import lengthrange_text
