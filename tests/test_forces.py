@@ -280,7 +280,7 @@ def test_activation_squared_solves_every_arm26_frame_at_once(arm26, monkeypatch)
     """p = 2 on the arm26 motion needs no per-frame (scipy) solve."""
     import muscleopt.forces.sharing as sharing
 
-    def per_frame(matrix, moments, low, high, criterion, exponent, frames):
+    def per_frame(matrix, moments, low, high, exponent, frames):
         assert len(frames) == 0, f"frames {list(frames)} fell back to the per-frame solve"
         return iter(())
 

@@ -37,7 +37,8 @@ from muscleopt.errors import UserError
               help="With MODEL.xml: the last time (s) of the window (default: the motion's).")
 @click.option("--results-dir", type=click.Path(file_okay=False), default=None,
               help="Folder for the outputs (default: each setup's results_directory; with "
-                   "MODEL.xml the current folder; made if missing).")
+                   "MODEL.xml the current folder); made if missing (its parent must exist), as "
+                   "OpenSim's AnalyzeTool makes it.")
 @click.option("--criterion", type=click.Choice(["activation-squared", "activation"]), default=None,
               help="Sum of a^p (the setup's activation_exponent) or sum of a (an LP); default "
                    "from the setup's exponent (1: the LP).")
@@ -71,12 +72,17 @@ def forces(obj, mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff, 
            end_time, results_dir, criterion, passive, actuator_files, reserves, moments_file,
            plots_folder, strict, force):
     """Muscle activations and forces that produce the motion's joint moments
-    (OpenSim's static optimization), written as OpenSim writes them: from an
+    (OpenSim's static optimization: minimal sum of |x|^p over every muscle
+    activation and actuator control), written as OpenSim writes them: from an
     OpenSim AnalyzeTool setup (--setup), or for an MJCF model and a motion
-    (MuJoCo's inverse dynamics, muscle gains and moment arms).
+    (MuJoCo's inverse dynamics, muscle gains and moment arms). From a setup,
+    <name>_StaticOptimization_certificate.sto goes beside them: per frame the
+    objective, its duality gap and KKT residual, and a status (0 optimal,
+    1 infeasible, 2 not proven optimal).
 
     \b
     Examples:
+      muscleopt forces --setup ../shared/models/opensim-static-optimization/arm26_Setup_StaticOptimization.xml --results-dir so_results --reserves 10
       muscleopt forces --setup arm26_Setup_StaticOptimization.xml --results-dir so_results
       muscleopt forces myoelbow_2dof6muscles.xml --motion elbow.csv --results-dir so_results
     """
@@ -99,7 +105,7 @@ def forces(obj, mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff, 
     from muscleopt.forces.setup import (read_static_optimization_setup,
                                         static_optimization_inputs,
                                         static_optimization_outputs)
-    from muscleopt.forces.storage import activation_bytes, force_bytes
+    from muscleopt.forces.storage import activation_bytes, certificate_bytes, force_bytes
     from muscleopt.io import read_osim
     from muscleopt.io.external_loads import external_loads_datafile
     from muscleopt.io.files import check_outputs, write_all_atomically
@@ -108,6 +114,9 @@ def forces(obj, mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff, 
         if not Path(path).is_file():
             kind = "setup file" if path in setup_files else "file"
             raise UserError(f"{path}: no such {kind}")
+    if reserves is not None and not (math.isfinite(reserves) and reserves > 0):
+        raise UserError(f"--reserves {reserves:g}: the optimal force must be a finite number "
+                        "above 0 (N m, or N)")
     if moments_file is not None and len(setup_files) > 1:
         raise UserError(f"{moments_file}: --moments holds one trial's moments; give one --setup "
                         f"with it (got {len(setup_files)})")
@@ -117,10 +126,9 @@ def forces(obj, mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff, 
 
         if plots_folder.exists() and not plots_folder.is_dir():
             raise UserError(f"{plots_folder}: --plots must be a folder, and this is a file")
-        if not (plots_folder.parent if str(plots_folder.parent) else Path(".")).is_dir():
-            raise UserError(f"{plots_folder}: the folder {plots_folder.parent} does not exist")
     several = len(setup_files) > 1
     jobs, checked, folders_made = [], [], []
+    results_made, planned = [], {}  # results folders to make; outputs into them: path -> option
     inputs = [*setup_files, *actuator_files, moments_file]
     for setup_file in setup_files:
         setup = read_static_optimization_setup(setup_file)
@@ -131,12 +139,24 @@ def forces(obj, mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff, 
         if exponent is not None:
             setup = replace(setup, activation_exponent=exponent)
         folder = Path(results_dir) if results_dir is not None else setup.results_directory
+        if folder.exists() and not folder.is_dir():
+            raise UserError(f"{folder}: the results folder is a file")
         if not folder.is_dir():
-            raise UserError(f"{folder}: the results folder does not exist")
-        outputs = [folder / f"{setup.name}_StaticOptimization_activation.sto",
-                   folder / f"{setup.name}_StaticOptimization_force.sto"]
+            parent = folder.parent if str(folder.parent) else Path(".")
+            if not parent.is_dir():
+                raise UserError(f"{folder}: cannot make the results folder: {parent} does "
+                                "not exist")
+            results_made.append(folder)
+        outputs = [folder / f"{setup.name}_StaticOptimization_{kind}.sto"
+                   for kind in ("activation", "force", "certificate")]
         where = f"{setup_file}: results" if several else "results"
-        checked.extend((where, path) for path in outputs)
+        if folder.is_dir():
+            checked.extend((where, path) for path in outputs)
+        else:  # a folder to make holds nothing yet: only the names given twice are refused
+            for path in outputs:
+                if path in planned:
+                    raise UserError(f"{path}: given as both {planned[path]} and {where}")
+                planned[path] = where
         plots = None
         if plots_folder is not None:
             plots = plots_folder / setup.name if several else plots_folder
@@ -148,6 +168,10 @@ def forces(obj, mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff, 
             else:
                 folders_made += [plots_folder, plots] if several else [plots]
         jobs.append((setup, outputs, plots))
+    if plots_folder is not None:  # its parent may be a results folder about to be made
+        parent = plots_folder.parent if str(plots_folder.parent) else Path(".")
+        if not parent.is_dir() and parent not in results_made:
+            raise UserError(f"{plots_folder}: the folder {plots_folder.parent} does not exist")
     # An output is never an input (nor reached through a symlink to one), and
     # no output is named like a folder --plots would make.
     check_outputs(checked, inputs, force=force)
@@ -176,22 +200,30 @@ def forces(obj, mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff, 
                 sharing.coordinates, sharing.missing_moment[f], shown[f]) if s)
             click.echo(f"warning: {prefix}t = {sharing.time[f]:.6f} s: the muscles cannot "
                        f"produce the moments; missing {missing}", err=True)
+        unproven = [f for f, word in enumerate(sharing.status)
+                    if word not in ("optimal", "infeasible")]
+        for f in unproven:
+            click.echo(f"warning: {prefix}t = {sharing.time[f]:.6f} s: not proven optimal "
+                       f"({sharing.status[f]}; duality gap {sharing.duality_gap[f]:.3g}, KKT "
+                       f"residual {sharing.kkt_residual[f]:.3g})", err=True)
         try:
             contents += [(outputs[0], activation_bytes(sharing, setup.output_precision)),
-                         (outputs[1], force_bytes(sharing, table, setup.output_precision))]
+                         (outputs[1], force_bytes(sharing, table, setup.output_precision)),
+                         (outputs[2], certificate_bytes(sharing, setup.output_precision))]
         except UserError as error:
             raise UserError(f"{prefix or f'{setup.file}: '}{error}") from None
-        written = f"{outputs[0]} and {outputs[1]}"
+        written = f"{outputs[0]}, {outputs[1]} and {outputs[2]}"
         if plots is not None:
             drawn = [(plots / name, png_bytes(make())) for name, make in figures(sharing)]
             contents += drawn
             folders.append(plots)
             written += f", and {len(drawn)} figures in {plots}"
         lines.append(f"{prefix}{len(sharing.time)} frames, {len(sharing.infeasible_frames)} "
-                     f"infeasible; wrote {written}")
+                     f"infeasible" + (f", {len(unproven)} not proven optimal" if unproven else "")
+                     + f"; wrote {written}")
     made = []
     try:
-        for folder in dict.fromkeys([plots_folder] + folders if folders else []):
+        for folder in dict.fromkeys(results_made + ([plots_folder] + folders if folders else [])):
             try:
                 folder.mkdir()  # only now: a refused or failed run leaves no folder
                 made.append(folder)

@@ -135,6 +135,12 @@ def read_static_optimization_setup(path) -> StaticOptimizationSetup:
     results, _ = text(tool, "results_directory")
     name = tool.get("name") or path.stem
     check_output_name(name, str(path), tool.sourceline)
+    # The range is checked before int(): int(inf) and int(nan) raise.
+    precision = number(tool, "output_precision", 8)
+    if not (0 <= precision <= 40 and precision == int(precision)):
+        raise ModelError(f"<output_precision> {precision:g} is not a whole number 0..40",
+                         str(path), text(tool, "output_precision")[1])
+    precision = int(precision)
     setup = StaticOptimizationSetup(
         name=name, file=path, model_file=required_file("model_file"),
         coordinates_file=required_file("coordinates_file"),
@@ -148,14 +154,12 @@ def read_static_optimization_setup(path) -> StaticOptimizationSetup:
         force_set_files=tuple(path.parent / f for f in (force_sets or "").split()),
         replace_force_set=flag(tool, "replace_force_set", False),
         use_model_force_set=flag(analysis, "use_model_force_set", True),
-        output_precision=int(number(tool, "output_precision", 8)),
+        output_precision=precision,
         step_interval=step_interval, analysis_window=analysis_window)
-    if not 0 <= setup.output_precision <= 40:
-        raise ModelError(f"<output_precision> {setup.output_precision} is not 0..40", str(path),
-                         text(tool, "output_precision")[1])
-    if setup.activation_exponent <= 0:
-        raise ModelError(f"<activation_exponent> {setup.activation_exponent:g} must be positive",
-                         str(path), text(analysis, "activation_exponent")[1])
+    # Every p > 0 is OpenSim's sum |x|^p; "nan <= 0" is False, hence the isfinite.
+    if not (math.isfinite(setup.activation_exponent) and setup.activation_exponent > 0):
+        raise ModelError(f"<activation_exponent> {setup.activation_exponent:g} must be a finite "
+                         "number above 0", str(path), text(analysis, "activation_exponent")[1])
     for tag, value in (("initial_time", setup.initial_time), ("final_time", setup.final_time)):
         if text(tool, tag)[0] is not None and not math.isfinite(value):
             raise ModelError(f"<{tag}> {value:g} is not a finite time", str(path),

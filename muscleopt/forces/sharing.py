@@ -27,12 +27,17 @@ As OpenSim 4.6's StaticOptimization with use_muscle_physiology
   inverse-dynamics forces through the coupling, tau_j + sum_d (dq_d/dq_j)
   tau_d, as the constraint forces transmit them (coupled_motion,
   unconstrained_moments).
-* Objective: sum |a_i|^p (activation_exponent, default 2).
+* Objective: sum |x_i|^p over every unknown, muscle activations and
+  actuator controls alike, |x| for a control that may be negative
+  (StaticOptimizationTarget::objectiveFunc; activation_exponent p,
+  default 2, any p > 0). Each frame carries a certificate: the
+  objective, the duality gap at its multipliers and the KKT residual.
 
 Units: metres, seconds, newtons, N m for moments.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -114,6 +119,12 @@ class ForceSharing:
     passive: bool = False
     moment_arms: np.ndarray | None = None
     actuators: tuple[str, ...] = ()  # the names among ``muscles`` that are actuators
+    # The certificate per frame (ActivationSolution): sum |x|^p, duality gap,
+    # KKT residual, max |A x - tau|.
+    objective: np.ndarray | None = None
+    duality_gap: np.ndarray | None = None
+    kkt_residual: np.ndarray | None = None
+    moment_residual: np.ndarray | None = None
 
     @property
     def infeasible_frames(self) -> np.ndarray:
@@ -256,123 +267,366 @@ def muscle_capacities(skeleton: Skeleton, trajectories: CoordinateTrajectories,
                             maximum, use_muscle_physiology)
 
 
-def share_forces(capacities: MuscleCapacities, moments: np.ndarray,
-                 criterion: str = "activation-squared", exponent: float = 2.0,
-                 passive: bool = False) -> ForceSharing:
-    """Activations and forces at every frame. ``moments`` (F, C): the
-    inverse-dynamics moments of ``capacities.coordinates``. ``criterion``
-    "activation-squared" minimizes sum a^exponent (a QP for 2, solved exactly
-    for all frames at once by an active-set method; SLSQP for a frame where
-    that does not settle and for other exponents), "activation" sum a (an
-    LP, HiGHS). A frame the muscles cannot balance is solved in the
-    bounded least-squares sense and reported with its missing moment.
-    ``passive`` (Kaufman et al. 1991): each muscle's passive force acts too,
-    a known force per frame whose moments leave the active part less to
-    produce; OpenSim never includes it."""
-    if criterion not in CRITERIA:
-        raise ValueError(f"criterion {criterion!r}: one of {', '.join(CRITERIA)}")
-    matrix = capacities.moment_matrix()
+def check_exponent(exponent) -> float:
+    """The activation exponent p as a float: finite and positive (OpenSim's
+    objective sum |x|^p is defined for any such p)."""
+    value = float(exponent)
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"activation exponent {exponent!r}: must be a finite number above 0")
+    return value
+
+
+@dataclass(frozen=True)
+class ActivationSolution:
+    """Per frame (F frames, M unknowns, C coordinates): ``activations`` (F, M);
+    ``missing_moment`` (F, C), 0 where feasible; ``status`` (F,) "optimal",
+    "infeasible" or the solver's word; ``feasible`` (F,) bool; and the
+    certificate: ``objective`` (F,) sum |x|^p, ``duality_gap`` (F,) the
+    objective minus the Lagrangian dual bound at the frame's multipliers
+    (>= 0 up to round-off; 0 proves the optimum for p >= 1), ``kkt_residual``
+    (F,) the largest violation of the optimality conditions relative to the
+    largest gradient, ``moment_residual`` (F,) max |A x - tau| (N m or N).
+    Gap and KKT residual are NaN on infeasible frames."""
+
+    activations: np.ndarray
+    missing_moment: np.ndarray
+    status: tuple[str, ...]
+    feasible: np.ndarray
+    objective: np.ndarray
+    duality_gap: np.ndarray
+    kkt_residual: np.ndarray
+    moment_residual: np.ndarray
+
+
+def optimal_activations(force_per_activation: np.ndarray, moment_arms: np.ndarray,
+                        moments: np.ndarray, low: np.ndarray, high: np.ndarray,
+                        exponent: float = 2.0,
+                        fixed_forces: np.ndarray | None = None) -> ActivationSolution:
+    """The force-sharing problem of every frame, OpenSim's
+    StaticOptimizationTarget: min sum_i |x_i|^p over every unknown (muscle
+    activations and actuator controls alike) subject to
+    sum_i r_ij (F1_i x_i + fixed_i) = tau_j and low_i <= x_i <= high_i.
+
+    ``force_per_activation`` (F, M) F1 (N, or the actuator's optimal force),
+    ``moment_arms`` (F, M, C) (m, or N m per N), ``moments`` (F, C) tau,
+    ``low``/``high`` (M,) control bounds (may be infinite), ``exponent`` p
+    > 0, ``fixed_forces`` (F, M) forces that act whatever x (passive fiber
+    forces, a MuJoCo muscle's bias; N). p = 2: one batched exact active-set
+    solve over all frames; p = 1: an LP in split variables x = x+ - x-
+    (HiGHS); other p (and frames the batched solve leaves): SLSQP per frame,
+    each checked by its certificate."""
+    exponent = check_exponent(exponent)
+    force_per_activation = np.asarray(force_per_activation, dtype=float)
+    moment_arms = np.asarray(moment_arms, dtype=float)
     moments = np.asarray(moments, dtype=float)
-    passive_forces = (capacities.passive_force if passive
-                      else np.zeros_like(capacities.passive_force))
-    active_moments = moments - capacities.passive_moments() if passive else moments
-    frames, muscles = capacities.force_per_activation.shape
-    low, high = capacities.minimum_activation, capacities.maximum_activation
-    activations = np.empty((frames, muscles))
+    if fixed_forces is not None:
+        moments = moments - np.einsum("fmc,fm->fc", moment_arms, fixed_forces)
+    matrix = np.einsum("fmc,fm->fcm", moment_arms, force_per_activation)
+    return solve_sharing(matrix, moments, np.asarray(low, float), np.asarray(high, float),
+                         exponent)
+
+
+def solve_sharing(matrix: np.ndarray, moments: np.ndarray, low: np.ndarray, high: np.ndarray,
+                  exponent: float) -> ActivationSolution:
+    """:func:`optimal_activations` on the moment matrix A (F, C, M) per unit
+    x and the moments tau (F, C) the unknowns must produce."""
+    exponent = check_exponent(exponent)
+    frames, _, muscles = matrix.shape
+    activations = np.zeros((frames, muscles))
+    multipliers = np.full(moments.shape, np.nan)
     missing = np.zeros_like(moments)
     status = ["optimal"] * frames
     feasible = np.ones(frames, dtype=bool)
     solved = np.zeros(frames, dtype=bool)
-    if criterion == "activation-squared" and exponent == 2.0:
-        activations, solved = least_norm_activations(matrix, active_moments, low, high)
+    if exponent == 2.0:
+        activations, solved = least_norm_activations(matrix, moments, low, high)
         if not solved.all() and solved.any():
             # A second try from the nearest earlier settled frame's bound set.
             earlier = np.maximum.accumulate(np.where(solved, np.arange(frames), 0))
             retry = np.flatnonzero(~solved)
-            again, settled = least_norm_activations(matrix[retry], active_moments[retry],
+            again, settled = least_norm_activations(matrix[retry], moments[retry],
                                                     low, high, activations[earlier[retry]])
             activations[retry[settled]] = again[settled]
             solved[retry[settled]] = True
-    for f, solution, gap, word in _share_per_frame(matrix, active_moments, low, high, criterion,
-                                                   exponent, np.flatnonzero(~solved)):
+    for f, solution, gap, word, duals in _share_per_frame(matrix, moments, low, high, exponent,
+                                                          np.flatnonzero(~solved)):
         activations[f], status[f] = solution, word
-        if gap is not None:  # the bounded muscles cannot produce the moments
+        if duals is not None:
+            multipliers[f] = duals
+        if gap is not None:  # the bounded unknowns cannot produce the moments
             feasible[f], missing[f] = False, gap
-    forces = activations * capacities.force_per_activation + passive_forces
+    objective, duality_gap, kkt, residual = certificate(matrix, moments, low, high, activations,
+                                                        exponent, multipliers)
+    # Where the free unknowns do not determine the multipliers (a degenerate
+    # optimum, or one at capacity), fit them with the bound multipliers' signs.
+    doubtful = np.flatnonzero(feasible & ~_certified_frames(objective, duality_gap, kkt))
+    if doubtful.size:
+        refit = np.full((doubtful.size, moments.shape[1]), np.nan)
+        for k, f in enumerate(doubtful):
+            refit[k] = _signed_multipliers(matrix[f], low, high, activations[f], exponent)
+        again = certificate(matrix[doubtful], moments[doubtful], low, high,
+                            activations[doubtful], exponent, refit)
+        better = again[1] < duality_gap[doubtful]
+        duality_gap[doubtful[better]] = again[1][better]
+        kkt[doubtful[better]] = again[2][better]
+    duality_gap[~feasible] = np.nan
+    kkt[~feasible] = np.nan
+    for f in np.flatnonzero(feasible):
+        # The certificate decides (SLSQP ends on "Iteration limit reached" or
+        # "Positive directional derivative" at optima it cannot improve).
+        if _certified(objective[f], duality_gap[f], kkt[f]):
+            status[f] = "optimal"
+        elif status[f] == "optimal":
+            status[f] = "not optimal"
+    return ActivationSolution(activations, missing, tuple(status), feasible, objective,
+                              duality_gap, kkt, residual)
+
+
+def share_forces(capacities: MuscleCapacities, moments: np.ndarray,
+                 criterion: str = "activation-squared", exponent: float = 2.0,
+                 passive: bool = False) -> ForceSharing:
+    """Activations and forces at every frame (:func:`optimal_activations`
+    on the capacities). ``moments`` (F, C): the inverse-dynamics moments of
+    ``capacities.coordinates``. ``criterion`` "activation-squared" minimizes
+    sum |x|^exponent, "activation" sum |x| (exponent 1, an LP). A frame the
+    unknowns cannot balance is solved in the bounded least-squares sense and
+    reported with its missing moment. ``passive`` (Kaufman et al. 1991):
+    each muscle's passive force acts too, a known force per frame whose
+    moments leave the active part less to produce; OpenSim never includes
+    it."""
+    if criterion not in CRITERIA:
+        raise ValueError(f"criterion {criterion!r}: one of {', '.join(CRITERIA)}")
+    exponent = 1.0 if criterion == "activation" else check_exponent(exponent)
+    moments = np.asarray(moments, dtype=float)
+    passive_forces = (capacities.passive_force if passive
+                      else np.zeros_like(capacities.passive_force))
+    solution = optimal_activations(capacities.force_per_activation, capacities.moment_arms,
+                                   moments, capacities.minimum_activation,
+                                   capacities.maximum_activation, exponent,
+                                   passive_forces if passive else None)
+    forces = solution.activations * capacities.force_per_activation + passive_forces
     return ForceSharing(capacities.time, capacities.muscles, capacities.coordinates, criterion,
-                        1.0 if criterion == "activation" else exponent, activations, forces,
-                        moments, missing, tuple(status), feasible, passive_forces, passive,
-                        moment_arms=capacities.moment_arms)
+                        exponent, solution.activations, forces, moments,
+                        solution.missing_moment, solution.status, solution.feasible,
+                        passive_forces, passive, moment_arms=capacities.moment_arms,
+                        objective=solution.objective, duality_gap=solution.duality_gap,
+                        kkt_residual=solution.kkt_residual,
+                        moment_residual=solution.moment_residual)
 
 
-def _share_per_frame(matrix, moments, low, high, criterion, exponent, frames):
-    """The frames the batched QP left (every frame of the LP and of p != 2),
-    one at a time: (frame, activations, missing moment or None, status). A
-    bounded least squares decides whether the moments are reachable, then
-    HiGHS or SLSQP (warm-started at the previous frame's answer, refined to
-    the exact QP optimum when p = 2)."""
+# A frame is certified optimal when its duality gap is within this fraction of
+# max(1, objective), or (p < 1, where the dual bound is loose) its KKT
+# residual within KKT_TOLERANCE.
+GAP_TOLERANCE = 1e-8
+KKT_TOLERANCE = 1e-6
+
+
+def _certified(objective: float, gap: float, kkt: float) -> bool:
+    return bool(gap <= GAP_TOLERANCE * max(1.0, abs(objective)) or kkt <= KKT_TOLERANCE)
+
+
+def _certified_frames(objective, gap, kkt) -> np.ndarray:
+    with np.errstate(invalid="ignore"):
+        return (gap <= GAP_TOLERANCE * np.maximum(1.0, np.abs(objective))) | (kkt <= KKT_TOLERANCE)
+
+
+def _signed_multipliers(A, low, high, a, exponent) -> np.ndarray:
+    """lambda (C,) of one frame by bounded least squares: A^T lambda equals
+    the gradient on the free unknowns, and lies below it at a lower bound
+    (above at an upper one) by a multiplier >= 0."""
+    from scipy.optimize import lsq_linear
+
+    coordinates, muscles = A.shape
+    width = np.maximum(1.0, np.abs(a))
+    at_low, at_high = a <= low + 1e-9 * width, a >= high - 1e-9 * width
+    gradient = _gradient(a, exponent)
+    if exponent == 1.0:  # one-sided slopes at 0: +1 going up, -1 going down
+        gradient = np.where(a == 0, np.where(at_low, 1.0, np.where(at_high, -1.0, 0.0)),
+                            gradient)
+    rows = ~(at_low & at_high) & ~((a == 0) & (exponent <= 1.0) & ~(at_low | at_high))
+    bound = np.flatnonzero(rows & (at_low | at_high))
+    system = np.zeros((muscles, coordinates + bound.size))
+    system[:, :coordinates] = A.T
+    system[bound, coordinates + np.arange(bound.size)] = np.where(at_low[bound], 1.0, -1.0)
+    lower = np.concatenate([np.full(coordinates, -np.inf), np.zeros(bound.size)])
+    fit = lsq_linear(system[rows], gradient[rows], bounds=(lower, np.inf), method="bvls",
+                     tol=1e-14)
+    return fit.x[:coordinates]
+
+
+def _share_per_frame(matrix, moments, low, high, exponent, frames):
+    """The frames the batched QP left (every frame of p != 2), one at a
+    time: (frame, activations, missing moment or None, status, multipliers
+    or None). A bounded least squares decides whether the moments are
+    reachable (within FEASIBILITY_TOLERANCE); then HiGHS (p = 1) or SLSQP
+    (warm-started at the previous frame's answer, refined to the exact QP
+    optimum when p = 2) meets them; a frame reachable only within the
+    tolerance is solved for the nearest reachable moments."""
     if len(frames) == 0:
         return
-    from scipy.optimize import linprog, lsq_linear, minimize  # slow import, kept off start-up
+    from scipy.optimize import lsq_linear  # slow import, kept off start-up
 
-    muscles = matrix.shape[2]
-    bounds = list(zip(low, high))
     guess = None
     for f in frames:
         A, tau = matrix[f], moments[f]
-        scale = max(1.0, np.abs(tau).max())
+        scale = max(1.0, np.abs(tau).max(initial=0.0))
         reachable = lsq_linear(A, tau, bounds=(low, high), method="bvls", tol=1e-14)
         gap = tau - A @ reachable.x
-        if np.abs(gap).max() > FEASIBILITY_TOLERANCE * scale:
-            yield f, reachable.x, gap, "infeasible"
+        if np.abs(gap).max(initial=0.0) > FEASIBILITY_TOLERANCE * scale:
+            yield f, reachable.x, gap, "infeasible", None
             continue
-        if criterion == "activation":
-            result = linprog(np.ones(muscles), A_eq=A, b_eq=tau, bounds=bounds, method="highs")
-            if result.status != 0:
-                yield f, reachable.x, gap, result.message
-            else:
-                yield f, result.x, None, "optimal"
+        # Beyond round-off (at capacity, within the tolerance): solve for the
+        # nearest moments the bounded unknowns produce.
+        exact = np.abs(gap).max(initial=0.0) <= 1e-12 * scale
+        for target in ((tau, A @ reachable.x) if exact else (A @ reachable.x,)):
+            solution, duals, word = (_linear_program(A, target, low, high) if exponent == 1.0
+                                     else _smooth_program(A, target, low, high, exponent,
+                                                          guess))
+            if word != "infeasible":
+                break
+        if word == "infeasible" or solution is None or np.abs(
+                A @ solution - tau).max(initial=0.0) > FEASIBILITY_TOLERANCE * scale:
+            # The solver failed or left the moments: the reachable answer stays.
+            yield f, reachable.x, None, word if word != "optimal" else "not optimal", None
             continue
-        if guess is None:  # the least-norm activations, clipped
-            guess = np.clip(np.linalg.lstsq(A, tau, rcond=None)[0], low, high)
-        result = minimize(lambda a: np.sum(np.abs(a) ** exponent), guess,
-                          jac=lambda a: exponent * np.sign(a) * np.abs(a) ** (exponent - 1.0),
-                          method="SLSQP", bounds=bounds,
-                          constraints=[{"type": "eq", "fun": lambda a: A @ a - tau,
-                                        "jac": lambda a: A}],
-                          options={"ftol": 1e-15, "maxiter": 500})
-        solution = result.x
-        if exponent == 2.0:
-            exact, settled = least_norm_activations(A[None], tau[None], low, high,
-                                                    solution[None])
-            solution = exact[0] if settled[0] else solution
-        message = "optimal" if result.success else str(result.message)
-        # SLSQP often ends on "Positive directional derivative for
-        # linesearch" at ftol 1e-15 although it is at the optimum: the
-        # KKT conditions decide.
-        optimal = _first_order_optimal(A, tau, low, high, solution, exponent)
-        yield f, solution, None, ("optimal" if optimal else
-                                  (message if message != "optimal" else "not optimal"))
-        guess = solution
+        if exponent != 1.0:
+            guess = solution
+        yield f, solution, None, word, duals
 
 
-def _first_order_optimal(A, tau, low, high, a, exponent, tolerance: float = 1e-6) -> bool:
-    """The KKT conditions of min sum |a|^p, A a = tau, low <= a <= high at
-    ``a``: moments met, the gradient of the free activations in the row space
-    of A, and no bound activation that would gain by leaving its bound
-    (relative to the largest gradient)."""
-    scale = max(1.0, np.abs(tau).max())
-    if np.abs(A @ a - tau).max() > FEASIBILITY_TOLERANCE * scale:
-        return False
-    gradient = exponent * np.sign(a) * np.abs(a) ** (exponent - 1.0)
-    size = max(np.abs(gradient).max(), 1e-12)
-    at_low, at_high = a <= low + 1e-9, a >= high - 1e-9
-    free = ~(at_low | at_high)
-    multipliers, *_ = np.linalg.lstsq(A[:, free].T, gradient[free], rcond=None)
-    bound = gradient - A.T @ multipliers  # the bound multipliers
-    return bool(np.all(np.abs(bound[free]) <= tolerance * size)
-                and np.all(bound[at_low & ~at_high] >= -tolerance * size)
-                and np.all(bound[at_high & ~at_low] <= tolerance * size))
+def _linear_program(A, tau, low, high):
+    """min sum |x|, A x = tau, low <= x <= high as an LP in x+ >= 0 and x- >=
+    0 with x = x+ - x- (an optimum never has both non-zero): (x, the
+    equality multipliers, "optimal", "infeasible" or HiGHS's message)."""
+    from scipy.optimize import linprog
+
+    muscles = A.shape[1]
+    lower = np.concatenate([np.maximum(low, 0.0), np.maximum(-high, 0.0)])
+    upper = np.concatenate([np.maximum(high, 0.0), np.maximum(-low, 0.0)])
+    bounds = [(lo, None if math.isinf(hi) else hi) for lo, hi in zip(lower, upper)]
+    result = linprog(np.ones(2 * muscles), A_eq=np.hstack([A, -A]), b_eq=tau, bounds=bounds,
+                     method="highs", options={"primal_feasibility_tolerance": 1e-10,
+                                              "dual_feasibility_tolerance": 1e-10})
+    if result.status == 2:
+        return None, None, "infeasible"
+    if result.status != 0:
+        return None, None, str(result.message)
+    return result.x[:muscles] - result.x[muscles:], result.eqlin.marginals, "optimal"
+
+
+def _gradient(a, exponent):
+    """d/dx sum |x|^p, 0 where x = 0 (the subgradient's middle for p <= 1)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(a == 0, 0.0, exponent * np.sign(a) * np.abs(a) ** (exponent - 1.0))
+
+
+def _smooth_program(A, tau, low, high, exponent, guess):
+    """min sum |x|^p by SLSQP from ``guess`` (default the least-norm answer,
+    clipped); for p = 2 refined to the exact active-set optimum: (x, None,
+    "optimal" or SLSQP's message; the certificate decides later)."""
+    from scipy.optimize import minimize
+
+    if guess is None:
+        guess = np.clip(np.linalg.lstsq(A, tau, rcond=None)[0], low, high)
+    bounds = [(None if math.isinf(lo) else lo, None if math.isinf(hi) else hi)
+              for lo, hi in zip(low, high)]
+    result = minimize(lambda a: np.sum(np.abs(a) ** exponent), guess,
+                      jac=lambda a: _gradient(a, exponent), method="SLSQP", bounds=bounds,
+                      constraints=[{"type": "eq", "fun": lambda a: A @ a - tau,
+                                    "jac": lambda a: A}],
+                      options={"ftol": 1e-15, "maxiter": 500})
+    solution = result.x
+    if exponent == 2.0:
+        exact, settled = least_norm_activations(A[None], tau[None], low, high, solution[None])
+        solution = exact[0] if settled[0] else solution
+    return solution, None, "optimal" if result.success else str(result.message)
+
+
+def objective_values(activations: np.ndarray, exponent: float) -> np.ndarray:
+    """(F,): sum_i |x_i|^p per frame (StaticOptimizationTarget::objectiveFunc)."""
+    return np.sum(np.abs(activations) ** exponent, axis=-1)
+
+
+def _dual_minimum(c, low, high, exponent):
+    """min over low <= x <= high of |x|^p - c x, elementwise (the Lagrangian's
+    separable part; -inf where it is unbounded below)."""
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        if exponent > 1.0:
+            x = np.clip(np.sign(c) * (np.abs(c) / exponent) ** (1.0 / (exponent - 1.0)),
+                        low, high)
+            value = np.abs(x) ** exponent - c * x
+            return np.where(np.isfinite(value), value, -np.inf)
+        # p <= 1: concave (linear for p = 1) on each side of 0, so the minimum
+        # is at a bound or at 0, unless it falls without end along an unbounded
+        # direction (for p = 1 only where |c| > 1).
+        low_b, high_b = np.broadcast_to(low, c.shape), np.broadcast_to(high, c.shape)
+        values = []
+        for x in (np.clip(0.0, low_b, high_b), low_b, high_b):
+            finite = np.isfinite(x)
+            point = np.where(finite, x, 0.0)
+            values.append(np.where(finite, np.abs(point) ** exponent - c * point, np.inf))
+        value = np.minimum.reduce(values)
+        steep = np.abs(c) > 1.0 if exponent == 1.0 else c != 0.0
+        unbounded = steep & (((c > 0) & np.isinf(high_b)) | ((c < 0) & np.isinf(low_b)))
+        return np.where(unbounded, -np.inf, value)
+
+
+def certificate(matrix: np.ndarray, moments: np.ndarray, low: np.ndarray, high: np.ndarray,
+                activations: np.ndarray, exponent: float,
+                multipliers: np.ndarray | None = None):
+    """Per frame (F,): objective sum |x|^p, duality gap, KKT residual and
+    moment residual of ``activations`` (F, M) for A (F, C, M) x = tau (F, C),
+    low <= x <= high. The multipliers lambda (F, C) are given (NaN rows: not
+    known) or fitted by least squares to the gradient of the activations
+    strictly inside their bounds. Dual bound, for the moments produced tau' = A x
+    (within the moment residual of tau): lambda.tau' + sum_i min over
+    [low_i, high_i] of (|x_i|^p - (A^T lambda)_i x_i) (weak duality: never
+    above the optimum). KKT residual: the distance of A^T lambda from the
+    objective's subdifferential plus the bounds' normal cone, the largest
+    over the unknowns, divided by max(1, largest |gradient|)."""
+    frames, _, muscles = matrix.shape
+    a = np.asarray(activations, dtype=float)
+    objective = objective_values(a, exponent)
+    residual = np.abs(np.einsum("fcm,fm->fc", matrix, a) - moments).max(axis=1, initial=0.0)
+    gradient = _gradient(a, exponent)
+    width = np.maximum(1.0, np.abs(a))
+    at_low = a <= low + 1e-9 * width
+    at_high = a >= high - 1e-9 * width
+    zero = a == 0.0
+    inside = ~(at_low | at_high) & ~(zero & (exponent <= 1.0))
+    given = (np.zeros(frames, dtype=bool) if multipliers is None
+             else np.isfinite(multipliers).all(axis=1))
+    fitted = _least_norm_multipliers(matrix * inside[:, None, :],
+                                     np.einsum("fcm,fm->fc", matrix * inside[:, None, :],
+                                               gradient))
+    lam = np.where(given[:, None], np.nan_to_num(multipliers) if multipliers is not None
+                   else 0.0, fitted)
+    c = np.einsum("fcm,fc->fm", matrix, lam)  # A^T lambda
+    if exponent == 1.0:
+        # |c| a hair above 1 along an unbounded direction makes the bound -inf:
+        # scale lambda into the dual's domain (any lambda gives a valid bound).
+        unbounded = np.isinf(np.where(c > 0, high, low))
+        steepest = np.max(np.where(unbounded, np.abs(c), 0.0), axis=1, initial=1.0)
+        lam = lam / steepest[:, None]
+        c = c / steepest[:, None]
+    with np.errstate(invalid="ignore"):
+        bound = np.sum(_dual_minimum(c, low, high, exponent), axis=1)
+    # The gap of the problem whose moments are the ones produced (within the
+    # moment residual of ``moments``; for a frame at capacity, its optimum).
+    produced = np.einsum("fcm,fm->fc", matrix, a)
+    gap = objective - (np.einsum("fc,fc->f", lam, produced) + bound)
+    # One-sided derivatives: at 0, p = 1 has [-1, 1], p < 1 everything.
+    kink = 1.0 if exponent == 1.0 else (np.inf if exponent < 1.0 else 0.0)
+    right = np.where(zero, kink, gradient)
+    left = np.where(zero, -kink, gradient)
+    violation = np.where(at_low & at_high, 0.0,
+                         np.where(at_low, np.maximum(0.0, c - right),
+                                  np.where(at_high, np.maximum(0.0, left - c),
+                                           np.maximum(0.0, np.maximum(left - c, c - right)))))
+    size = np.maximum(1.0, np.abs(np.where(np.isfinite(gradient), gradient, 0.0)).max(
+        axis=1, initial=0.0))
+    kkt = violation.max(axis=1, initial=0.0) / size
+    return objective, gap, kkt, residual
 
 
 def least_norm_activations(matrix: np.ndarray, moments: np.ndarray, low: np.ndarray,
