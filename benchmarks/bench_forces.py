@@ -31,7 +31,10 @@ writing the two .sto files): wall time, and CPU time (user + system of the
 child) which is the comparable number on a shared machine. Inside that
 process the work after the imports is timed too ("work"). The best of
 ``--repeat`` runs is shown. The muscles' activations and forces of the two
-programs are compared on the frames both wrote.
+programs are compared on the frames both wrote, and so is the objective
+sum |x|^p over every column (muscles and actuators): the arm26 and gait
+cases run at each ``--exponent`` (default 2 and 1), so that the LP and the
+QP are both measured against OpenSim's answer.
 
 The gait files come from OpenSim's models repository
 (github.com/opensim-org/opensim-models). Populate a folder with them once:
@@ -46,7 +49,7 @@ Run:
 
     .venv/bin/python benchmarks/bench_forces.py [--gait-folder gait] [--repeat 3]
         [--case arm26 --case gait] [--no-opensim] [--gait-model MODEL.osim]
-        [--no-external-loads] [--no-actuators] [--keep DIR]
+        [--no-external-loads] [--no-actuators] [--keep DIR] [--exponent 2 --exponent 1]
         [--case myolegs --myolegs-frames 201]
 
 Floor: muscleopt >= 10x faster than OpenSim end to end.
@@ -57,6 +60,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import resource
 import subprocess
 import sys
@@ -90,7 +94,7 @@ GAIT_SETUP = """<?xml version="1.0" encoding="UTF-8"?>
           <step_interval>1</step_interval>
           <in_degrees>true</in_degrees>
           <use_model_force_set>true</use_model_force_set>
-          <activation_exponent>2</activation_exponent>
+          <activation_exponent>{exponent}</activation_exponent>
           <use_muscle_physiology>true</use_muscle_physiology>
         </StaticOptimization>
       </objects>
@@ -112,15 +116,17 @@ def _motion_window(path: Path) -> tuple[float, float]:
     return float(rows[0].split()[0]), float(rows[-1].split()[0])
 
 
-def gait_setup(folder: Path, model: Path, work: Path, loads: bool, actuators: bool) -> Path:
+def gait_setup(folder: Path, model: Path, work: Path, loads: bool, actuators: bool,
+               exponent: float = 2.0) -> Path:
     missing = [name for name in GAIT_FILES.values() if not (folder / name).is_file()]
     if missing:
         sys.exit(f"{folder}: missing {', '.join(missing)} (see the recipe in this file's "
                  "docstring)")
     start, end = _motion_window(folder / GAIT_FILES["coordinates"])
-    path = work / "subject01_walk_Setup_StaticOptimization.xml"
+    path = work / f"subject01_walk_p{exponent:g}_Setup_StaticOptimization.xml"
     path.write_text(GAIT_SETUP.format(
         name="subject01_walk", model=model.resolve(), start=repr(start), end=repr(end),
+        exponent=f"{exponent:g}",
         coordinates=(folder / GAIT_FILES["coordinates"]).resolve(),
         loads=(folder / GAIT_FILES["loads"]).resolve() if loads else "",
         actuators=(folder / GAIT_FILES["actuators"]).resolve() if actuators else ""))
@@ -233,10 +239,34 @@ def differences(ours: Path, theirs: Path, name: str, muscles: set[str]) -> dict 
     return result
 
 
+def objectives(ours: Path, theirs: Path, name: str, exponent: float) -> dict | None:
+    """sum |x|^p over every column (muscles and actuators) of both activation
+    files, on the frames both wrote: the largest excess of ours over
+    OpenSim's, and the frames where ours is above it by more than 1e-6."""
+    import numpy as np
+
+    from muscleopt.io.motion import read_motion
+
+    files = [folder / f"{name}_StaticOptimization_activation.sto" for folder in (ours, theirs)]
+    if not all(f.is_file() for f in files):
+        return None
+    a, b = (read_motion(f) for f in files)
+    if a.labels != b.labels:
+        return None
+    rows = [int(np.argmin(np.abs(b.time - t))) for t in a.time]
+    close = np.abs(b.time[rows] - a.time) < 1e-6
+    first = np.sum(np.abs(a.values[close]) ** exponent, axis=1)
+    second = np.sum(np.abs(b.values[rows][close]) ** exponent, axis=1)
+    excess = first - second
+    return {"exponent": exponent, "max_excess": float(excess.max()),
+            "min_excess": float(excess.min()), "above": int((excess > 1e-6).sum()),
+            "frames": int(close.sum()), "objective": float(first.max())}
+
+
 # -- the table ------------------------------------------------------------------------
 
 def run_case(case: str, setups: list[Path], name: str, work: Path, repeat: int, opensim: bool,
-             keep: Path | None) -> dict:
+             keep: Path | None, exponent: float = 2.0) -> dict:
     """``name``: the first setup's trial name (its outputs are compared)."""
     outputs = keep if keep is not None else work
     ours = [timed_child("muscleopt", setups, outputs / case / "muscleopt")
@@ -252,6 +282,8 @@ def run_case(case: str, setups: list[Path], name: str, work: Path, repeat: int, 
     if row["opensim"] is not None and row["muscleopt"]["code"] == 0:
         row["differences"] = differences(outputs / case / "muscleopt", outputs / case / "opensim",
                                          name, model_muscles(setups[0]))
+        row["objectives"] = objectives(outputs / case / "muscleopt", outputs / case / "opensim",
+                                       name, exponent)
     return row
 
 
@@ -269,7 +301,7 @@ def cohort_setups(setup: Path, count: int, work: Path) -> list[Path]:
 
 
 def print_table(rows: list[dict]) -> None:
-    print(f"{'case':<6} {'program':<10} {'frames':>6} {'wall [s]':>9} {'CPU [s]':>8} "
+    print(f"{'case':<9} {'program':<10} {'frames':>6} {'wall [s]':>9} {'CPU [s]':>8} "
           f"{'imports':>8} {'work CPU':>9} {'ms/frame':>9} {'speed-up CPU':>13} {'work':>6}")
     for row in rows:
         frames = max(row["frames"], 1)
@@ -278,21 +310,27 @@ def print_table(rows: list[dict]) -> None:
             if r is None:
                 continue
             if r.get("code", r["returncode"]) != 0 or r["returncode"] != 0:
-                print(f"{row['case']:<6} {program:<10} failed: {r['message']}")
+                print(f"{row['case']:<9} {program:<10} failed: {r['message']}")
                 continue
             speed = work = ""
             if program == "muscleopt" and theirs is not None and theirs["returncode"] == 0:
                 speed = f"{theirs['cpu'] / r['cpu']:.1f}x"
                 work = f"{theirs['work_cpu'] / r['work_cpu']:.1f}x"
-            print(f"{row['case']:<6} {program:<10} {row['frames']:>6} {r['wall']:>9.2f} "
+            print(f"{row['case']:<9} {program:<10} {row['frames']:>6} {r['wall']:>9.2f} "
                   f"{r['cpu']:>8.2f} {r['import_cpu']:>8.2f} {r['work_cpu']:>9.3f} "
                   f"{1000 * r['work_cpu'] / frames:>9.2f} {speed:>13} {work:>6}")
         found = row.get("differences")
         if found:
             muscles, frames = found["compared"]
-            print(f"{'':<6} max |a - a_OpenSim| = {found['activation']:.1e}, "
+            print(f"{'':<9} max |a - a_OpenSim| = {found['activation']:.1e}, "
                   f"max |F - F_OpenSim| = {found['force']:.2f} N ({muscles} "
                   f"muscles, {frames} frames)")
+        objective = row.get("objectives")
+        if objective:
+            print(f"{'':<9} sum |x|^{objective['exponent']:g} (every column) minus OpenSim's: "
+                  f"{objective['min_excess']:.2e} to {objective['max_excess']:.2e} (largest "
+                  f"objective {objective['objective']:.4g}); above it by > 1e-6 at "
+                  f"{objective['above']} of {objective['frames']} frames")
     print(f"floor: muscleopt >= {FLOOR:g}x faster than OpenSim end to end (CPU); 'work' excludes "
           "the interpreter and imports on both sides")
 
@@ -363,6 +401,10 @@ def main() -> None:
     parser.add_argument("--no-actuators", action="store_true",
                         help="leave the residual and reserve actuators out of the gait setup")
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--exponent", type=float, action="append",
+                        help="activation exponents of the arm26 and gait cases (default 2 "
+                             "and 1; the cohort runs 2 only); each reports sum |x|^p against "
+                             "OpenSim's")
     parser.add_argument("--no-opensim", action="store_true")
     parser.add_argument("--keep", type=Path, default=None,
                         help="write both programs' outputs under this folder (kept)")
@@ -395,22 +437,43 @@ def main() -> None:
     rows = []
     with tempfile.TemporaryDirectory() as folder:
         work = Path(folder)
+        exponents = args.exponent or [2.0, 1.0]
         for case in cases:
-            if case == "arm26":
-                if not args.arm26_setup.is_file():
-                    sys.exit(f"{args.arm26_setup}: not here (--arm26-setup)")
-                setups, name = [args.arm26_setup], "arm26"
-            else:
-                if args.gait_folder is None:
-                    sys.exit(f"the {case} case needs --gait-folder (recipe in the docstring)")
-                setups = [gait_setup(args.gait_folder, args.gait_model, work,
-                                     not args.no_external_loads, not args.no_actuators)]
-                name = "subject01_walk"
-                if case == "cohort":
-                    setups = cohort_setups(setups[0], args.cohort, work)
-                    name = "subject01_walk_1"
-            rows.append(run_case(case, setups, name, work, args.repeat, opensim, args.keep))
-            print(f"{case}: done", file=sys.stderr, flush=True)
+            for exponent in (exponents if case != "cohort" else [2.0]):
+                label = case if exponent == 2.0 else f"{case}-p{exponent:g}"
+                if case == "arm26":
+                    setup = args.arm26_setup
+                    if not setup.is_file():
+                        sys.exit(f"{setup}: not here (--arm26-setup)")
+                    setups, name = [setup], "arm26"
+                    if exponent != 2.0:
+                        # The same setup with another exponent, beside it (its paths are
+                        # relative to its folder), under another name.
+                        text = setup.read_text()
+                        text = re.sub(r"<activation_exponent>[^<]*<",
+                                      f"<activation_exponent>{exponent:g}<", text)
+                        name = f"arm26_bench_p{exponent:g}"
+                        text = text.replace('<AnalyzeTool name="arm26">',
+                                            f'<AnalyzeTool name="{name}">')
+                        copy = work / f"{name}_Setup_StaticOptimization.xml"
+                        copy.write_text(text.replace(
+                            "../opensim-models/", str(setup.parent.parent / "opensim-models") + "/")
+                            .replace("arm26_InverseKinematics.mot",
+                                     str(setup.parent / "arm26_InverseKinematics.mot")))
+                        setups = [copy]
+                else:
+                    if args.gait_folder is None:
+                        sys.exit(f"the {case} case needs --gait-folder (recipe in the docstring)")
+                    setups = [gait_setup(args.gait_folder, args.gait_model, work,
+                                         not args.no_external_loads, not args.no_actuators,
+                                         exponent)]
+                    name = "subject01_walk"
+                    if case == "cohort":
+                        setups = cohort_setups(setups[0], args.cohort, work)
+                        name = "subject01_walk_1"
+                rows.append(run_case(label, setups, name, work, args.repeat, opensim, args.keep,
+                                     exponent))
+                print(f"{label}: done", file=sys.stderr, flush=True)
     print_table(rows)
 
 

@@ -223,3 +223,40 @@ def run_opensim(setup: Path) -> Path:
                           text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     return setup.parent / "opensim"
+
+
+# OpenSim's results per set of input bytes, for this test run (the walk takes
+# minutes under load): digest -> results folder.
+_OPENSIM_RUNS: dict[str, Path] = {}
+RESULTS = "opensim"  # the setups' results_directory
+
+
+def input_digest(setup: Path) -> str:
+    """SHA-256 over the name and bytes of every file in the setup's folder
+    (its model, motion, loads, actuators and the setups), results left out."""
+    import hashlib
+
+    digest = hashlib.sha256(setup.name.encode())
+    folder = setup.parent
+    for path in sorted(p for p in folder.rglob("*") if p.is_file()):
+        relative = path.relative_to(folder)
+        if relative.parts[0] == RESULTS:
+            continue
+        digest.update(str(relative).encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def cached_opensim(setup: Path, store: Path) -> Path:
+    """run_opensim on a copy of the setup's folder in ``store`` (a
+    tmp_path_factory folder), once per test run for the same input bytes.
+    Returns the results folder; treat it as read-only."""
+    import shutil
+
+    key = input_digest(setup)
+    if key not in _OPENSIM_RUNS:
+        copy = store / key[:16]
+        if copy.exists():
+            shutil.rmtree(copy)
+        shutil.copytree(setup.parent, copy, ignore=shutil.ignore_patterns(RESULTS))
+        _OPENSIM_RUNS[key] = run_opensim(copy / setup.name)
+    return _OPENSIM_RUNS[key]

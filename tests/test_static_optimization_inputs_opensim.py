@@ -28,14 +28,38 @@ from muscleopt.kinematics.skeleton import build_skeleton
 GAIT = "opensim-models/gait10dof18musc.osim"
 
 
-@pytest.fixture(scope="module")
-def walk(tmp_path_factory):
-    """The case's files and OpenSim's results folder (11 frames, ~3 s of OpenSim)."""
+@pytest.fixture(scope="session")
+def walk_case(tmp_path_factory):
+    """The case's files, and OpenSim's run of them once per test run (11
+    frames: ~3 s of OpenSim idle, minutes under load), cached by the bytes of
+    its inputs."""
     opensim_or_skip()
-    folder = tmp_path_factory.mktemp("walk")
-    paths = case.write_case(folder, shared_model(GAIT), end=0.2)
-    paths["opensim"] = case.run_opensim(paths["setup"])
-    return paths
+    folder = tmp_path_factory.mktemp("walk-case")
+    case.write_case(folder, shared_model(GAIT), end=0.2)
+    store = tmp_path_factory.mktemp("walk-opensim")
+    return folder, case.cached_opensim(folder / "setup.xml", store), store
+
+
+@pytest.fixture
+def walk(walk_case, tmp_path):
+    """Each test its own copy of the case's files; OpenSim's results shared
+    (read-only). ``store``: for case.cached_opensim of a test's own setups."""
+    import shutil
+
+    source, results, store = walk_case
+    folder = tmp_path / "walk"
+    shutil.copytree(source, folder)
+    return {"setup": folder / "setup.xml", "model": folder / "gait_thelen.osim",
+            "motion": folder / "motion.mot", "loads": folder / "grf" / "loads.xml",
+            "residuals": folder / "residuals.xml", "opensim": results, "store": store}
+
+
+def converged(ours, theirs, exponent=2.0):
+    """(F,) bool: frames where OpenSim's objective reached ours within its
+    8 printed digits (elsewhere IPOPT stopped early: at t = 0.2 s its sum a^2
+    is 947.12226 against the exact 947.11099)."""
+    theirs_objective = np.sum(np.abs(theirs) ** exponent, axis=1)
+    return np.abs(ours.objective - theirs_objective) <= 1e-9 * np.maximum(1.0, ours.objective) + 1e-6
 
 
 def opensim_table(walk, kind):
@@ -57,28 +81,41 @@ def test_external_loads_and_actuators_equal_opensim(walk, capsys, tmp_path):
                                    "knee_angle_l_reserve")
     np.testing.assert_allclose(result.time, activation.time, rtol=0, atol=1e-12)
     assert result.feasible.all() and set(result.status) == {"optimal"}
-    activation_error = np.abs(result.activations - activation.values).max()
+    # OpenSim's activations produce the moments we require at every frame:
+    # the same external loads, actuator moment arms, limit force and inverse
+    # dynamics (independent of where its optimizer stops).
+    per_unit = result.forces / np.where(result.activations == 0, 1.0, result.activations)
+    produced = np.einsum("fmc,fm->fc", result.moment_arms, per_unit * activation.values)
+    moment_error = np.abs(produced - result.moments).max()
+    print(f"walk: OpenSim's activations leave {moment_error:.1e} N m of our moments")
+    assert moment_error < 1e-4  # 3e-6 measured: its 8 printed digits
+    # Ours is the optimum: never above OpenSim's objective (its printed
+    # digits), and equal to it where IPOPT converged; compare the activations there.
+    theirs_objective = (activation.values ** 2).sum(1)
+    assert np.all(result.objective <= theirs_objective * (1 + 1e-9) + 1e-6)
+    same = converged(result, activation.values)
+    assert same.sum() >= 8, same
     theirs = np.column_stack([force.column(m) for m in result.muscles])
-    force_error = np.abs(result.forces - theirs).max()
+    activation_error = np.abs(result.activations - activation.values)[same].max()
+    force_error = np.abs(result.forces - theirs)[same].max()
     # Residual controls are large (FX ~ 14): compare them relative to size too.
-    relative = np.abs(result.activations - activation.values) / np.maximum(
-        1.0, np.abs(activation.values))
-    print(f"walk: max |a - a_OpenSim| = {activation_error:.1e} ({relative.max():.1e} "
-          f"relative), max |F - F_OpenSim| = {force_error:.3f} N")
-    assert relative.max() < 2.5e-3 and force_error < 0.4  # 10x tighter than 0.025 / 4 N
+    relative = (np.abs(result.activations - activation.values) / np.maximum(
+        1.0, np.abs(activation.values)))[same]
+    print(f"walk: OpenSim converged at {same.sum()} of {same.size} frames; there max |a - "
+          f"a_OpenSim| = {activation_error:.1e} ({relative.max():.1e} relative), max |F - "
+          f"F_OpenSim| = {force_error:.3f} N")
+    # 10x and 4x tighter than OpenSim's own test (0.025, 4 N). An objective
+    # within 1e-6 of the optimum still leaves |a - a*| up to its square root.
+    assert relative.max() < 2.5e-3 and force_error < 1.0
     # Same target accelerations as OpenSim (a spline through its speeds): the
     # residual actuators, which carry the model's whole imbalance, agree to
     # OpenSim's printed digits (5e-4 N with the coordinates' second derivative).
-    residual_error = np.abs(result.forces[:, -5:-2] - theirs[:, -5:-2]).max()
+    residual_error = np.abs(result.forces[:, -5:-2] - theirs[:, -5:-2])[same].max()
     print(f"walk: max |residual - residual_OpenSim| = {residual_error:.1e} N")
     assert residual_error < 5e-5
     # The residuals and reserves carry load, the bounded model actuator too.
     assert np.abs(result.forces[:, -5:]).max() > 10.0
     assert np.all(np.abs(result.activations[:, 9]) <= 1.0 + 1e-12)
-    # Both answers produce the same generalized forces; ours is no worse
-    # (OpenSim's interior point stops at its tolerance; its 8 printed digits).
-    assert np.all((result.activations ** 2).sum(1)
-                  <= (activation.values ** 2).sum(1) + 1e-5)
 
     code, out, err = run_cli(capsys, "forces", "--setup", walk["setup"], "--results-dir",
                              tmp_path)
@@ -121,7 +158,7 @@ def test_reserves_equal_opensim_reserve_file(walk, capsys, tmp_path):
     (folder / "plain_setup.xml").write_text(
         text.replace("<force_set_files>residuals.xml", "<force_set_files>")
             .replace('name="walk"', 'name="plain"'))
-    results = case.run_opensim(folder / "reserves_setup.xml")
+    results = case.cached_opensim(folder / "reserves_setup.xml", walk["store"])
     code, out, err = run_cli(capsys, "forces", "--setup", folder / "plain_setup.xml",
                              "--reserves", "3", "--results-dir", tmp_path)
     assert code == 0, err
@@ -181,9 +218,21 @@ def test_precomputed_moments_equal_computed(walk, capsys, tmp_path):
     assert code == 0, err
     ours = read_motion(tmp_path / "walk_StaticOptimization_activation.sto")
     theirs = opensim_table(walk, "activation")
-    relative = np.abs(ours.values - theirs.values) / np.maximum(1.0, np.abs(theirs.values))
-    print(f"--moments: max |a - a_OpenSim| = {relative.max():.1e} (relative above 1)")
-    assert relative.max() < 2.5e-3
+    certificate = read_motion(tmp_path / "walk_StaticOptimization_certificate.sto")
+    np.testing.assert_allclose(certificate.column("objective"), (ours.values ** 2).sum(1),
+                               rtol=1e-7)
+    computed = static_optimization(read_static_optimization_setup(walk["setup"]))
+    same = converged(computed, theirs.values)
+    assert same.sum() >= 8, same
+    relative = (np.abs(ours.values - theirs.values) / np.maximum(1.0, np.abs(theirs.values)))
+    print(f"--moments: max |a - a_OpenSim| = {relative[same].max():.1e} (relative above 1) "
+          f"where OpenSim converged ({same.sum()} of {same.size} frames), "
+          f"{relative.max():.1e} at all")
+    assert relative[same].max() < 2.5e-3
+    # Everywhere: the moments file gives the computed moments' optimum.
+    relative = np.abs(ours.values - computed.activations) / np.maximum(
+        1.0, np.abs(computed.activations))
+    assert relative.max() < 1e-5
     # A moments file that does not cover the window is refused.
     with pytest.raises(UserError, match=r"do not cover the frame at t = 0\.300000"):
         moments_from_file(table, ("hip_flexion_r",), model, np.array([0.15, 0.3]))

@@ -348,6 +348,10 @@ def solve_sharing(matrix: np.ndarray, moments: np.ndarray, low: np.ndarray, high
                                                     low, high, activations[earlier[retry]])
             activations[retry[settled]] = again[settled]
             solved[retry[settled]] = True
+    if exponent == 1.0:
+        activations, multipliers, solved = _linear_programs(matrix, moments, low, high)
+    elif exponent > 1.0 and exponent != 2.0:
+        activations, multipliers, solved = _dual_newton(matrix, moments, low, high, exponent)
     for f, solution, gap, word, duals in _share_per_frame(matrix, moments, low, high, exponent,
                                                           np.flatnonzero(~solved)):
         activations[f], status[f] = solution, word
@@ -512,6 +516,100 @@ def _linear_program(A, tau, low, high):
     if result.status != 0:
         return None, None, str(result.message)
     return result.x[:muscles] - result.x[muscles:], result.eqlin.marginals, "optimal"
+
+
+def _linear_programs(matrix, moments, low, high):
+    """Every frame's LP (min sum |x|, split variables) as one block-diagonal
+    LP for HiGHS: (activations (F, M), multipliers (F, C), solved (F,)).
+    If any frame is infeasible, none is solved here (the per-frame path
+    finds which)."""
+    from scipy.optimize import linprog
+    from scipy.sparse import block_diag
+
+    frames, coordinates, muscles = matrix.shape
+    lower = np.concatenate([np.maximum(low, 0.0), np.maximum(-high, 0.0)])
+    upper = np.concatenate([np.maximum(high, 0.0), np.maximum(-low, 0.0)])
+    bounds = np.column_stack([np.tile(lower, frames), np.tile(upper, frames)])
+    bounds[:, 1][np.isinf(bounds[:, 1])] = np.nan  # no upper bound
+    system = block_diag([np.hstack([A, -A]) for A in matrix], format="csr")
+    result = linprog(np.ones(2 * muscles * frames), A_eq=system, b_eq=moments.ravel(),
+                     bounds=[(lo, None if np.isnan(hi) else hi) for lo, hi in bounds],
+                     method="highs", options={"primal_feasibility_tolerance": 1e-10,
+                                              "dual_feasibility_tolerance": 1e-10})
+    if result.status != 0:
+        return (np.zeros((frames, muscles)), np.full((frames, coordinates), np.nan),
+                np.zeros(frames, dtype=bool))
+    x = result.x.reshape(frames, 2 * muscles)
+    return (x[:, :muscles] - x[:, muscles:], result.eqlin.marginals.reshape(frames, coordinates),
+            np.ones(frames, dtype=bool))
+
+
+def _primal_of_dual(c, low, high, exponent):
+    """x minimizing |x|^p - c x on [low, high] (p > 1), elementwise, and
+    dx/dc (0 where clipped; capped where p > 2 makes it infinite at c = 0)."""
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        free = np.sign(c) * (np.abs(c) / exponent) ** (1.0 / (exponent - 1.0))
+        x = np.clip(free, low, high)
+        slope = (np.abs(c) / exponent) ** ((2.0 - exponent) / (exponent - 1.0)) / (
+            exponent * (exponent - 1.0))
+        slope = np.where((free > low) & (free < high),
+                         np.minimum(np.nan_to_num(slope, nan=1e12, posinf=1e12), 1e12), 0.0)
+    return x, slope
+
+
+def _dual_newton(matrix, moments, low, high, exponent, iterations: int = 100):
+    """min sum |x|^p (p > 1, p != 2) for every frame at once through its dual,
+    max over lambda of lambda.tau + sum_i min over [low_i, high_i] of
+    (|x_i|^p - (A^T lambda)_i x_i): concave and smooth in the C multipliers,
+    by damped Newton steps (backtracking on the dual value), started from
+    the exact QP optimum's multipliers. The primal x(lambda) meets every
+    optimality condition but the moments; a frame is solved when those are
+    met to 1e-11 relative. Returns (activations, multipliers, solved)."""
+    frames, coordinates, _ = matrix.shape
+    start, settled = least_norm_activations(matrix, moments, low, high)
+    width = np.maximum(1.0, np.abs(start))
+    inside = (start > low + 1e-9 * width) & (start < high - 1e-9 * width)
+    free_matrix = matrix * inside[:, None, :]
+    lam = _least_norm_multipliers(free_matrix, np.einsum("fcm,fm->fc", free_matrix,
+                                                         _gradient(start, exponent)))
+    lam = np.where(settled[:, None] & np.isfinite(lam), lam, 0.0)
+    scale = np.maximum(1.0, np.abs(moments).max(axis=1, initial=0.0))
+
+    def dual(lam):
+        c = np.einsum("fcm,fc->fm", matrix, lam)
+        x, slope = _primal_of_dual(c, low, high, exponent)
+        with np.errstate(invalid="ignore", over="ignore"):
+            value = np.einsum("fc,fc->f", lam, moments) + np.sum(np.abs(x) ** exponent - c * x,
+                                                                  axis=1)
+        return x, slope, np.where(np.isfinite(value), value, -np.inf)
+
+    solved = np.zeros(frames, dtype=bool)
+    x, slope, value = dual(lam)
+    for _ in range(iterations):
+        gradient = moments - np.einsum("fcm,fm->fc", matrix, x)
+        with np.errstate(invalid="ignore"):
+            solved = np.abs(gradient).max(axis=1, initial=0.0) <= 1e-11 * scale
+        pending = ~solved & np.isfinite(value)
+        if not pending.any():
+            break
+        hessian = np.einsum("fcm,fm,fdm->fcd", matrix, slope, matrix)
+        hessian += (1e-14 * np.trace(hessian, axis1=1, axis2=2) + 1e-300)[:, None, None] * \
+            np.eye(coordinates)
+        with np.errstate(invalid="ignore", over="ignore"):
+            step = np.linalg.solve(hessian, gradient[..., None])[..., 0]
+        step = np.where(pending[:, None] & np.isfinite(step), step, 0.0)
+        rise = np.einsum("fc,fc->f", gradient, step)
+        t = np.ones(frames)
+        for _ in range(40):  # halve each frame's step until the dual value rises enough
+            trial = lam + t[:, None] * step
+            x_t, slope_t, value_t = dual(trial)
+            short = pending & ~(value_t >= value + 1e-4 * t * rise - 1e-15 * np.abs(value))
+            if not short.any():
+                break
+            t = np.where(short, 0.5 * t, t)
+        lam = np.where(pending[:, None], lam + t[:, None] * step, lam)
+        x, slope, value = dual(lam)
+    return x, np.where(solved[:, None], lam, np.nan), solved
 
 
 def _gradient(a, exponent):
