@@ -180,3 +180,155 @@ def test_forces_command_takes_a_cohort_of_setups_all_or_nothing(capsys, tmp_path
                            "--moments", first, "--results-dir", empty)
     assert code == 2 and "one --setup" in err
     assert list(empty.iterdir()) == []
+
+
+def _setup_with(tmp_path, name, old, new):
+    """The arm26 setup copied with absolute paths and one element's text replaced."""
+    text = _arm26_setup(tmp_path).read_text()
+    assert old in text, old
+    path = tmp_path / name
+    path.write_text(text.replace(old, new))
+    return path
+
+
+def test_results_folder_is_made_only_after_every_check(capsys, tmp_path):
+    """--results-dir that does not exist is made (OpenSim's AnalyzeTool makes
+    its results directory) with the three outputs in it; on a usage error
+    nothing is made; a file or a missing parent is one line, exit 2."""
+    setup = _arm26_setup(tmp_path)
+    made = tmp_path / "new"
+    # A usage error found after reading the setup: no folder.
+    code, _, err = run_cli(capsys, "forces", "--setup", setup, "--results-dir", made,
+                           "--reserves", "0")
+    assert code == 2 and "--reserves 0" in err and err.count("\n") == 1, err
+    bad = _setup_with(tmp_path, "bad_Setup.xml", "<output_precision> 20 </output_precision>",
+                      "<output_precision> inf </output_precision>")
+    code, _, err = run_cli(capsys, "forces", "--setup", setup, "--setup", bad, "--results-dir",
+                           made)
+    assert code == 2 and "output_precision" in err and err.count("\n") == 1, err
+    assert not made.exists()
+    code, out, err = run_cli(capsys, "forces", "--setup", setup, "--results-dir", made)
+    assert code == 0, err
+    assert sorted(p.name for p in made.iterdir()) == [
+        f"arm26_StaticOptimization_{kind}.sto" for kind in ("activation", "certificate", "force")]
+    # A results folder that is a file; one whose parent is missing.
+    (tmp_path / "file").write_text("x")
+    for folder, words in ((tmp_path / "file", "is a file"),
+                          (tmp_path / "missing" / "results", "does not exist")):
+        code, _, err = run_cli(capsys, "forces", "--setup", setup, "--results-dir", folder)
+        assert code == 2 and words in err and err.count("\n") == 1, err
+    assert not (tmp_path / "missing").exists()
+    # The setup's own results_directory (relative to the setup's folder) too.
+    own = _setup_with(tmp_path, "own_Setup.xml", "<results_directory> . </results_directory>",
+                      "<results_directory> own_results </results_directory>")
+    code, _, err = run_cli(capsys, "forces", "--setup", own)
+    assert code == 0, err
+    assert (tmp_path / "own_results" / "arm26_StaticOptimization_force.sto").is_file()
+
+
+@pytest.mark.parametrize("element, old, new", [
+    ("activation_exponent", "<activation_exponent>       2.00000000 </activation_exponent>",
+     "<activation_exponent> nan </activation_exponent>"),
+    ("activation_exponent", "<activation_exponent>       2.00000000 </activation_exponent>",
+     "<activation_exponent> inf </activation_exponent>"),
+    ("activation_exponent", "<activation_exponent>       2.00000000 </activation_exponent>",
+     "<activation_exponent> 0 </activation_exponent>"),
+    ("activation_exponent", "<activation_exponent>       2.00000000 </activation_exponent>",
+     "<activation_exponent> -1 </activation_exponent>"),
+    ("output_precision", "<output_precision> 20 </output_precision>",
+     "<output_precision> nan </output_precision>"),
+    ("output_precision", "<output_precision> 20 </output_precision>",
+     "<output_precision> 1e400 </output_precision>"),
+    ("output_precision", "<output_precision> 20 </output_precision>",
+     "<output_precision> 41 </output_precision>"),
+])
+def test_bad_setup_numbers_are_one_line_and_write_nothing(capsys, tmp_path, element, old, new):
+    """Issue 28's real bugs: <activation_exponent>nan was accepted (nan <= 0
+    is False) and a non-finite <output_precision> was an internal error."""
+    bad = _setup_with(tmp_path, "bad_Setup.xml", old, new)
+    results = tmp_path / "results"
+    code, out, err = run_cli(capsys, "forces", "--setup", bad, "--results-dir", results)
+    assert code == 2 and err.count("\n") == 1, err
+    assert f"<{element}>" in err and "bad_Setup.xml:" in err and "internal" not in err
+    assert not results.exists()
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "nan", "inf"])
+def test_reserves_must_be_a_positive_force(capsys, tmp_path, value):
+    code, _, err = run_cli(capsys, "forces", "--setup", _arm26_setup(tmp_path), "--reserves",
+                           value, "--results-dir", tmp_path / "results")
+    assert code == 2 and err.count("\n") == 1 and "optimal force" in err, err
+    assert not (tmp_path / "results").exists()
+
+
+def test_certificate_file_and_an_infeasible_frame(capsys, tmp_path):
+    """The certificate beside the activations: per frame the objective (sum
+    a^2 of the activation file), a duality gap and KKT residual ~0 and
+    status 0; a muscle made too weak leaves frames infeasible: status 1 in
+    the file and a warning with its time."""
+    setup = _arm26_setup(tmp_path)
+    code, out, err = run_cli(capsys, "forces", "--setup", setup, "--results-dir", tmp_path / "a")
+    assert code == 0, err
+    certificate = read_motion(tmp_path / "a" / "arm26_StaticOptimization_certificate.sto")
+    activations = read_motion(tmp_path / "a" / "arm26_StaticOptimization_activation.sto")
+    assert certificate.labels == ("objective", "duality_gap", "kkt_residual", "moment_residual",
+                                  "status")
+    np.testing.assert_array_equal(certificate.time, activations.time)
+    np.testing.assert_allclose(certificate.column("objective"), (activations.values ** 2).sum(1),
+                               rtol=1e-12)
+    assert np.abs(certificate.column("duality_gap")).max() < 1e-12
+    assert certificate.column("kkt_residual").max() < 1e-9
+    assert certificate.column("moment_residual").max() < 1e-9
+    assert np.all(certificate.column("status") == 0)
+    # Weak muscles: every max_isometric_force divided by 7.
+    model = tmp_path / "weak.osim"
+    text = shared_model("opensim-models/arm26.osim").read_text()
+    import re
+    model.write_text(re.sub(r"<max_isometric_force>\s*([0-9.]+)\s*</max_isometric_force>",
+                            lambda m: f"<max_isometric_force>{float(m.group(1)) / 7}"
+                                      "</max_isometric_force>", text))
+    weak = tmp_path / "weak_Setup.xml"
+    weak.write_text(setup.read_text().replace(str(shared_model("opensim-models/arm26.osim")),
+                                              str(model)))
+    code, out, err = run_cli(capsys, "forces", "--setup", weak, "--results-dir", tmp_path / "b")
+    assert code == 0, err
+    text = (tmp_path / "b" / "arm26_StaticOptimization_certificate.sto").read_text()
+    rows = [line.split("\t") for line in text.split("endheader\n")[1].splitlines()[1:]]
+    status = np.array([int(row[-1]) for row in rows])
+    times = [float(row[0]) for row in rows]
+    infeasible = np.flatnonzero(status == 1)
+    assert 0 < infeasible.size < len(rows) and set(status) <= {0, 1}
+    assert f"{infeasible.size} infeasible" in out
+    for f in infeasible:
+        assert f"t = {times[f]:.6f} s: the muscles cannot produce" in err
+        assert rows[f][2] == "nan" and rows[f][3] == "nan"  # gap and KKT: no optimum
+        assert float(rows[f][4]) > 1e-3  # the moment residual is the missing moment
+
+
+def test_forces_help_shows_an_example(capsys):
+    code, out, _ = run_cli(capsys, "forces", "--help")
+    assert code == 0
+    example = out[out.index("Example:"):].splitlines()[1].strip()
+    assert example.startswith("muscleopt forces --setup ") and "--results-dir" in example
+
+
+def test_exponent_one_setup_equals_opensims_p1_result(capsys, tmp_path):
+    """The shared arm26_p1 setup (activation_exponent 1) through forces
+    --setup: the LP, its sum a never above OpenSim 4.6's (whose IPOPT stops
+    at its default 1e-4) and its activations within 1e-3."""
+    setup = shared_model(FOLDER + "arm26_p1_Setup_StaticOptimization.xml")
+    code, out, err = run_cli(capsys, "forces", "--setup", setup, "--results-dir", tmp_path)
+    assert code == 0, err
+    ours = read_motion(tmp_path / "arm26_p1_StaticOptimization_activation.sto")
+    theirs = read_motion(shared_model(FOLDER + "arm26_p1_StaticOptimization_activation.sto"))
+    assert ours.labels == theirs.labels
+    excess = ours.values.sum(1) - theirs.values.sum(1)
+    error = np.abs(ours.values - theirs.values).max()
+    print(f"arm26 p = 1: sum a - OpenSim's in [{excess.min():.1e}, {excess.max():.1e}], "
+          f"max |a - a_OpenSim| = {error:.1e}")
+    assert excess.max() <= 1e-6 and error < 1e-3
+    # Not the QP's answer: p = 2 puts every muscle above its bound.
+    squared = read_motion(shared_model(FOLDER + "arm26_StaticOptimization_activation.sto"))
+    assert np.abs(ours.values - squared.values).max() > 0.05
+    certificate = read_motion(tmp_path / "arm26_p1_StaticOptimization_certificate.sto")
+    np.testing.assert_allclose(certificate.column("objective"), ours.values.sum(1), rtol=1e-9)
