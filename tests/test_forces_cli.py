@@ -332,3 +332,18 @@ def test_exponent_one_setup_equals_opensims_p1_result(capsys, tmp_path):
     assert np.abs(ours.values - squared.values).max() > 0.05
     certificate = read_motion(tmp_path / "arm26_p1_StaticOptimization_certificate.sto")
     np.testing.assert_allclose(certificate.column("objective"), ours.values.sum(1), rtol=1e-9)
+
+
+def test_readme_example_makes_results_and_figures_folders(capsys, tmp_path, monkeypatch):
+    """README "Muscle forces": --results-dir so_results --plots so_results/figures
+    on a fresh checkout, where neither folder exists."""
+    monkeypatch.chdir(tmp_path)
+    setup = shared_model(FOLDER + "arm26_Setup_StaticOptimization.xml")
+    code, out, err = run_cli(capsys, "forces", "--setup", setup, "--results-dir", "so_results",
+                             "--plots", "so_results/figures")
+    assert code == 0, err
+    assert sorted(p.name for p in (tmp_path / "so_results").iterdir()) == [
+        "arm26_StaticOptimization_activation.sto", "arm26_StaticOptimization_certificate.sto",
+        "arm26_StaticOptimization_force.sto", "figures"]
+    assert sorted(p.name for p in (tmp_path / "so_results" / "figures").iterdir()) == [
+        "activations.png", "forces.png"]

@@ -211,3 +211,22 @@ def test_frames_beyond_capacity_are_infeasible(exponent, scale, monkeypatch):
     assert np.isnan(solution.duality_gap[2:]).all() and np.isnan(solution.kkt_residual[2:]).all()
     assert np.abs(solution.duality_gap[:2]).max() < 1e-8 * max(1.0, solution.objective.max())
     assert missing / moments[2].max() < 1e-2  # a tolerance of 1e-2 would pass it
+
+
+@pytest.mark.parametrize("exponent", [1.0, 2.0, 3.0, 1.5])
+def test_feasible_frames_need_no_per_frame_solve(exponent, monkeypatch):
+    """p = 1 (one LP for all frames), 2 (the active set) and other p > 1 (the
+    dual Newton) solve every feasible frame at once, negative controls
+    included; only what they leave goes frame by frame."""
+    import muscleopt.forces.sharing as sharing
+
+    def per_frame(matrix, moments, low, high, exponent, frames):
+        assert len(frames) == 0, f"frames {list(frames)} fell back to the per-frame solve"
+        return iter(())
+
+    monkeypatch.setattr(sharing, "_share_per_frame", per_frame)
+    matrix, moments = random_problems(11)
+    solution = sharing.solve_sharing(matrix, moments, LOW, HIGH, exponent)
+    assert set(solution.status) == {"optimal"}
+    assert solution.moment_residual.max() < 1e-9
+    assert np.any(solution.activations[:, 5:] < -1e-3)
