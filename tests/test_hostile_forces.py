@@ -260,6 +260,7 @@ def test_an_unknown_column_is_named_and_refused_with_strict(folder):
     warned(result, "not used: marker_x")
     (folder / "res" / "leg_StaticOptimization_force.sto").unlink()
     (folder / "res" / "leg_StaticOptimization_activation.sto").unlink()
+    (folder / "res" / "leg_StaticOptimization_certificate.sto").unlink()
     refuse_unchanged(folder, "--setup", "setup.xml", "--strict", words=("marker_x",))
 
 
