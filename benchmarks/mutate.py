@@ -53,6 +53,12 @@ FAST_TESTS = (
     "tests/test_hostile_forces.py::test_a_non_finite_result_is_never_written",
     "tests/test_hostile_forces.py::test_the_library_window_checks",
     "tests/test_hostile_forces.py::test_a_motion_at_the_row_limit_is_read",
+    # The force-sharing objective and its thresholds on synthetic problems (issue 23, 28).
+    "tests/test_forces_objective.py::test_frames_beyond_capacity_are_infeasible",
+    "tests/test_forces_objective.py::test_feasible_frames_need_no_per_frame_solve",
+    "tests/test_forces_objective.py::test_minimal_sum_is_not_minimal_signed_sum",
+    "tests/test_forces_objective.py::test_certificate_sees_a_sub_optimal_answer",
+    "tests/test_forces_objective.py::test_single_entry_point_takes_forces_and_moment_arms",
 )
 
 
@@ -203,6 +209,26 @@ MUTATIONS = (
     Mutation("forces_window_not_clipped", "muscleopt/kinematics/motion.py",
              "    return max(start, first), min(end, last), warnings\n",
              "    return start, end, warnings\n"),
+    # The objective sum |x|^p over every unknown and its certificate (issue 23).
+    Mutation("force_feasibility_tolerance_loose", "muscleopt/forces/sharing.py",
+             "FEASIBILITY_TOLERANCE = 1e-6", "FEASIBILITY_TOLERANCE = 1e-2"),
+    Mutation("force_feasibility_absolute", "muscleopt/forces/sharing.py",
+             "        scale = max(1.0, np.abs(tau).max(initial=0.0))", "        scale = 1.0"),
+    Mutation("force_lp_minimizes_signed_sum", "muscleopt/forces/sharing.py",
+             "    result = linprog(np.ones(2 * muscles * frames), A_eq=system,",
+             "    result = linprog(np.tile(np.r_[np.ones(muscles), -np.ones(muscles)], frames), "
+             "A_eq=system,"),
+    Mutation("force_lp_no_negative_controls", "muscleopt/forces/sharing.py",
+             "    upper = np.concatenate([np.maximum(high, 0.0), np.maximum(-low, 0.0)])\n"
+             "    bounds = np.column_stack",
+             "    upper = np.concatenate([np.maximum(high, 0.0), 0.0 * low])\n"
+             "    bounds = np.column_stack"),
+    Mutation("force_dual_bound_unclipped", "muscleopt/forces/sharing.py",
+             "            x = np.clip(np.sign(c) * (np.abs(c) / exponent) ** (1.0 / (exponent - 1.0)),\n"
+             "                        low, high)",
+             "            x = np.sign(c) * (np.abs(c) / exponent) ** (1.0 / (exponent - 1.0))"),
+    Mutation("force_exponent_nan_accepted", "muscleopt/forces/sharing.py",
+             "    if not (math.isfinite(value) and value > 0):", "    if value <= 0:"),
     Mutation("motion_rows_unlimited", "muscleopt/io/limits.py",
              "    if rows > MAX_MOTION_ROWS:", "    if rows > 2 * MAX_MOTION_ROWS:"),
 )
