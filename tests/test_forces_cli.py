@@ -308,7 +308,7 @@ def test_certificate_file_and_an_infeasible_frame(capsys, tmp_path):
 def test_forces_help_shows_an_example(capsys):
     code, out, _ = run_cli(capsys, "forces", "--help")
     assert code == 0
-    example = out[out.index("Example:"):].splitlines()[1].strip()
+    example = out[out.index("Examples:"):].splitlines()[1].strip()
     assert example.startswith("muscleopt forces --setup ") and "--results-dir" in example
 
 
