@@ -153,11 +153,11 @@ def test_a_setup_has_an_element_for_every_setting():
 
 @pytest.mark.parametrize("element, message", [
     ("<sampling>random</sampling>", "setup.xml:12: <sampling> must be one of auto, grid, sobol"),
-    ("<max_poses>1e6</max_poses>", "setup.xml:12: <max_poses> must be an integer, got '1e6'"),
+    ("<max_poses>1e6</max_poses>", "setup.xml:12: <max_poses> '1e6' is not a whole number"),
     ("<max_poses>1</max_poses>", "setup.xml:12: <max_poses> must be an integer of at least 2"),
     ("<activation>0</activation>", "setup.xml:12: <activation> must be a number in (0, 1]"),
-    ("<activation>full</activation>", "setup.xml:12: <activation> must hold 1 number, got 'full'"),
-    ("<fiber_range>1.5</fiber_range>", "setup.xml:12: <fiber_range> must hold 2 numbers"),
+    ("<activation>full</activation>", "setup.xml:12: <activation> 'full' is not 1 number"),
+    ("<fiber_range>1.5</fiber_range>", "setup.xml:12: <fiber_range> '1.5' is not 2 numbers"),
     ("<fiber_range>1.5 0.5</fiber_range>",
      "setup.xml:12: <fiber_range> must be two finite numbers 0 < LO < HI"),
 ])
@@ -169,3 +169,28 @@ def test_a_bad_muscleopt_setting_in_a_setup_is_one_line(tmp_path, capsys, elemen
     assert entry(["run", str(path)]) == 2
     err = capsys.readouterr().err
     assert message in err and len(err.splitlines()) == 1, err
+
+
+def test_the_typed_child_readers_say_one_thing_the_same_way():
+    """muscleopt.io.xml's child readers: one wording for every setup and force
+    file, located at the child's line (the element's when it is absent)."""
+    from lxml import etree
+
+    from muscleopt.errors import ModelError
+    from muscleopt.io.xml import child_flag, child_integer, child_number, child_numbers
+
+    root = etree.fromstring(b"<A name='a'>\n<n>1.5</n>\n<i>7</i>\n<v>1 2 inf</v>\n<f>TRUE</f>\n"
+                            b"<bad>x</bad>\n</A>")
+    assert child_number(root, "n", None) == 1.5 and child_number(root, "missing", 3.0) == 3.0
+    assert child_integer(root, "i", None) == 7 and child_flag(root, "f", False) is True
+    assert child_numbers(root, "v", 3, None) == (1.0, 2.0, float("inf"))
+    cases = [(lambda: child_number(root, "bad", 0, "f.xml", "a"), "f.xml:6: a: <bad> 'x' is not a number"),
+             (lambda: child_integer(root, "n", 0, "f.xml"), "f.xml:2: <n> '1.5' is not a whole number"),
+             (lambda: child_flag(root, "bad", 0, "f.xml"), "f.xml:6: <bad> 'x' is not true or false"),
+             (lambda: child_numbers(root, "v", 3, None, "f.xml", finite=True),
+              "f.xml:4: <v> '1 2 inf' is not 3 finite numbers"),
+             (lambda: child_numbers(root, "n", 2, None, "f.xml"), "f.xml:2: <n> '1.5' is not 2 numbers")]
+    for read, message in cases:
+        with pytest.raises(ModelError) as error:
+            read()
+        assert str(error.value) == message

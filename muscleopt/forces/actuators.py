@@ -43,11 +43,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
 from muscleopt.errors import ModelError, UnsupportedError
-from muscleopt.io.xml import child_value, display_tag, document_element, parse_xml
+from muscleopt.io.xml import (child_flag, child_number, child_numbers, child_value, display_tag,
+                              document_element, parse_xml)
 from muscleopt.mechanics.muscles import MUSCLE_TYPE_REGISTRY
 
 ACTUATOR_TYPES = ("CoordinateActuator", "PointActuator", "TorqueActuator")
@@ -169,41 +171,6 @@ def _text(node, tag):
     return child_value(node, tag)
 
 
-def _number(node, tag, default, file):
-    value = _text(node, tag)
-    if value is None:
-        return default
-    try:
-        return float(value.replace("Inf", "inf").replace("infinity", "inf"))
-    except ValueError:
-        raise ModelError(f"<{tag}> {value!r} is not a number", file,
-                         node.find(tag).sourceline, node.get("name")) from None
-
-
-def _flag(node, tag, default, file):
-    value = _text(node, tag)
-    if value is None:
-        return default
-    if value.lower() not in ("true", "false"):
-        raise ModelError(f"<{tag}> {value!r} is not true or false", file,
-                         node.find(tag).sourceline, node.get("name"))
-    return value.lower() == "true"
-
-
-def _vector(node, tag, default, file):
-    value = _text(node, tag)
-    if value is None:
-        return default
-    try:
-        numbers = tuple(float(v) for v in value.split())
-    except ValueError:
-        numbers = ()
-    if len(numbers) != 3 or not all(math.isfinite(v) for v in numbers):
-        raise ModelError(f"<{tag}> {value!r} is not 3 numbers", file, node.find(tag).sourceline,
-                         node.get("name"))
-    return numbers
-
-
 def _last_name(path: str | None) -> str | None:
     """A 4.x socket path (/bodyset/pelvis, ../pelvis) or a 3.x name -> the name."""
     if not path:
@@ -211,9 +178,20 @@ def _last_name(path: str | None) -> str | None:
     return path.strip().rstrip("/").split("/")[-1]
 
 
+def _values(node, file):
+    """The typed child readers (muscleopt.io.xml) of one element of ``file``,
+    naming the element in their errors."""
+    owner = node.get("name")
+    return SimpleNamespace(
+        number=lambda tag, default: child_number(node, tag, default, file, owner),
+        flag=lambda tag, default: child_flag(node, tag, default, file, owner),
+        vector=lambda tag, default: child_numbers(node, tag, 3, default, file, owner,
+                                                  finite=True))
+
+
 def _applies_force(node, file) -> bool:
-    applies = _flag(node, "appliesForce", True, file)
-    return applies and not _flag(node, "isDisabled", False, file)
+    value = _values(node, file)
+    return value.flag("appliesForce", True) and not value.flag("isDisabled", False)
 
 
 def _actuator(node, file, ground: str):
@@ -221,9 +199,10 @@ def _actuator(node, file, ground: str):
     if not name:
         raise ModelError(f"{display_tag(node.tag)} without a name", file, node.sourceline)
     where = dict(file=file, line=node.sourceline, element=f"{node.tag} {name!r}")
-    force = _number(node, "optimal_force", 1.0, file)
-    low = _number(node, "min_control", -math.inf, file)
-    high = _number(node, "max_control", math.inf, file)
+    value = _values(node, file)
+    force = value.number("optimal_force", 1.0)
+    low = value.number("min_control", -math.inf)
+    high = value.number("max_control", math.inf)
     if not math.isfinite(force) or force == 0.0:
         raise ModelError(f"optimal_force {force:g} must be finite and non-zero", **where)
     if low > high:
@@ -237,20 +216,20 @@ def _actuator(node, file, ground: str):
         body = _last_name(_text(node, "body"))
         if body is None:
             raise ModelError("no <body>", **where)
-        direction = _vector(node, "direction", (1.0, 0.0, 0.0), file)
+        direction = value.vector("direction", (1.0, 0.0, 0.0))
         if not any(direction):
             raise ModelError("<direction> is zero", **where)
-        return PointActuator(name, body, _vector(node, "point", (0.0, 0.0, 0.0), file),
-                             _flag(node, "point_is_global", False, file), direction,
-                             _flag(node, "force_is_global", False, file), force, low, high)
+        return PointActuator(name, body, value.vector("point", (0.0, 0.0, 0.0)),
+                             value.flag("point_is_global", False), direction,
+                             value.flag("force_is_global", False), force, low, high)
     body_a = _last_name(_text(node, "bodyA") or _text(node, "socket_bodyA"))
     if body_a is None:
         raise ModelError("no <bodyA>", **where)
-    axis = _vector(node, "axis", (0.0, 0.0, 1.0), file)
+    axis = value.vector("axis", (0.0, 0.0, 1.0))
     if not any(axis):
         raise ModelError("<axis> is zero", **where)
     body_b = _last_name(_text(node, "bodyB") or _text(node, "socket_bodyB")) or ground
-    return TorqueActuator(name, body_a, body_b, axis, _flag(node, "torque_is_global", True, file),
+    return TorqueActuator(name, body_a, body_b, axis, value.flag("torque_is_global", True),
                           force, low, high)
 
 
@@ -260,11 +239,11 @@ def _limit_force(node, file) -> CoordinateLimitForce:
     coordinate = _last_name(_text(node, "coordinate"))
     if coordinate is None:
         raise ModelError("no <coordinate>", **where)
+    value = _values(node, file)
     force = CoordinateLimitForce(
-        name, coordinate, _number(node, "upper_stiffness", 1.0, file),
-        _number(node, "upper_limit", 0.0, file), _number(node, "lower_stiffness", 1.0, file),
-        _number(node, "lower_limit", 0.0, file), _number(node, "damping", 0.001, file),
-        _number(node, "transition", 0.1, file))
+        name, coordinate, value.number("upper_stiffness", 1.0), value.number("upper_limit", 0.0),
+        value.number("lower_stiffness", 1.0), value.number("lower_limit", 0.0),
+        value.number("damping", 0.001), value.number("transition", 0.1))
     if not force.transition > 0:
         raise ModelError(f"transition {force.transition:g} must be positive", **where)
     if force.upper_stiffness == 0 or force.lower_stiffness == 0:
@@ -311,10 +290,8 @@ def read_force_set_file(path, ground: str = "ground") -> ForceSetEntries:
     --actuators)."""
     path = Path(path)
     root = parse_xml(path).getroot()
-    holder = document_element(root, "ForceSet")
-    if holder is None:
-        raise ModelError("no <ForceSet> element (an actuators file is an OpenSim ForceSet)",
-                         str(path), root.sourceline)
+    holder = document_element(root, "ForceSet", str(path),
+                              "an actuators file is an OpenSim ForceSet")
     objects = holder.find("objects")
     return ForceSetEntries(str(path), _entries(objects if objects is not None else [], str(path),
                                                ground, allow_muscles=False))

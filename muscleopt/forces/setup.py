@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from muscleopt.errors import ModelError, UnsupportedError
-from muscleopt.io.xml import child_value, document_element, parse_xml
+from muscleopt.io.xml import (child_flag, child_number, child_value, document_element,
+                              parse_xml)
 
 
 @dataclass(frozen=True)
@@ -57,10 +58,8 @@ def check_output_name(name: str, file: str | None = None, line: int | None = Non
 def read_static_optimization_setup(path) -> StaticOptimizationSetup:
     path = Path(path)
     root = parse_xml(path).getroot()
-    tool = document_element(root, "AnalyzeTool")
-    if tool is None:
-        raise ModelError("no <AnalyzeTool> (a static optimization setup is an AnalyzeTool's)",
-                         str(path), root.sourceline)
+    tool = document_element(root, "AnalyzeTool", str(path),
+                            "a static optimization setup is an AnalyzeTool's")
     analyses = [a for a in tool.iter("StaticOptimization")]
     if not analyses:
         raise ModelError("the AnalyzeTool has no <StaticOptimization> analysis", str(path),
@@ -73,13 +72,7 @@ def read_static_optimization_setup(path) -> StaticOptimizationSetup:
                                                        else element).sourceline
 
     def number(element, tag, default):
-        value, line = text(element, tag)
-        if value is None:
-            return default
-        try:
-            return float(value)
-        except ValueError:
-            raise ModelError(f"<{tag}> {value!r} is not a number", str(path), line) from None
+        return child_number(element, tag, default, str(path))
 
     def required_file(tag):
         value, line = text(tool, tag)
@@ -88,12 +81,7 @@ def read_static_optimization_setup(path) -> StaticOptimizationSetup:
         return (path.parent / value)
 
     def flag(element, tag, default):
-        value, line = text(element, tag)
-        if value is None:
-            return default
-        if value.lower() not in ("true", "false"):
-            raise ModelError(f"<{tag}> {value!r} is not true or false", str(path), line)
-        return value.lower() == "true"
+        return child_flag(element, tag, default, str(path))
 
     for tag in ("states_file", "speeds_file"):
         value, line = text(tool, tag)
@@ -128,10 +116,7 @@ def read_static_optimization_setup(path) -> StaticOptimizationSetup:
                              str(path), interval_line)
     loads, _ = text(tool, "external_loads_file")
     force_sets, _ = text(tool, "force_set_files")
-    physiology, line = text(analysis, "use_muscle_physiology")
-    if physiology is not None and physiology.lower() not in ("true", "false"):
-        raise ModelError(f"<use_muscle_physiology> {physiology!r} is not true or false", str(path),
-                         line)
+    physiology = flag(analysis, "use_muscle_physiology", True)  # StaticOptimization's default
     results, _ = text(tool, "results_directory")
     name = tool.get("name") or path.stem
     check_output_name(name, str(path), tool.sourceline)
@@ -148,7 +133,7 @@ def read_static_optimization_setup(path) -> StaticOptimizationSetup:
         final_time=number(tool, "final_time", math.inf),
         lowpass_cutoff=number(tool, "lowpass_cutoff_frequency_for_coordinates", -1.0),
         activation_exponent=number(analysis, "activation_exponent", 2.0),
-        use_muscle_physiology=physiology is None or physiology.lower() == "true",
+        use_muscle_physiology=physiology,
         results_directory=path.parent / (results or "."),
         external_loads_file=None if loads in (None, "Unassigned") else path.parent / loads,
         force_set_files=tuple(path.parent / f for f in (force_sets or "").split()),

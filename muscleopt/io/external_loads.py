@@ -47,9 +47,8 @@ def _body(name: str | None) -> str:
 
 def _holder_and_datafile(path: Path, working_directory):
     root = parse_xml(path).getroot()
-    holder = document_element(root, "ExternalLoads")
-    if holder is None:
-        raise UserError(f"{path}: no <ExternalLoads> element")
+    holder = document_element(root, "ExternalLoads", str(path),
+                              "an external loads file is an OpenSim ExternalLoads")
     datafile = child_value(holder, "datafile", str(path))
     if datafile is None:
         raise UserError(f"{path}:{holder.sourceline}: <ExternalLoads> has no <datafile>")

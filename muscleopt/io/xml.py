@@ -12,6 +12,7 @@ Files without such names are parsed exactly as before, in one pass.
 """
 from __future__ import annotations
 
+import math
 import os
 import re
 
@@ -106,10 +107,14 @@ def value_text(element, file: str | None = None) -> str | None:
     return pieces[0].strip() if pieces else None
 
 
-def document_element(root, tag: str):
+def document_element(root, tag: str, file: str | None = None, what: str | None = None):
     """The element ``tag`` of an OpenSim document: the root itself, or the
-    root's child (``<OpenSimDocument><tag>``); None when neither."""
-    return root if root.tag == tag else root.find(tag)
+    root's child (``<OpenSimDocument><tag>``). When neither: None, or with
+    ``what`` (what such a file is) one ModelError at the root's line."""
+    found = root if root.tag == tag else root.find(tag)
+    if found is None and what is not None:
+        raise ModelError(f"no <{tag}> element ({what})", file, root.sourceline)
+    return found
 
 
 def child_value(element, tag: str, file: str | None = None) -> str | None:
@@ -117,6 +122,70 @@ def child_value(element, tag: str, file: str | None = None) -> str | None:
     ``tag``; None when there is no such child or it is empty."""
     found = element.find(tag)
     return None if found is None else (value_text(found, file) or None)
+
+
+def child_line(element, tag: str) -> int | None:
+    """The line of ``element``'s first child ``tag``, else of ``element``."""
+    found = element.find(tag)
+    return (found if found is not None else element).sourceline
+
+
+# Typed values of child elements, one wording for every setup and force file:
+# "<tag> 'text' is not ...", located by file and line (and the owner's name).
+
+def _refuse(element, tag, value, what, file, owner):
+    return ModelError(f"<{tag}> {value!r} is not {what}", file, child_line(element, tag), owner)
+
+
+def child_number(element, tag: str, default, file: str | None = None, owner: str | None = None):
+    """The number in ``element``'s child ``tag`` (inf and nan as Python reads
+    them), ``default`` when there is none."""
+    value = child_value(element, tag, file)
+    if value is None:
+        return default
+    try:
+        return float(value)
+    except ValueError:
+        raise _refuse(element, tag, value, "a number", file, owner) from None
+
+
+def child_integer(element, tag: str, default, file: str | None = None,
+                  owner: str | None = None):
+    """The whole number in ``element``'s child ``tag``; ``default`` when none."""
+    value = child_value(element, tag, file)
+    if value is None:
+        return default
+    try:
+        return int(value)
+    except ValueError:
+        raise _refuse(element, tag, value, "a whole number", file, owner) from None
+
+
+def child_numbers(element, tag: str, count: int, default, file: str | None = None,
+                  owner: str | None = None, finite: bool = False):
+    """The ``count`` numbers in ``element``'s child ``tag`` as a tuple (all
+    finite with ``finite``); ``default`` when there is none."""
+    value = child_value(element, tag, file)
+    if value is None:
+        return default
+    try:
+        numbers = tuple(float(v) for v in value.split())
+    except ValueError:
+        numbers = ()
+    if len(numbers) != count or (finite and not all(math.isfinite(v) for v in numbers)):
+        what = f"{count} {'finite ' if finite else ''}number{'s' if count > 1 else ''}"
+        raise _refuse(element, tag, value, what, file, owner)
+    return numbers
+
+
+def child_flag(element, tag: str, default, file: str | None = None, owner: str | None = None):
+    """true or false (any case) in ``element``'s child ``tag``; ``default`` when none."""
+    value = child_value(element, tag, file)
+    if value is None:
+        return default
+    if value.lower() not in ("true", "false"):
+        raise _refuse(element, tag, value, "true or false", file, owner)
+    return value.lower() == "true"
 
 
 def display_tag(tag) -> str:

@@ -19,7 +19,7 @@ from pathlib import Path
 from xml.sax.saxutils import escape
 
 from muscleopt.errors import ModelError
-from muscleopt.io.xml import parse_xml, value_text
+from muscleopt.io.xml import child_integer, child_number, child_numbers, parse_xml, value_text
 from muscleopt.mapping.settings import DEFAULT_MAX_POSES, ScaleSettings, SettingError
 
 # The setup file's element for each ScaleSettings field it can hold.
@@ -76,34 +76,15 @@ def read_setup(path) -> MuscleOptimizeSetup:
         return (node if node is not None else holder).sourceline
 
     def integer(tag, default):
-        given = text(holder, tag)
-        try:
-            return default if given is None else int(given)
-        except ValueError:
-            raise ModelError(f"<{tag}> must be an integer, got {given!r}", str(path),
-                             line(tag)) from None
+        return child_integer(holder, tag, default, str(path))
 
     def numbers(tag, count):
-        given = text(holder, tag)
-        if given is None:
-            return None
-        try:
-            values = tuple(float(v) for v in given.split())
-        except ValueError:
-            values = ()
-        if len(values) != count:
-            raise ModelError(f"<{tag}> must hold {count} number{'s' if count > 1 else ''}, "
-                             f"got {given!r}", str(path), line(tag))
-        return values
+        return child_numbers(holder, tag, count, None, str(path))
 
     n_eval = integer("n_evaluation_points", 10)
     activation = numbers("activation", 1)
     increment_text = text(holder, "min_degrees_increment")
-    try:
-        increment = float(increment_text) if increment_text is not None else None
-    except ValueError:
-        raise ModelError(f"<min_degrees_increment> must be a number, got {increment_text!r}",
-                         str(path), line("min_degrees_increment")) from None
+    increment = child_number(holder, "min_degrees_increment", None, str(path))
     try:
         # 0 (the plugin's default) means no minimum increment.
         settings = ScaleSettings(n_eval=n_eval,
