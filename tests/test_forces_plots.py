@@ -296,3 +296,5 @@ def test_small_activations_are_not_squashed_and_the_first_colours_differ():
     rgb = np.array([matplotlib.colors.to_rgb(c) for c in LINE_COLOURS[:6]])
     distance = np.linalg.norm(rgb[:, None] - rgb[None], axis=2)[np.triu_indices(6, 1)]
     assert distance.min() > 0.29
+    # The first three (arm26's triceps heads) not two blue-greens.
+    assert rgb[:3, 1].max() - rgb[:3, 1].min() > 0.15 and "#009E73" not in LINE_COLOURS[:3]

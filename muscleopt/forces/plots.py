@@ -19,10 +19,10 @@ import numpy as np
 from muscleopt.assess.plots import STYLE
 
 MAX_LINES_PER_PANEL = 10
-# Colour-blind safer qualitative colours, ordered so that the first six (a
-# small model's panel, arm26's) are far apart: sky blue (like blue) and
-# vermillion (like orange) come later; past ten lines the line style changes too.
-LINE_COLOURS = ["#0072B2", "#E69F00", "#009E73", "#CC79A7", "#000000", "#882255", "#56B4E9",
+# Colour-blind safer qualitative colours, ordered so that neighbours in a small
+# panel (arm26's TRIlong, TRIlat, TRImed) are far apart: blue, orange, reddish
+# purple, black, then bluish green; past ten lines the line style changes too.
+LINE_COLOURS = ["#0072B2", "#E69F00", "#CC79A7", "#000000", "#009E73", "#882255", "#56B4E9",
                 "#D55E00", "#999999", "#F0E442"]
 LINE_STYLES = ["-", "--", ":", "-."]
 INFEASIBLE_COLOUR = "#D55E00"
