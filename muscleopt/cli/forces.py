@@ -108,7 +108,7 @@ def forces(obj, mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff, 
     from muscleopt.forces.storage import activation_bytes, certificate_bytes, force_bytes
     from muscleopt.io import read_osim
     from muscleopt.io.external_loads import external_loads_datafile
-    from muscleopt.io.files import check_outputs, write_all_atomically
+    from muscleopt.io.files import check_outputs, write_all_making_folders
 
     for path in (*setup_files, *actuator_files, *([moments_file] if moments_file else [])):
         if not Path(path).is_file():
@@ -221,22 +221,9 @@ def forces(obj, mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff, 
         lines.append(f"{prefix}{len(sharing.time)} frames, {len(sharing.infeasible_frames)} "
                      f"infeasible" + (f", {len(unproven)} not proven optimal" if unproven else "")
                      + f"; wrote {written}")
-    made = []
-    try:
-        for folder in dict.fromkeys(results_made + ([plots_folder] + folders if folders else [])):
-            try:
-                folder.mkdir()  # only now: a refused or failed run leaves no folder
-                made.append(folder)
-            except FileExistsError:
-                pass  # write_all_atomically refuses it if it is no folder
-        write_all_atomically(contents, force=force)
-    except BaseException:
-        for folder in reversed(made):
-            try:
-                folder.rmdir()  # empty: write_all_atomically leaves nothing on failure
-            except OSError:
-                pass
-        raise
+    # Only now: a refused or failed run leaves no folder.
+    write_all_making_folders(contents, results_made + ([plots_folder] + folders if folders else []),
+                             force=force)
     if not obj.quiet:
         for line in lines:
             click.echo(line)
@@ -248,7 +235,7 @@ def _forces_mjcf(model_file, setup_files, motion_file, exponent, lowpass_cutoff,
     """``forces MODEL.xml --motion M``: muscleopt.forces.mujoco, written as
     for an OpenSim setup, named after the motion's file."""
     from muscleopt.forces.storage import activation_bytes, force_bytes
-    from muscleopt.io.files import check_outputs, write_all_atomically
+    from muscleopt.io.files import check_outputs, write_all_making_folders
     from muscleopt.io.formats.mjcf import root_element
 
     if model_file is None:
@@ -322,20 +309,8 @@ def _forces_mjcf(model_file, setup_files, motion_file, exponent, lowpass_cutoff,
         drawn = [(plots / file, png_bytes(make())) for file, make in figures(sharing)]
         contents += drawn
         written += f", and {len(drawn)} figures in {plots}"
-    made = []
-    try:
-        for wanted in (folder, plots):  # only now: a refused or failed run leaves no folder
-            if wanted is not None and not wanted.is_dir():
-                wanted.mkdir()
-                made.append(wanted)
-        write_all_atomically(contents, force=force)
-    except BaseException:
-        for wanted in reversed(made):
-            try:
-                wanted.rmdir()  # empty: write_all_atomically leaves nothing on failure
-            except OSError:
-                pass
-        raise
+    # Only now: a refused or failed run leaves no folder.
+    write_all_making_folders(contents, [folder, plots], force=force)
     if not quiet:
         click.echo(f"{len(sharing.time)} frames, {len(sharing.infeasible_frames)} infeasible; "
                    f"wrote {written}")

@@ -342,3 +342,26 @@ def unique_stems(stems, reserved=()) -> list[str]:
         taken.add(candidate.casefold())
         unique.append(candidate)
     return unique
+
+
+def write_all_making_folders(outputs: Sequence[tuple[object, Content]], folders, *,
+                             force: bool = True) -> None:
+    """``write_all_atomically(outputs)`` after making each of ``folders``
+    (in order, None skipped) that is missing; those this call made are
+    removed again when the write fails, so a failed run leaves no folder."""
+    made = []
+    try:
+        for folder in dict.fromkeys(f for f in folders if f is not None):
+            try:
+                Path(folder).mkdir()
+                made.append(Path(folder))
+            except FileExistsError:
+                pass  # write_all_atomically refuses it if it is no folder
+        write_all_atomically(outputs, force=force)
+    except BaseException:
+        for folder in reversed(made):
+            try:
+                folder.rmdir()  # empty: write_all_atomically leaves nothing on failure
+            except OSError:
+                pass
+        raise
