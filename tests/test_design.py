@@ -255,8 +255,12 @@ def test_span8_runs_on_sobol_within_a_2_gb_address_space(span8, tmp_path):
     done = subprocess.run([sys.executable, "-c", script], cwd=REPO, capture_output=True,
                           text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    row = report.read_text().splitlines()[1]
-    assert row.startswith("soleus_r,Thelen2003Muscle,optimized," + " ".join(SPAN8) + ",sobol,65536,")
+    import csv
+
+    (row,) = csv.DictReader(report.read_text().splitlines())
+    assert (row["muscle"], row["type"], row["status"], row["coordinates"], row["sampling"],
+            row["poses_sampled"]) == ("soleus_r", "Thelen2003Muscle", "optimized",
+                                      " ".join(SPAN8), "sobol", "65536")
 
 
 def test_the_budget_is_a_setting():
