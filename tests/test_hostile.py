@@ -31,10 +31,20 @@ limit = int(os.environ["HOSTILE_MEMORY"])
 resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
 if os.environ.get("HOSTILE_UMASK"):
     os.umask(int(os.environ["HOSTILE_UMASK"], 8))
+def peak_rss_kib():
+    # VmHWM: this program's own peak. ru_maxrss also counts the parent's pages
+    # at fork (Linux keeps it across exec): a test run's 1 GB parent showed there.
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1])
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 if os.environ.get("HOSTILE_RSS"):
     from pathlib import Path
-    atexit.register(lambda: Path(os.environ["HOSTILE_RSS"]).write_text(
-        str(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)))
+    atexit.register(lambda: Path(os.environ["HOSTILE_RSS"]).write_text(str(peak_rss_kib())))
 from muscleopt.cli import entry
 sys.exit(entry(sys.argv[1:]))
 """
