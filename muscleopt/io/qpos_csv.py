@@ -16,16 +16,14 @@ from __future__ import annotations
 import codecs
 import csv
 import io
-import re
 
 import numpy as np
 
 from muscleopt.errors import UserError
 from muscleopt.io.files import open_regular
 from muscleopt.io.limits import MAX_POSES_BYTES, check_size
+from muscleopt.io.tables import check_numeric_row
 from muscleopt.model.motion import Motion
-
-_NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
 
 
 def read_qpos_csv(path) -> Motion:
@@ -57,13 +55,7 @@ def read_qpos_csv(path) -> Motion:
         for row in reader:
             if not row or not "".join(row).strip():  # a blank line
                 continue
-            if len(row) != len(header):
-                raise UserError(f"{path}:{reader.line_num}: {len(row)} fields, but the header "
-                                f"names {len(header)} columns")
-            for name, value in zip(header, row):
-                if not _NUMBER.fullmatch(value.strip()):
-                    raise UserError(f"{path}:{reader.line_num}: column {name!r} holds {value!r}, "
-                                    "not a finite number")
+            check_numeric_row(path, reader.line_num, header, row)
             rows.append((reader.line_num, row))
     except csv.Error as error:
         raise UserError(f"{path}:{reader.line_num}: not a qpos CSV file ({error})") from None

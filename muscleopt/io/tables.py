@@ -73,6 +73,17 @@ def _check_columns(path, header: list[str], model: Model) -> None:
                             "or unlock it in the model")
 
 
+def check_numeric_row(path, line: int, header, row) -> None:
+    """A CSV row of plain decimal numbers, one per header column (a poses
+    table, a qpos motion); one line naming the row and column otherwise."""
+    if len(row) != len(header):
+        raise UserError(f"{path}:{line}: {len(row)} fields, but the header names "
+                        f"{len(header)} columns")
+    for name, field in zip(header, row):
+        if not _NUMBER.fullmatch(field.strip()):
+            raise UserError(f"{path}:{line}: column {name!r} holds {field!r}, not a finite number")
+
+
 def read_poses(path, model: Model) -> Poses:
     """The poses of a CSV file (header: coordinate names of ``model``)."""
     text = _text(path)
@@ -87,13 +98,7 @@ def read_poses(path, model: Model) -> Poses:
         for row in reader:
             if not row:  # a blank line
                 continue
-            if len(row) != len(header):
-                raise UserError(f"{path}:{reader.line_num}: {len(row)} fields, but the header names "
-                                f"{len(header)} columns")
-            for name, field in zip(header, row):
-                if not _NUMBER.fullmatch(field.strip()):
-                    raise UserError(f"{path}:{reader.line_num}: column {name!r} holds {field!r}, "
-                                    "not a finite number")
+            check_numeric_row(path, reader.line_num, header, row)
             rows.append(row)
             lines.append(reader.line_num)
     except csv.Error as error:
