@@ -187,19 +187,11 @@ def forces(obj, mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff, 
             models[model_file] = read_osim(setup.model_file)
         prefix = f"{setup.name}: " if several else ""
         checked_inputs = static_optimization_inputs(setup, moments_file, models[model_file])
-        for warning in checked_inputs.warnings:
-            if strict:
-                raise UserError(f"{prefix}{warning} (--strict)")
-            click.echo(f"warning: {prefix}{warning}", err=True)
+        _warn(checked_inputs.warnings, strict, prefix)
         sharing, table = static_optimization_outputs(setup, criterion, actuator_files, reserves,
                                                      moments_file, passive, models[model_file],
                                                      checked_inputs)
-        shown = sharing.missing_mask()
-        for f in sharing.infeasible_frames:
-            missing = ", ".join(f"{c} {m:.6g}" for c, m, s in zip(
-                sharing.coordinates, sharing.missing_moment[f], shown[f]) if s)
-            click.echo(f"warning: {prefix}t = {sharing.time[f]:.6f} s: the muscles cannot "
-                       f"produce the moments; missing {missing}", err=True)
+        _warn_infeasible(sharing, prefix)
         unproven = [f for f, word in enumerate(sharing.status)
                     if word not in ("optimal", "infeasible")]
         for f in unproven:
@@ -292,16 +284,8 @@ def _forces_mjcf(model_file, setup_files, motion_file, exponent, lowpass_cutoff,
                                  reserves, -1.0 if lowpass_cutoff is None else lowpass_cutoff,
                                  start, end)
     sharing = result.sharing
-    for line in result.warnings:
-        if strict:
-            raise UserError(f"{line} (--strict)")
-        click.echo(f"warning: {line}", err=True)
-    shown = sharing.missing_mask()
-    for f in sharing.infeasible_frames:
-        missing = ", ".join(f"{c} {m:.6g}" for c, m, s in zip(
-            sharing.coordinates, sharing.missing_moment[f], shown[f]) if s)
-        click.echo(f"warning: t = {sharing.time[f]:.6f} s: the muscles cannot produce the "
-                   f"moments; missing {missing}", err=True)
+    _warn(result.warnings, strict)
+    _warn_infeasible(sharing)
     contents = [(outputs[0], activation_bytes(sharing, 8)),
                 (outputs[1], force_bytes(sharing, None, 8))]
     written = f"{outputs[0]} and {outputs[1]}"
@@ -314,3 +298,21 @@ def _forces_mjcf(model_file, setup_files, motion_file, exponent, lowpass_cutoff,
     if not quiet:
         click.echo(f"{len(sharing.time)} frames, {len(sharing.infeasible_frames)} infeasible; "
                    f"wrote {written}")
+
+
+def _warn(warnings, strict: bool, prefix: str = "") -> None:
+    """Input warnings on stderr; with --strict the first one is a refusal."""
+    for warning in warnings:
+        if strict:
+            raise UserError(f"{prefix}{warning} (--strict)")
+        click.echo(f"warning: {prefix}{warning}", err=True)
+
+
+def _warn_infeasible(sharing, prefix: str = "") -> None:
+    """One warning a frame the muscles cannot balance, with its missing moments."""
+    shown = sharing.missing_mask()
+    for f in sharing.infeasible_frames:
+        missing = ", ".join(f"{c} {m:.6g}" for c, m, s in zip(
+            sharing.coordinates, sharing.missing_moment[f], shown[f]) if s)
+        click.echo(f"warning: {prefix}t = {sharing.time[f]:.6f} s: the muscles cannot produce "
+                   f"the moments; missing {missing}", err=True)
