@@ -131,3 +131,20 @@ def myosuite_models(tmp_path_factory):
     folder = tmp_path_factory.mktemp("myosuite")
     return {name: scale_mjcf.write_myosuite_top_level(name, folder)
             for name in scale_mjcf.MYOSUITE_MODELS}
+
+
+@pytest.fixture
+def sampling_calls(monkeypatch):
+    """Counts calls of the reference sampling (what the plan cache saves):
+    the muscles of each call."""
+    from muscleopt.mapping import scale as scale_module
+
+    calls = []
+    real = scale_module.sample_reference
+
+    def counted(*args, **kwargs):
+        calls.append(args[2])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(scale_module, "sample_reference", counted)
+    return calls

@@ -13,7 +13,6 @@ import pytest
 from conftest import SAMPLE_MODELS, shared_model
 from muscleopt.cohort import cache
 from muscleopt.cli import entry
-from muscleopt.mapping import scale as scale_module
 from muscleopt.mapping.scale import map_onto
 from muscleopt.mapping.settings import ScaleSettings
 from muscleopt.mapping.report import report_bytes
@@ -21,20 +20,6 @@ from muscleopt.mapping.report import report_bytes
 LEG_REFERENCE, LEG_TARGET = SAMPLE_MODELS / "leg_reference.osim", SAMPLE_MODELS / "leg_target.osim"
 ARM_REFERENCE, ARM_TARGET = SAMPLE_MODELS / "arm_reference.urdf", SAMPLE_MODELS / "arm_target.urdf"
 SETTINGS = ScaleSettings(n_eval=4)
-
-
-@pytest.fixture
-def sampling_calls(monkeypatch):
-    """Counts calls of the reference sampling (what the cache saves)."""
-    calls = []
-    real = scale_module.sample_reference
-
-    def counted(*args, **kwargs):
-        calls.append(args[2])
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(scale_module, "sample_reference", counted)
-    return calls
 
 
 def mapped(plan, target):

@@ -4,7 +4,6 @@ name claims; anything else is recomputed with one warning, read in bounded
 time and memory."""
 from __future__ import annotations
 
-import dataclasses
 import io
 import json
 import os
@@ -16,7 +15,6 @@ import numpy as np
 import pytest
 
 from muscleopt.cohort import cache
-from muscleopt.mapping import scale as scale_module
 from muscleopt.mapping.scale import map_onto
 from muscleopt.mapping.settings import ScaleSettings
 from muscleopt.mapping.report import report_bytes
@@ -27,19 +25,6 @@ from conftest import SAMPLE_MODELS
 LEG_REFERENCE, LEG_TARGET = SAMPLE_MODELS / "leg_reference.osim", SAMPLE_MODELS / "leg_target.osim"
 ARM_REFERENCE = SAMPLE_MODELS / "arm_reference.urdf"
 SETTINGS = ScaleSettings(n_eval=3)
-
-
-@pytest.fixture
-def sampling_calls(monkeypatch):
-    calls = []
-    real = scale_module.sample_reference
-
-    def counted(*args, **kwargs):
-        calls.append(args[2])
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(scale_module, "sample_reference", counted)
-    return calls
 
 
 def mapped(plan):
