@@ -189,8 +189,8 @@ def test_every_command_of_the_document_runs_as_printed(document, tmp_path, venv_
             missing = [name for name in _outputs(text) if not (root / name).exists()]
             assert not missing, f"{where}: {missing} not written by\n{text}"
         ran += 1
-    skipped = [b for b in _runnable(document) if b.skip is not None]
-    assert ran + len(skipped) > 0 or not _runnable(document)
+    # README.md always has blocks to run; a document of templates only may have none.
+    assert ran > 0 or document != "README.md"
 
 
 def test_every_skipped_block_gives_its_reason():
