@@ -587,6 +587,25 @@ def test_a_target_exactly_at_a_limit_is_ok_and_just_over_it_is_gate(tall_result)
     assert len(gate_breaches(metrics, Gates(max_change_percent=math.nextafter(at_limit, 0)))) >= 1
 
 
+def test_a_fit_without_a_finite_rmse_breaches_the_rmse_gate(tall_result):
+    """A NaN rmse (no residual could be measured) is the worst, not skipped:
+    it breaches --max-rmse-mm, and names its muscle."""
+    import math
+    from dataclasses import replace
+
+    from muscleopt.cohort.batch import Gates, gate_breaches, metrics_of
+
+    first = tall_result.optimized[-1]
+    unmeasured = replace(first, fit=replace(first.fit, rmse=math.nan))
+    result = replace(tall_result, muscles=tuple(unmeasured if m is first else m
+                                                for m in tall_result.muscles))
+    metrics = metrics_of(result)
+    assert math.isnan(metrics.worst_rmse_mm) and metrics.worst_rmse_muscle == first.muscle
+    assert gate_breaches(metrics, Gates(max_rmse_mm=1e9)) == [
+        f"{first.muscle}: rmse nan mm > 1e+09 mm"]
+    assert gate_breaches(metrics_of(tall_result), Gates(max_rmse_mm=1e9)) == []
+
+
 def test_a_large_decrease_breaches_the_change_gate(cohort):
     """-45 % of l_o is a change of 45 %: over a 40 % gate, whatever its sign."""
     from dataclasses import replace

@@ -96,7 +96,10 @@ def _largest(values: dict[str, float]) -> tuple[float, str]:
 def metrics_of(result: ScaleResult) -> Metrics:
     optimized = result.optimized
     change = lambda after, before: 100.0 * (after - before) / before if before else math.nan
-    rmse, rmse_muscle = _largest({m.muscle: 1000.0 * m.fit.rmse for m in optimized})
+    rmses = {m.muscle: 1000.0 * m.fit.rmse for m in optimized}
+    # A fit without a finite rmse cannot show it is within --max-rmse-mm: it is the worst.
+    unmeasured = [name for name, value in rmses.items() if not math.isfinite(value)]
+    rmse, rmse_muscle = (math.nan, unmeasured[0]) if unmeasured else _largest(rmses)
     fiber, fiber_muscle = _largest({m.muscle: change(m.optimal_fiber_length,
                                                      m.target_optimal_fiber_length_before)
                                     for m in optimized})
@@ -174,7 +177,7 @@ class Gates:
 def gate_breaches(metrics: Metrics, gates: Gates) -> list[str]:
     """The gates the numbers breach, in words (empty: none)."""
     breaches = []
-    if gates.max_rmse_mm is not None and metrics.worst_rmse_mm > gates.max_rmse_mm:
+    if gates.max_rmse_mm is not None and not metrics.worst_rmse_mm <= gates.max_rmse_mm:
         breaches.append(f"{metrics.worst_rmse_muscle}: rmse {metrics.worst_rmse_mm:.3g} mm > "
                         f"{gates.max_rmse_mm:g} mm")
     if gates.max_change_percent is not None:
