@@ -352,6 +352,14 @@ def test_forces_command_on_the_elbow_csv_and_mot_agree(capsys, tmp_path, elbow):
     assert written.labels == expected.muscles
     np.testing.assert_allclose(written.values, expected.forces, rtol=0, atol=1e-8)
     np.testing.assert_allclose(activations.values, expected.activations, rtol=0, atol=1e-8)
+    # The certificate beside them, as for an OpenSim setup: every frame proven optimal.
+    certificate = read_motion(out / "elbow_StaticOptimization_certificate.sto")
+    assert certificate.labels == ("objective", "duality_gap", "kkt_residual", "moment_residual",
+                                  "status")
+    np.testing.assert_allclose(certificate.values[:, 0], expected.objective, rtol=1e-7, atol=0)
+    assert (certificate.values[:, 4] == 0).all() and certificate.values[:, 0].min() > 0
+    np.testing.assert_allclose(certificate.values[:, 3], expected.moment_residual, rtol=1e-6,
+                               atol=1e-12)
     code, _, err = run_cli(capsys, "forces", model, "--motion", mot, "--results-dir", out,
                            "--exponent", "1")
     assert code == 0, err

@@ -192,12 +192,7 @@ def forces(obj, mjcf_model, setup_files, motion_file, exponent, lowpass_cutoff, 
                                                      moments_file, passive, models[model_file],
                                                      checked_inputs)
         _warn_infeasible(sharing, prefix)
-        unproven = [f for f, word in enumerate(sharing.status)
-                    if word not in ("optimal", "infeasible")]
-        for f in unproven:
-            click.echo(f"warning: {prefix}t = {sharing.time[f]:.6f} s: not proven optimal "
-                       f"({sharing.status[f]}; duality gap {sharing.duality_gap[f]:.3g}, KKT "
-                       f"residual {sharing.kkt_residual[f]:.3g})", err=True)
+        unproven = _warn_unproven(sharing, prefix)
         try:
             contents += [(outputs[0], activation_bytes(sharing, setup.output_precision)),
                          (outputs[1], force_bytes(sharing, table, setup.output_precision)),
@@ -226,7 +221,7 @@ def _forces_mjcf(model_file, setup_files, motion_file, exponent, lowpass_cutoff,
                  plots_folder, force, quiet=False, strict=False):
     """``forces MODEL.xml --motion M``: muscleopt.forces.mujoco, written as
     for an OpenSim setup, named after the motion's file."""
-    from muscleopt.forces.storage import activation_bytes, force_bytes
+    from muscleopt.forces.storage import activation_bytes, certificate_bytes, force_bytes
     from muscleopt.io.files import check_outputs, write_all_making_folders
     from muscleopt.io.formats.mjcf import root_element
 
@@ -255,8 +250,8 @@ def _forces_mjcf(model_file, setup_files, motion_file, exponent, lowpass_cutoff,
     if not (folder.parent if str(folder.parent) else Path(".")).is_dir():
         raise UserError(f"{folder}: the folder {folder.parent} does not exist")
     name = Path(motion_file).stem
-    outputs = [folder / f"{name}_StaticOptimization_activation.sto",
-               folder / f"{name}_StaticOptimization_force.sto"]
+    outputs = [folder / f"{name}_StaticOptimization_{kind}.sto"
+               for kind in ("activation", "force", "certificate")]
     plots = None
     # A folder not there yet holds no file to refuse (it is made after the work).
     checked = [("results", path) for path in outputs] if folder.is_dir() else []
@@ -286,9 +281,11 @@ def _forces_mjcf(model_file, setup_files, motion_file, exponent, lowpass_cutoff,
     sharing = result.sharing
     _warn(result.warnings, strict)
     _warn_infeasible(sharing)
+    unproven = _warn_unproven(sharing)
     contents = [(outputs[0], activation_bytes(sharing, 8)),
-                (outputs[1], force_bytes(sharing, None, 8))]
-    written = f"{outputs[0]} and {outputs[1]}"
+                (outputs[1], force_bytes(sharing, None, 8)),
+                (outputs[2], certificate_bytes(sharing, 8))]
+    written = f"{outputs[0]}, {outputs[1]} and {outputs[2]}"
     if plots is not None:
         drawn = [(plots / file, png_bytes(make())) for file, make in figures(sharing)]
         contents += drawn
@@ -296,8 +293,9 @@ def _forces_mjcf(model_file, setup_files, motion_file, exponent, lowpass_cutoff,
     # Only now: a refused or failed run leaves no folder.
     write_all_making_folders(contents, [folder, plots], force=force)
     if not quiet:
-        click.echo(f"{len(sharing.time)} frames, {len(sharing.infeasible_frames)} infeasible; "
-                   f"wrote {written}")
+        click.echo(f"{len(sharing.time)} frames, {len(sharing.infeasible_frames)} infeasible"
+                   + (f", {len(unproven)} not proven optimal" if unproven else "")
+                   + f"; wrote {written}")
 
 
 def _warn(warnings, strict: bool, prefix: str = "") -> None:
@@ -306,6 +304,16 @@ def _warn(warnings, strict: bool, prefix: str = "") -> None:
         if strict:
             raise UserError(f"{prefix}{warning} (--strict)")
         click.echo(f"warning: {prefix}{warning}", err=True)
+
+
+def _warn_unproven(sharing, prefix: str = "") -> list[int]:
+    """One warning a frame whose certificate does not prove the optimum; returns those frames."""
+    unproven = [f for f, word in enumerate(sharing.status) if word not in ("optimal", "infeasible")]
+    for f in unproven:
+        click.echo(f"warning: {prefix}t = {sharing.time[f]:.6f} s: not proven optimal "
+                   f"({sharing.status[f]}; duality gap {sharing.duality_gap[f]:.3g}, KKT "
+                   f"residual {sharing.kkt_residual[f]:.3g})", err=True)
+    return unproven
 
 
 def _warn_infeasible(sharing, prefix: str = "") -> None:
