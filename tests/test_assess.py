@@ -271,6 +271,54 @@ def test_baseline_assessment_equals_assessing_the_baseline_model_itself(leg_asse
         assert alone.muscle(muscle.muscle).metrics == muscle.metrics, muscle.muscle
 
 
+def test_assessment_progress_counts_the_plan_then_each_model_up_to_its_total():
+    """As scale's: one total, never backwards, the reference's plan the first
+    half (its spans and samples along the way), each model (and the
+    baseline) a step of the second."""
+    from muscleopt.mapping.scale import PROGRESS_STEPS
+
+    calls = []
+    optimized = scale(LEG_REFERENCE, LEG_TARGET, n_eval=3).optimized_model()
+    assess_models(LEG_REFERENCE, [optimized, LEG_TARGET], n_error=3, baseline="scaletool",
+                  progress=lambda done, total: calls.append((done, total)))
+    done = [d for d, _ in calls]
+    assert done == sorted(done) and {t for _, t in calls} == {2 * PROGRESS_STEPS}
+    assert calls[-1][0] == 2 * PROGRESS_STEPS and done[0] < PROGRESS_STEPS // 2
+    second = [d for d in done if d > PROGRESS_STEPS]
+    assert second == [PROGRESS_STEPS + round(PROGRESS_STEPS * k / 3) for k in (1, 2, 3)]
+
+
+def test_assess_command_shows_progress_for_the_convergence_and_the_assessment(capsys,
+                                                                              monkeypatch):
+    """The command hands a progress bar (shown on a terminal after a second)
+    to each long step, and closes it."""
+    import importlib
+
+    command = importlib.import_module("muscleopt.cli.assess")  # the package's name is the command
+    bars = []
+
+    class Recording:
+        def __init__(self, enabled, label):
+            self.enabled, self.label, self.calls, self.closed = enabled, label, [], False
+            bars.append(self)
+
+        def __call__(self, done, total):
+            self.calls.append((done, total))
+
+        def close(self):
+            self.closed = True
+
+    monkeypatch.setattr(command, "Progress", Recording)
+    code, _, err = run(capsys, "assess", LEG_REFERENCE, LEG_TARGET, "--n-error", "3",
+                       "--convergence", "3:4")
+    assert code == 0, err
+    assert [(b.label, b.enabled, b.closed) for b in bars] == [("convergence", True, True),
+                                                              ("assessing", True, True)]
+    assert bars[0].calls[-1] == (2, 2) and bars[1].calls[-1][0] == bars[1].calls[-1][1] > 0
+    code, _, err = run(capsys, "-q", "assess", LEG_REFERENCE, LEG_TARGET, "--n-error", "3")
+    assert code == 0 and bars[-1].enabled is False
+
+
 def test_written_baseline_reads_back_with_the_rule_values(tmp_path):
     reference, target = read_model(LEG_REFERENCE), read_model(LEG_TARGET)
     path = tmp_path / "baseline.osim"

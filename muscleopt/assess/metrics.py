@@ -26,7 +26,7 @@ import time
 import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence
+from typing import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -35,7 +35,8 @@ from muscleopt.errors import UserError
 from muscleopt.kinematics.skeleton import build_skeleton
 from muscleopt.mapping.names import MirrorPattern
 from muscleopt.mapping.sampling import design_lengths, kept_poses_rule
-from muscleopt.mapping.scale import ReferencePlan, immovable_coordinates, plan_reference
+from muscleopt.mapping.scale import (ReferencePlan, immovable_coordinates, plan_reference,
+                                     progress_half)
 from muscleopt.mapping.settings import ScaleSettings, resolve_settings
 from muscleopt.model.description import Model
 
@@ -203,12 +204,13 @@ class GateFailure:
 
 
 def assessment_plan(reference, settings: ScaleSettings | None = None, *, n_error: int = 10,
+                    progress: Callable[[int, int], None] | None = None,
                     **options) -> ReferencePlan:
     """The reference's spans, grids and equilibria at ``n_error`` points per
-    spanned coordinate: a ``ReferencePlan`` as ``scale`` makes it. (The one
-    place where assess builds its plan.)"""
+    spanned coordinate: a ``ReferencePlan`` as ``scale`` makes it (``progress``
+    as plan_reference's). (The one place where assess builds its plan.)"""
     settings = resolve_settings(settings, options)
-    return plan_reference(reference, replace(settings, n_eval=n_error))
+    return plan_reference(reference, replace(settings, n_eval=n_error), progress=progress)
 
 
 def _load(model) -> Model:
@@ -309,6 +311,7 @@ def model_names(files: Sequence) -> list[str]:
 def assess_models(reference, models: Iterable, settings: ScaleSettings | None = None, *,
                   n_error: int = 10, baseline: str | None = None,
                   names: Sequence[str] | None = None, mirror: MirrorPattern | None = None,
+                  progress: Callable[[int, int], None] | None = None,
                   **options) -> Assessment:
     """Assess each model (paths or Models; versions of one target) against
     the reference. ``reference`` is a path, a Model, or a ReferencePlan from
@@ -317,12 +320,15 @@ def assess_models(reference, models: Iterable, settings: ScaleSettings | None = 
     first model's geometry, named ``scaletool:<its file name>``. ``names``:
     the models' names in the report (default their file names). ``mirror``:
     how left and right muscles are named, for the asymmetry columns (default
-    *_r,*_l)."""
+    *_r,*_l). ``progress(done, total)``: the reference's plan is the first
+    half (as scale's), the models (and the baseline) the second."""
     started = time.perf_counter()
+    half = (lambda offset: None) if progress is None else (
+        lambda offset: progress_half(progress, offset))
     if isinstance(reference, ReferencePlan):
         plan = reference
     else:
-        plan = assessment_plan(reference, settings, n_error=n_error, **options)
+        plan = assessment_plan(reference, settings, n_error=n_error, progress=half(0), **options)
     loaded = [_load(m) for m in models]
     if not loaded:
         raise UserError("assess needs at least one model")
@@ -331,7 +337,13 @@ def assess_models(reference, models: Iterable, settings: ScaleSettings | None = 
     if names is not None and len(names) != len(loaded):
         raise UserError(f"{len(names)} names for {len(loaded)} models")
     names = list(names) if names is not None else model_names([m.file for m in loaded])
-    assessed = [assess_model(plan, m, n) for m, n in zip(loaded, names)]
+    assessing = half(1) or (lambda done, total: None)
+    total = len(loaded) + (baseline == SCALETOOL)
+    assessing(0, total)
+    assessed = []
+    for model, name in zip(loaded, names):
+        assessed.append(assess_model(plan, model, name))
+        assessing(len(assessed), total)
     if baseline == SCALETOOL:
         from muscleopt.assess.baseline import scaletool_model
         target = loaded[0]
@@ -340,6 +352,7 @@ def assess_models(reference, models: Iterable, settings: ScaleSettings | None = 
                    if m.musculotendon_length is not None}
         assessed.append(assess_model(plan, scaletool_model(plan.model, target),
                                      f"{SCALETOOL}:{Path(target.file).name}", lengths=lengths))
+        assessing(total, total)
     return Assessment(plan.model, plan.settings, tuple(assessed),
                       time.perf_counter() - started, mirror or MirrorPattern())
 

@@ -13,6 +13,7 @@ import click
 from muscleopt.cli.options import (EXIT_GATE, check_model_suffix, design_options,
                                    global_options, mapping_gate_options, muscles_file_option,
                                    reference_muscles_file_option)
+from muscleopt.cli.progress import Progress
 from muscleopt.errors import UserError
 
 # The option each ScaleSettings field is given with here.
@@ -203,12 +204,21 @@ def assess(obj, reference, models, n_error, sampling, max_poses, activation, mus
     loaded = [read_model(m, f) for m, f in zip(models, muscles_files)]
     profile = None
     if n_evals is not None:
-        profile = convergence(reference_model, loaded[0], n_evals, settings, n_error=n_error,
-                              tolerance=tolerance)
+        progress = Progress(not quiet, "convergence")
+        try:
+            profile = convergence(reference_model, loaded[0], n_evals, settings, n_error=n_error,
+                                  tolerance=tolerance, progress=progress)
+        finally:
+            progress.close()
     # A model read with a muscles file is named by it (two may share one URDF).
-    assessment = assess_models(reference_model, loaded, settings, n_error=n_error,
-                               baseline=baseline, mirror=mirror,
-                               names=model_names([f or m for m, f in zip(models, muscles_files)]))
+    progress = Progress(not quiet, "assessing")
+    try:
+        assessment = assess_models(reference_model, loaded, settings, n_error=n_error,
+                                   baseline=baseline, mirror=mirror, progress=progress,
+                                   names=model_names([f or m for m, f in zip(models,
+                                                                             muscles_files)]))
+    finally:
+        progress.close()
     frame = assessment.report()
 
     outputs = []
