@@ -664,3 +664,70 @@ def test_a_skipped_muscle_or_a_fallback_breaches_only_its_gate(cohort):
     assert gate_breaches(metrics, Gates(fail_on_fallback=True)) == [
         "1 muscles through the tendon_fraction fallback"]
     assert gate_breaches(metrics, Gates()) == []
+
+
+def test_a_muscle_map_and_symmetric_fits_give_each_target_what_scale_gives(tmp_path, capsys):
+    """batch --muscle-map and --symmetric/--mirror are scale's: each target's
+    files equal `muscleopt scale` with the same options; a bad map is one line
+    before any work, and a mirror that pairs no muscle of the reference one
+    refusal (not a failure per target)."""
+    folder = tmp_path / "renamed"
+    folder.mkdir()
+    targets = []
+    for path in write_cohort(tmp_path / "cohort", ["short", "tall"]):
+        renamed = folder / path.name
+        renamed.write_text(path.read_text().replace('name="soleus_r"', 'name="SOL"'))
+        targets.append(renamed)
+    muscle_map = tmp_path / "map.csv"
+    muscle_map.write_text("reference,target\nsoleus_r,SOL\n")
+    out = tmp_path / "out"
+    code, _, err = run(capsys, "-q", "batch", REFERENCE, *targets, "--out-dir", out,
+                       "--n-eval", N_EVAL, "--muscle-map", muscle_map, "--no-cache")
+    assert code == 0, err
+    for target in targets:
+        alone = tmp_path / f"{target.stem}_alone.osim"
+        report = tmp_path / f"{target.stem}_alone.csv"
+        assert entry(["-q", "scale", str(REFERENCE), str(target), "-o", str(alone), "--report",
+                      str(report), "--n-eval", N_EVAL, "--no-cache",
+                      "--muscle-map", str(muscle_map)]) == 0
+        assert (out / f"{target.stem}_opt.osim").read_bytes() == alone.read_bytes()
+        assert (out / f"{target.stem}_report.csv").read_bytes() == report.read_bytes()
+        frame = pd.read_csv(report).set_index("muscle")
+        assert frame.target_muscle["soleus_r"] == "SOL" and frame.status["soleus_r"] == "optimized"
+    bad = tmp_path / "bad.csv"
+    bad.write_text("reference,target\nsoleus_r\n")
+    never = tmp_path / "never"
+    code, _, err = run(capsys, "batch", REFERENCE, *targets, "--out-dir", never,
+                       "--n-eval", N_EVAL, "--muscle-map", bad, "--no-cache")
+    assert code == 2 and err.count("\n") == 1 and "bad.csv:2" in err and not never.exists()
+    for options, words in ((["--symmetric"], "has no mirror"),
+                           (["--mirror", "R_*,L_*"], "pairs no muscle")):
+        code, _, err = run(capsys, "batch", REFERENCE, *targets, "--out-dir", never,
+                           "--n-eval", N_EVAL, "--no-cache", *options)
+        assert code == 2 and err.count("\n") == 1 and words in err, err
+        assert not never.exists()
+
+
+def test_symmetric_batch_fits_both_sides_as_scale_does(tmp_path, capsys):
+    """On a bilateral model (Rajagopal2016 with one soleus moved): batch
+    --symmetric gives the pair one value, and the files scale --symmetric writes."""
+    from conftest import shared_model
+
+    text = shared_model("opensim-models/Rajagopal2016.osim").read_text()
+    start = text.index("<location>", text.index('<PathPoint name="soleus_l-P2">')) + 10
+    end = text.index("</location>", start)
+    moved = " ".join(repr(1.1 * float(v)) for v in text[start:end].split())
+    target = tmp_path / "asymmetric.osim"
+    target.write_text(text[:start] + moved + text[end:])
+    reference = shared_model("opensim-models/Rajagopal2016.osim")
+    options = ["--n-eval", "4", "--muscles", "soleus_r,soleus_l", "--no-cache", "--symmetric"]
+    out = tmp_path / "out"
+    code, _, err = run(capsys, "-q", "batch", reference, target, "--out-dir", out, *options)
+    assert code == 0, err
+    alone, report = tmp_path / "alone.osim", tmp_path / "alone.csv"
+    assert entry(["-q", "scale", str(reference), str(target), "-o", str(alone), "--report",
+                  str(report), *options]) == 0
+    assert (out / "asymmetric_opt.osim").read_bytes() == alone.read_bytes()
+    frame = pd.read_csv(out / "asymmetric_report.csv").set_index("muscle")
+    assert frame.optimal_fiber_length["soleus_r"] == frame.optimal_fiber_length["soleus_l"]
+    assert frame.tendon_slack_length["soleus_r"] == frame.tendon_slack_length["soleus_l"]

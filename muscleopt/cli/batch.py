@@ -12,9 +12,9 @@ import click
 
 from muscleopt.cli.options import (EXIT_GATE, EXIT_INTERRUPTED, FORCE_OPTIONS, cache_folder,
                                    cache_options, global_options, mapping_gate_options,
-                                   parse_range,
+                                   mirror_pattern_of, parse_range,
                                    reference_muscles_file_option, reference_subject_options,
-                                   sampling_options, scale_settings)
+                                   sampling_options, scale_settings, transfer_options)
 from muscleopt.cli.progress import Progress
 
 EXIT_GATE_OR_FAILED = EXIT_GATE  # a failed target, like a breached gate, is a result
@@ -79,6 +79,7 @@ def _with_force_scaling(jobs, manifest, method, reference_height, reference_mass
               show_default=True, help="Also give each subject its maximum isometric forces, from "
               "the manifest's height and mass columns (see `muscleopt scale --help`).")
 @reference_subject_options
+@transfer_options
 @click.option("--workers", type=int, default=None,
               help="Local worker processes (default: the machine's cores); not with --dask.")
 @click.option("--dask", "dask_address", default=None,
@@ -105,7 +106,8 @@ def _with_force_scaling(jobs, manifest, method, reference_height, reference_mass
 @click.pass_obj
 def batch(obj, reference, targets, manifest, out_dir, n_eval, min_increment, sampling, max_poses,
           fiber_range, muscle_patterns, coordinate_patterns, activation, reference_muscles_file,
-          force_scaling, reference_height, reference_mass, specific_tension, workers,
+          force_scaling, reference_height, reference_mass, specific_tension, muscle_map,
+          symmetric, mirror_pattern, workers,
           dask_address, cache_dir, no_cache, junit, max_rmse_mm, max_change_percent,
           fail_on_skip, fail_on_fallback, assess_targets, max_rmse, max_mean_error_percent,
           output_format, force):
@@ -162,6 +164,13 @@ def batch(obj, reference, targets, manifest, out_dir, n_eval, min_increment, sam
                                specific_tension)
     if assess_targets:
         jobs = [replace(job, assess=True) for job in jobs]
+    mirror = mirror_pattern_of(symmetric, mirror_pattern)
+    pairs = None
+    if muscle_map is not None:  # read once: a bad file is a usage error before any work
+        from muscleopt.mapping.names import read_muscle_map
+        pairs = read_muscle_map(muscle_map)
+    if pairs is not None or mirror is not None:
+        jobs = [replace(job, muscle_map=pairs, symmetric=mirror) for job in jobs]
 
     client = None
     if dask_address is not None:
@@ -185,7 +194,7 @@ def batch(obj, reference, targets, manifest, out_dir, n_eval, min_increment, sam
                             if other.resolve() == path.resolve() else
                             f"{path} and {other} differ only in case (one file on macOS and "
                             "Windows): two outputs would write it")
-    inputs = [reference, reference_muscles_file, manifest] + [
+    inputs = [reference, reference_muscles_file, manifest, muscle_map] + [
         Path(p) for job in jobs for p in (job.target, job.muscles_file) if p is not None]
     # --out-dir is made after the reference's work: check its files only when it exists.
     check_outputs([("--out-dir", path) for path in outputs
@@ -211,6 +220,13 @@ def batch(obj, reference, targets, manifest, out_dir, n_eval, min_increment, sam
         raise
     finally:
         plan_progress.close()
+    if plan is not None and mirror is not None:
+        try:  # the reference's muscles decide the pairs: one refusal, not one per target
+            mirror.pairs(plan.muscles)
+        except BaseException:
+            if client is not None:
+                client.close()
+            raise
     out_dir.mkdir(parents=True, exist_ok=True)
 
     outcomes: dict[str, cohort.Outcome] = {}

@@ -72,6 +72,28 @@ reference_subject_options = _stack(
                  help="N/cm^2, for the muscle volumes V = F l_o / sigma in the report."),
 )
 
+# Muscles named differently, and mirrored muscles fitted as one (scale, batch).
+transfer_options = _stack(
+    click.option("--muscle-map", type=click.Path(path_type=Path), default=None,
+                 help="CSV with columns reference,target pairing muscles named differently "
+                      "(the others match by exact name)."),
+    click.option("--symmetric", is_flag=True,
+                 help="Give mirrored muscles identical values, fitted on both sides' poses."),
+    click.option("--mirror", "mirror_pattern", default=None, metavar="RIGHT,LEFT",
+                 help="How mirrored muscles are named, one * for the shared part (default "
+                      "*_r,*_l); implies --symmetric."),
+)
+
+
+def mirror_pattern_of(symmetric: bool, mirror_pattern: str | None):
+    """The MirrorPattern --symmetric/--mirror ask for, None for neither."""
+    from muscleopt.mapping.names import MirrorPattern
+
+    if not symmetric and mirror_pattern is None:
+        return None
+    return MirrorPattern.parse(mirror_pattern) if mirror_pattern else MirrorPattern()
+
+
 EXIT_USER_ERROR = 2
 EXIT_INTERNAL_ERROR = 1
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it

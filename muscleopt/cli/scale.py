@@ -8,9 +8,10 @@ from pathlib import Path
 import click
 
 from muscleopt.cli.options import (cache_folder, cache_options, check_model_suffix, force_settings,
-                                   global_options, muscles_file_option, parse_range,
-                                   reference_muscles_file_option, reference_subject_options,
-                                   sampling_options, scale_settings)
+                                   global_options, mirror_pattern_of, muscles_file_option,
+                                   parse_range, reference_muscles_file_option,
+                                   reference_subject_options, sampling_options, scale_settings,
+                                   transfer_options)
 from muscleopt.cli.progress import Progress
 from muscleopt.io.files import check_outputs, write_all_atomically
 from muscleopt.mapping.settings import pattern_list
@@ -125,14 +126,7 @@ def run_scale(obj, reference, target, settings, *, output, report, force, output
 @click.option("--height", type=float, default=None, help="The subject's height (m).")
 @click.option("--mass", type=float, default=None, help="The subject's body mass (kg).")
 @reference_subject_options
-@click.option("--muscle-map", type=click.Path(path_type=Path), default=None,
-              help="CSV with columns reference,target pairing muscles named differently "
-                   "(the others match by exact name).")
-@click.option("--symmetric", is_flag=True,
-              help="Give mirrored muscles identical values, fitted on both sides' poses.")
-@click.option("--mirror", "mirror_pattern", default=None, metavar="RIGHT,LEFT",
-              help="How mirrored muscles are named, one * for the shared part (default "
-                   "*_r,*_l); implies --symmetric.")
+@transfer_options
 @cache_options
 @click.pass_obj
 def scale_command(obj, reference, target, output, report, n_eval, min_increment, sampling,
@@ -153,10 +147,7 @@ def scale_command(obj, reference, target, output, report, n_eval, min_increment,
         activation=activation, fiber_range=parse_range(fiber_range),
         min_increment_degrees=min_increment,
         muscles=pattern_list(muscle_patterns), coordinates=pattern_list(coordinate_patterns))
-    from muscleopt.mapping.names import MirrorPattern
-    mirror = None
-    if symmetric or mirror_pattern is not None:
-        mirror = MirrorPattern.parse(mirror_pattern) if mirror_pattern else MirrorPattern()
+    mirror = mirror_pattern_of(symmetric, mirror_pattern)
     forces = force_settings(force_scaling, height=height, mass=mass,
                             reference_height=reference_height, reference_mass=reference_mass,
                             specific_tension=specific_tension)

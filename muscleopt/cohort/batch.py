@@ -45,6 +45,9 @@ class Job:
     mass: float | None = None
     forces: object = None  # muscleopt.mapping.force.ForceSettings, or None: forces untouched
     assess: bool = False  # also assess the optimized model against the reference (the plan's poses)
+    # As scale's --muscle-map and --symmetric: muscleopt.mapping.names.MuscleMap, MirrorPattern.
+    muscle_map: object = None
+    symmetric: object = None
 
 
 @dataclass(frozen=True)
@@ -143,7 +146,7 @@ def process_target(plan: ReferencePlan, job: Job) -> TargetResult:
         target = read_model(job.target, job.muscles_file)
         if not target.muscles:
             raise UserError(f"{job.target}: the model has no muscles")
-        result = map_onto(plan, target)
+        result = map_onto(plan, target, muscle_map=job.muscle_map, symmetric=job.symmetric)
         require_optimized(result)  # as scale: no unchanged copy passed off as a result
         if job.forces is not None:
             from muscleopt.mapping.force import scale_forces
