@@ -86,22 +86,33 @@ def _mujoco_check(model, result, reserves=0.0):
     constrained = model.length_engine.mj_model.__copy__()
     constrained.opt.jacobian = int(mujoco.mjtJacobian.mjJAC_DENSE)
     data, kinematic = mujoco.MjData(free), mujoco.MjData(constrained)
-    actuators = [mujoco.mj_name2id(free, mujoco.mjtObj.mjOBJ_ACTUATOR, m)
-                 for m in sharing.muscles if m not in sharing.actuators]
+    identify = lambda name: mujoco.mj_name2id(free, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
+    actuators = [identify(m) for m in sharing.muscles if m not in sharing.actuators]
     columns = [sharing.muscles.index(m) for m in sharing.muscles if m not in sharing.actuators]
+    # The other actuators (motors, servos): their control as ctrl, or act with dynamics.
+    reserves = [a for a in sharing.actuators if a.endswith("_reserve")]
+    motors = [a for a in sharing.actuators if a not in reserves]
+    motor_ids = [identify(m) for m in motors]
+    motor_columns = [sharing.muscles.index(m) for m in motors]
     forces, generalized = [], []
     for f in range(frames.time.size):
         data.qpos[:], data.qvel[:], data.qacc[:] = frames.qpos[f], frames.qvel[f], frames.qacc[f]
         data.ctrl[:] = 0.0
         data.act[:] = 0.0
         data.act[free.actuator_actadr[actuators]] = sharing.activations[f, columns]
+        for i, column in zip(motor_ids, motor_columns):
+            if free.actuator_actadr[i] < 0:
+                data.ctrl[i] = sharing.activations[f, column]
+            else:
+                data.act[free.actuator_actadr[i]] = sharing.activations[f, column]
         mujoco.mj_forward(free, data)  # actuator_force, qfrc_actuator at these act
         actuator_force = data.actuator_force[actuators].copy()
+        motor_force = data.actuator_force[motor_ids].copy()
         qfrc_actuator = data.qfrc_actuator.copy()
         data.qacc[:] = frames.qacc[f]  # mj_forward wrote its own accelerations there
         mujoco.mj_inverse(free, data)
         residual = data.qfrc_inverse - qfrc_actuator
-        for k, name in enumerate(sharing.actuators):  # reserves act on their joint's dof
+        for name in reserves:  # reserves act on their joint's dof
             joint = mujoco.mj_name2id(free, mujoco.mjtObj.mjOBJ_JOINT, name[:-len("_reserve")])
             residual[free.jnt_dofadr[joint]] -= sharing.forces[f, sharing.muscles.index(name)]
         kinematic.qpos[:], kinematic.qvel[:] = frames.qpos[f], frames.qvel[f]
@@ -111,7 +122,8 @@ def _mujoco_check(model, result, reserves=0.0):
         if jacobian.shape[0]:
             taken = jacobian.T @ np.linalg.lstsq(jacobian.T, residual, rcond=None)[0]
             residual = residual - taken
-        forces.append(np.abs(-actuator_force - sharing.forces[f, columns]).max())
+        forces.append(max(np.abs(-actuator_force - sharing.forces[f, columns]).max(),
+                          np.abs(motor_force - sharing.forces[f, motor_columns]).max(initial=0)))
         generalized.append(np.abs(residual).max())
     return np.array(forces), np.array(generalized)
 
@@ -325,6 +337,131 @@ def test_a_joint_no_muscle_spans_gets_a_reserve_or_is_reported(tmp_path):
     assert np.all(sharing.activations[:, 1] >= 0.1 - 1e-12)
     elbow_only = static_optimization(model, _motion(("elbow",), time, q[:, 1:]), reserves=10.0)
     assert np.all(elbow_only.frames.qpos[:, 0] == 0.0)  # the shoulder's qpos0
+
+
+# The two-hinge arm with other actuators: a motor on the shoulder (its force
+# capped by forcerange), a position servo on the elbow (affine bias), a
+# filtered <general> on the flexor's tendon (activation dynamics, ctrlrange).
+MOTORS = """
+    <motor name="shoulder_motor" joint="shoulder" gear="2" forcelimited="true"
+           forcerange="-3 4"/>
+    <position name="elbow_servo" joint="elbow" kp="1" ctrllimited="true" ctrlrange="-2 2"/>
+    <general name="filtered" tendon="flexor_path" dyntype="filter" dynprm="0.05" gainprm="30"
+             ctrllimited="true" ctrlrange="0 1"/>
+  </actuator>"""
+
+
+def _moment_columns(model, result, f):
+    """MuJoCo's own moment matrix of frame f: for each unknown, the change of
+    qfrc_actuator (at the balanced dofs) per unit of it (act for muscles and
+    filters, ctrl otherwise), and what acts at zero (the bias forces)."""
+    mujoco = mujoco_or_skip()
+    free = model.length_engine.mj_model.__copy__()
+    free.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    data = mujoco.MjData(free)
+    frames, sharing = result.frames, result.sharing
+    dofs = [free.jnt_dofadr[mujoco.mj_name2id(free, mujoco.mjtObj.mjOBJ_JOINT, c)]
+            for c in sharing.coordinates]
+
+    def produced(name=None):
+        data.qpos[:], data.qvel[:] = frames.qpos[f], frames.qvel[f]
+        data.ctrl[:], data.act[:] = 0.0, 0.0
+        if name is not None:
+            i = mujoco.mj_name2id(free, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
+            if free.actuator_actadr[i] < 0:
+                data.ctrl[i] = 1.0
+            else:
+                data.act[free.actuator_actadr[i]] = 1.0
+        mujoco.mj_forward(free, data)
+        return data.qfrc_actuator[dofs].copy()
+
+    zero = produced()
+    return np.column_stack([produced(n) - zero for n in sharing.muscles]), zero
+
+
+def test_motors_servos_and_filtered_actuators_are_unknowns_as_opensims_actuators(tmp_path):
+    """Every non-muscle actuator whose force is linear in its control is an
+    unknown of the sharing (OpenSim's StaticOptimization takes every
+    ScalarActuator): the shoulder, which no muscle spans, is balanced by its
+    motor; MuJoCo, given the controls, produces the moments the motion needs
+    and the forces reported (MuJoCo's sign); the bounds are ctrlrange and
+    forcerange / gain; each frame is the optimum of MuJoCo's own moment
+    matrix (scipy)."""
+    mujoco_or_skip()
+    from muscleopt.forces.mujoco import certificate, motor_capacities, static_optimization
+    from muscleopt.io.formats.mjcf import read_mjcf
+
+    path = tmp_path / "arm.xml"
+    path.write_text(TWO_HINGES.replace("  </actuator>", MOTORS))
+    model = read_mjcf(path)
+    names = ("shoulder", "elbow")
+    time, q, _, _ = _smooth_motion(model, names, 11, amplitude=0.1)
+    result = static_optimization(model, _motion(names, time, q))
+    sharing = result.sharing
+    assert sharing.muscles == ("flexor", "capped", "extensor", "shoulder_motor", "elbow_servo",
+                               "filtered")
+    assert sharing.actuators == ("shoulder_motor", "elbow_servo", "filtered")
+    assert sharing.feasible.all() and set(sharing.status) == {"optimal"}
+    assert (sharing.activations[:, 4:] > 0.01).all()  # the servo and the filter both share
+    forces, generalized = _mujoco_check(model, result)
+    assert forces.max() <= 1e-9 and generalized.max() <= 1e-9
+    ours = certificate(model, result)
+    assert ours.force_residual.max() <= 1e-9 and ours.moment_residual.max() <= 1e-9
+    # The motor carries the shoulder's whole moment: gear 2 x its force.
+    shoulder = sharing.muscles.index("shoulder_motor")
+    np.testing.assert_allclose(2 * sharing.forces[:, shoulder], sharing.moments[:, 0],
+                               rtol=1e-9, atol=1e-12)
+    actuators, gain, bias, _ = motor_capacities(model, result.frames)
+    assert [(a.name, a.min_control, a.max_control) for a in actuators] == [
+        ("shoulder_motor", -3.0, 4.0), ("elbow_servo", -2.0, 2.0), ("filtered", 0.0, 1.0)]
+    elbow = q[:, 1]
+    np.testing.assert_allclose(bias[:, 1], -result.frames.qpos[:, 1], rtol=1e-12)
+    assert gain[:, 0].tolist() == [1.0] * time.size and gain[:, 2].tolist() == [30.0] * time.size
+    assert np.abs(elbow).max() > 0.1
+    low = np.array([0.0, 0.1, 0.0, -3.0, -2.0, 0.0])
+    high = np.array([1.0, 0.6, 1.0, 4.0, 2.0, 1.0])
+    for f in range(time.size):
+        matrix, zero = _moment_columns(model, result, f)
+        theirs = _reference_optimum(matrix, sharing.moments[f] - zero, low, high, 2.0)
+        assert np.sum(sharing.activations[f] ** 2) <= theirs + 1e-9
+        assert np.all(sharing.activations[f] >= low - 1e-12)
+        assert np.all(sharing.activations[f] <= high + 1e-12)
+
+
+def test_an_actuator_not_linear_in_its_control_is_refused_in_one_line(tmp_path):
+    mujoco_or_skip()
+    from muscleopt.errors import UserError
+    from muscleopt.forces.mujoco import static_optimization
+    from muscleopt.io.formats.mjcf import read_mjcf
+
+    path = tmp_path / "arm.xml"
+    path.write_text(TWO_HINGES.replace("  </actuator>", """
+    <general name="user_gain" joint="shoulder" gaintype="user"/>
+  </actuator>"""))
+    model = read_mjcf(path)
+    time, q, _, _ = _smooth_motion(model, ("shoulder", "elbow"), 11, amplitude=0.1)
+    with pytest.raises(UserError) as raised:
+        static_optimization(model, _motion(("shoulder", "elbow"), time, q))
+    message = str(raised.value)
+    assert "'user_gain'" in message and "linear in its control" in message and "\n" not in message
+
+
+def test_the_elbow_exoskeletons_motor_shares_the_moment(tmp_path):
+    """myo-sim's elbow with an exoskeleton motor (gear 8.5, no ctrlrange): the
+    motor is an unknown beside the six muscles, and MuJoCo's check holds."""
+    from muscleopt.forces.mujoco import static_optimization
+    from muscleopt.io.formats.mjcf import read_mjcf
+
+    model = read_mjcf(myosim_model("legacy/elbow/myoelbow_1dof6muscles_1dofexo.xml"))
+    time = np.linspace(0.0, 1.0, 21)
+    q = (0.9 + 0.4 * np.sin(math.pi * time))[:, None]
+    result = static_optimization(model, _motion(("r_elbow_flex",), time, q))
+    sharing = result.sharing
+    assert sharing.actuators == ("Exo",) and sharing.feasible.all()
+    exo = sharing.muscles.index("Exo")
+    assert np.abs(sharing.forces[:, exo]).min() > 1e-3
+    forces, generalized = _mujoco_check(model, result)
+    assert forces.max() <= 1e-9 and generalized.max() <= 1e-9
 
 
 def test_forces_command_on_the_elbow_csv_and_mot_agree(capsys, tmp_path, elbow):

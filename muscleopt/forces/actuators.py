@@ -393,13 +393,16 @@ def actuator_moment_arms(dynamics, actuators, coordinates: np.ndarray, about,
     return arms
 
 
-def with_actuators(capacities, actuators, arms: np.ndarray, order=None):
+def with_actuators(capacities, actuators, arms: np.ndarray, order=None,
+                   force_per_control: np.ndarray | None = None,
+                   known_force: np.ndarray | None = None):
     """``capacities`` (a MuscleCapacities) with ``actuators`` as extra
     unknowns: moment arms ``arms`` (F, A, C) per unit actuation, force per
-    control their optimal force, bounds their control limits, every other
-    per-actuator quantity (passive force, lengthening speed) 0. ``order``:
-    the names of all columns in OpenSim's order (default: muscles, then
-    actuators)."""
+    control their optimal force (or ``force_per_control`` (F, A)), bounds
+    their control limits, the known force (the passive force's place) 0 or
+    ``known_force`` (F, A), every other per-actuator quantity (lengthening
+    speed) 0. ``order``: the names of all columns in OpenSim's order
+    (default: muscles, then actuators)."""
     from dataclasses import fields, replace
 
     frames = capacities.time.shape[0]
@@ -412,11 +415,14 @@ def with_actuators(capacities, actuators, arms: np.ndarray, order=None):
     index = np.array([names.index(n) for n in order], dtype=int)
     known = {
         "moment_arms": arms,
-        "force_per_activation": np.broadcast_to(
-            np.array([a.optimal_force for a in actuators], float), (frames, count)),
+        "force_per_activation": (np.broadcast_to(
+            np.array([a.optimal_force for a in actuators], float), (frames, count))
+            if force_per_control is None else force_per_control),
         "minimum_activation": np.array([a.min_control for a in actuators], float),
         "maximum_activation": np.array([a.max_control for a in actuators], float),
     }
+    if known_force is not None:
+        known["passive_force"] = known_force
     muscles = len(capacities.muscles)
     changes = {"muscles": tuple(names[i] for i in index)}
     for field in fields(capacities):

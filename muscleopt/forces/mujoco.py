@@ -27,6 +27,14 @@ sharing computed by MuJoCo itself.
   force). Forces are reported as tensions, -actuator_force. Activation
   bounds: [0, 1] (mju_muscleDynamics clamps to it), narrowed by ctrlrange
   when ctrllimited.
+* Other actuators (motors, `<general>` with a fixed or affine gain and no
+  or an affine bias: an exoskeleton's motor, the OSL's knee and ankle) are
+  unknowns too, as OpenSim's StaticOptimization takes every ScalarActuator:
+  their control x (``ctrl``; ``act`` when they have activation dynamics)
+  gives MuJoCo's actuator_force gain(l, v) x + bias(l, v), reported with
+  MuJoCo's sign; bounds from ctrlrange (filters: also actrange; integrators:
+  actrange only) and, for a fixed gain without bias, forcerange / gain.
+  x enters the objective sum |x|^p as the muscles' activations do.
 * A dof no muscle reaches gets its moment from ``reserves`` (a
   CoordinateActuator of that optimal force on every balanced joint), or the
   frame is reported infeasible with its missing moment. Ball and free
@@ -39,7 +47,7 @@ Units: metres, radians, seconds, newtons, N m.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -77,6 +85,12 @@ class MujocoFrames:
     actuator_velocity: np.ndarray
     actuator_moment: np.ndarray
     held_forces: np.ndarray
+    # The other actuators (not muscles; see the module notes), as for the muscles.
+    motors: tuple[str, ...] = ()
+    motor_actuators: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    motor_length: np.ndarray | None = None
+    motor_velocity: np.ndarray | None = None
+    motor_moment: np.ndarray | None = None
 
     def moments(self) -> np.ndarray:
         """(F, C): the moments the actuation must produce about ``coordinates``."""
@@ -101,9 +115,10 @@ class MujocoStaticOptimization:
 
 @dataclass(frozen=True)
 class Certificate:
-    """Per frame, with the activations set as MuJoCo's ``act``:
+    """Per frame, with the activations set as MuJoCo's ``act`` (the other
+    actuators' controls as ``ctrl``, or ``act`` with activation dynamics):
     ``force_residual`` max |(-actuator_force) - predicted force| over the
-    muscles (N); ``moment_residual`` max |moments produced - moments
+    muscles, |actuator_force - predicted| over the others (N); ``moment_residual`` max |moments produced - moments
     required| over the balanced joints (N m, or N), the produced ones from
     MuJoCo's qfrc_actuator (plus the reserves' moments) and the required
     ones from a fresh mj_inverse, both taken about the independent joints."""
@@ -243,9 +258,12 @@ def mujoco_frames(model, motion: Motion, cutoff: float = -1.0, start: float = -m
                                             int(mj_model.eq_obj1id[e])))
     taken[dof] |= [name in dependent for name in names]
     held = np.abs(generalized[:, ~taken]).max(axis=1, initial=0.0)
+    others = np.setdiff1d(np.arange(nu), actuators)
+    motors = tuple(mujoco_name(mj_model, i) for i in others)
     return MujocoFrames(trajectories.time, balanced, qpos, qvel, qacc, generalized, coupling,
                         muscles, actuators, length[:, actuators], velocity[:, actuators],
-                        moment[:, actuators], held)
+                        moment[:, actuators], held, motors, others, length[:, others],
+                        velocity[:, others], moment[:, others])
 
 
 def activation_bounds(mj_model, actuators) -> tuple[np.ndarray, np.ndarray]:
@@ -289,6 +307,79 @@ def muscle_capacities(model, frames: MujocoFrames) -> MuscleCapacities:
                             low, high)
 
 
+@dataclass(frozen=True)
+class MujocoActuator:
+    """A non-muscle actuator as an unknown: its control bounds (the
+    force per control and the known force are per frame, see with_motors)."""
+
+    name: str
+    min_control: float = -math.inf
+    max_control: float = math.inf
+    optimal_force: float = math.nan
+
+
+def motor_capacities(model, frames: MujocoFrames):
+    """The other actuators' unknowns: (actuators, force per control (F, A),
+    known force (F, A), moment arms (F, A, C) per unit force) from MuJoCo's
+    gainprm/biasprm at each frame's actuator length and speed. An actuator
+    whose force is not linear in its control that way is refused."""
+    mujoco = import_mujoco(model.file, "static optimization of MJCF models needs")
+    m = model.length_engine.mj_model
+    ids = frames.motor_actuators
+    count = frames.time.size
+    gain = np.empty((count, ids.size))
+    bias = np.zeros((count, ids.size))
+    actuators = []
+    fixed, affine = int(mujoco.mjtGain.mjGAIN_FIXED), int(mujoco.mjtGain.mjGAIN_AFFINE)
+    no_bias, affine_bias = int(mujoco.mjtBias.mjBIAS_NONE), int(mujoco.mjtBias.mjBIAS_AFFINE)
+    dynamics = {int(mujoco.mjtDyn.mjDYN_NONE): "none", int(mujoco.mjtDyn.mjDYN_INTEGRATOR):
+                "integrator", int(mujoco.mjtDyn.mjDYN_FILTER): "filter",
+                int(mujoco.mjtDyn.mjDYN_FILTEREXACT): "filter"}
+    for k, (i, name) in enumerate(zip(ids, frames.motors)):
+        gaintype, biastype = int(m.actuator_gaintype[i]), int(m.actuator_biastype[i])
+        dyntype = dynamics.get(int(m.actuator_dyntype[i]))
+        if gaintype not in (fixed, affine) or biastype not in (no_bias, affine_bias) or \
+                dyntype is None:
+            raise UserError(f"{model.file}: actuator {name!r} is neither a muscle nor an "
+                            f"actuator whose force is linear in its control (gain fixed or "
+                            f"affine, bias none or affine, dynamics none, filter or "
+                            f"integrator): static optimization cannot share moments with it")
+        length, speed = frames.motor_length[:, k], frames.motor_velocity[:, k]
+        g, b = m.actuator_gainprm[i], m.actuator_biasprm[i]
+        gain[:, k] = g[0] if gaintype == fixed else g[0] + g[1] * length + g[2] * speed
+        if biastype == affine_bias:
+            bias[:, k] = b[0] + b[1] * length + b[2] * speed
+        low, high = -math.inf, math.inf
+        limits = []
+        if dyntype != "integrator" and m.actuator_ctrllimited[i]:
+            limits.append(m.actuator_ctrlrange[i])
+        if dyntype != "none" and m.actuator_actlimited[i]:
+            limits.append(m.actuator_actrange[i])
+        if m.actuator_forcelimited[i]:
+            if gaintype != fixed or biastype != no_bias or g[0] == 0:
+                raise UserError(f"{model.file}: actuator {name!r}: a forcerange with a gain "
+                                f"or bias that depends on the state is not supported")
+            limits.append(sorted(np.asarray(m.actuator_forcerange[i], float) / g[0]))
+        for lower, upper in limits:
+            low, high = max(low, float(lower)), min(high, float(upper))
+        if low > high:
+            raise ModelError(f"actuator {name!r}: its ranges leave no control", model.file)
+        actuators.append(MujocoActuator(name, low, high))
+    arms = np.einsum("fak,fkc->fac", frames.motor_moment, frames.coupling)
+    return tuple(actuators), gain, bias, arms
+
+
+def _with_motors(model, capacities: MuscleCapacities, frames: MujocoFrames):
+    """The capacities with the other actuators as unknowns (after the muscles)."""
+    from muscleopt.forces.actuators import with_actuators
+
+    if not frames.motors:
+        return capacities
+    actuators, gain, bias, arms = motor_capacities(model, frames)
+    return with_actuators(capacities, actuators, arms, force_per_control=gain,
+                          known_force=bias)
+
+
 def _with_reserves(capacities: MuscleCapacities, reserves: float):
     from muscleopt.forces.actuators import reserve_actuators, with_actuators
 
@@ -319,13 +410,13 @@ def static_optimization(model, motion: Motion, criterion: str | None = None,
     if not model.muscles:
         raise UserError(f"{model.file}: no muscles to share the moments among")
     frames = mujoco_frames(model, motion, cutoff, start, end)
-    capacities = muscle_capacities(model, frames)
+    capacities = _with_motors(model, muscle_capacities(model, frames), frames)
     reserve_names: tuple[str, ...] = ()
     if reserves is not None:
         capacities, reserve_names = _with_reserves(capacities, reserves)
     sharing = share_forces(capacities, frames.moments(), criterion, exponent, passive=True)
-    if reserve_names:
-        sharing = replace(sharing, actuators=reserve_names)
+    if frames.motors or reserve_names:
+        sharing = replace(sharing, actuators=frames.motors + reserve_names)
     warnings = []
     worst = float(frames.held_forces.max(initial=0.0))
     if worst > 0.0:
@@ -347,8 +438,12 @@ def certificate(model, result: MujocoStaticOptimization) -> Certificate:
     mj_model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
     data = mujoco.MjData(mj_model)
     columns = [sharing.muscles.index(m) for m in frames.muscles]
-    reserves = [sharing.muscles.index(a) for a in sharing.actuators]
+    reserves = [sharing.muscles.index(a) for a in sharing.actuators if a not in frames.motors]
     address = np.asarray(mj_model.actuator_actadr)[frames.actuators]
+    # The other actuators' controls: ctrl, or act where they have activation dynamics.
+    motor_columns = [sharing.muscles.index(m) for m in frames.motors]
+    motor_address = np.asarray(mj_model.actuator_actadr)[frames.motor_actuators]
+    by_ctrl = motor_address < 0
     count = frames.time.size
     force_residual = np.empty(count)
     moment_residual = np.empty(count)
@@ -358,11 +453,17 @@ def certificate(model, result: MujocoStaticOptimization) -> Certificate:
         data.ctrl[:] = 0.0
         data.act[:] = 0.0
         data.act[address] = sharing.activations[f, columns]
+        controls = sharing.activations[f, motor_columns]
+        data.ctrl[frames.motor_actuators[by_ctrl]] = controls[by_ctrl]
+        data.act[motor_address[~by_ctrl]] = controls[~by_ctrl]
         mujoco.mj_fwdPosition(mj_model, data)
         mujoco.mj_fwdVelocity(mj_model, data)
         mujoco.mj_fwdActuation(mj_model, data)
-        force_residual[f] = np.abs(-data.actuator_force[frames.actuators]
-                                   - sharing.forces[f, columns]).max(initial=0.0)
+        force_residual[f] = max(
+            np.abs(-data.actuator_force[frames.actuators]
+                   - sharing.forces[f, columns]).max(initial=0.0),
+            np.abs(data.actuator_force[frames.motor_actuators]
+                   - sharing.forces[f, motor_columns]).max(initial=0.0))
         produced = frames.coupling[f].T @ data.qfrc_actuator
         if reserves:  # reserve k acts on balanced joint k with an arm of 1
             produced = produced + sharing.forces[f, reserves]
