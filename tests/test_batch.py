@@ -377,6 +377,30 @@ def test_dask_cluster_gives_the_same_files(cohort, dask_cluster, tmp_path, capsy
             .equals(pd.read_csv(remote / "summary.csv")[columns]))
 
 
+def test_dask_workers_load_the_compiled_kernels_when_they_pay(cohort, tmp_path):
+    """As the local pool: with 4 or more targets a worker, each dask worker
+    loads numba's kernels before the targets (not with fewer), and the files
+    are those of the local workers."""
+    distributed = pytest.importorskip("distributed", reason="pip install -e '.[test]' for Dask")
+    from muscleopt.cohort.batch import compiled_kernels_pay, jobs_from_targets, run_cohort
+    from muscleopt.mapping.scale import plan_reference
+
+    assert compiled_kernels_pay(8, 2) and not compiled_kernels_pay(7, 2)
+    good, _ = cohort
+    jobs = jobs_from_targets([str(t) for t in good * 3], "unused")[:8]
+    plan = plan_reference(REFERENCE, n_eval=2)
+    loaded = lambda: "numba" in sys.modules
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=":0", host="127.0.0.1") as cluster, \
+            distributed.Client(cluster) as client:
+        few = {r.job.id: r.model for r in run_cohort(plan, jobs[:3], client=client)}
+        assert set(client.run(loaded).values()) == {False}
+        remote = {r.job.id: r.model for r in run_cohort(plan, jobs, client=client)}
+        assert set(client.run(loaded).values()) == {True}
+    local = {r.job.id: r.model for r in run_cohort(plan, jobs, workers=1)}
+    assert remote == local and all(few[i] == local[i] for i in few) and len(local) == 8
+
+
 def test_dask_library_yields_results_as_they_complete(cohort, dask_cluster):
     from distributed import Client
 

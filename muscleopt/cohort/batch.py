@@ -247,12 +247,9 @@ def run_local(plan: ReferencePlan, jobs: Sequence[Job], workers: int | None = No
     pool. Closing the generator (or Ctrl-C) cancels the jobs not yet started
     and waits for the running ones."""
     workers = max(1, min(workers or default_workers(), len(jobs) or 1))
-    if len(jobs) >= 4 * workers:
-        # Worth numba's ~1 s start-up (a Rajagopal target's wraps: 0.4 s -> 0.05 s);
-        # loaded before the fork, the workers inherit it.
-        from muscleopt.paths.wrapping import load_compiled_kernels
-
-        load_compiled_kernels()
+    if compiled_kernels_pay(len(jobs), workers):
+        # Loaded before the fork: the workers inherit it.
+        load_kernels()
     order = {id(job): index for index, job in enumerate(jobs)}
     pending = list(jobs)
     while pending:
@@ -285,6 +282,24 @@ def run_local(plan: ReferencePlan, jobs: Sequence[Job], workers: int | None = No
                                                     "killed) while processing this target")
 
 
+def compiled_kernels_pay(jobs: int, workers: int) -> bool:
+    """Whether the compiled path kernels are worth numba's ~1 s start-up per
+    process: at 4 targets or more a worker (a Rajagopal target's wraps: 0.4 s
+    -> 0.05 s)."""
+    return jobs >= 4 * max(1, workers)
+
+
+def load_kernels() -> bool:
+    """muscleopt.paths.wrapping.load_compiled_kernels, for a pool or a dask
+    worker (where a failure leaves the numpy code: same results, slower)."""
+    from muscleopt.paths.wrapping import load_compiled_kernels
+
+    try:
+        return load_compiled_kernels()
+    except Exception:  # numba present but unusable here (e.g. its cache cannot be written)
+        return False
+
+
 def _pool(plan: ReferencePlan, workers: int) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(max_workers=workers, initializer=_start_worker, initargs=(plan,))
 
@@ -299,6 +314,8 @@ def run_dask(plan: ReferencePlan, jobs: Sequence[Job], client) -> Iterator[Targe
 
     if not jobs:
         return
+    if compiled_kernels_pay(len(jobs), len(client.scheduler_info().get("workers", {}))):
+        client.run(load_kernels)  # the workers there now (each process once)
     plan_future = client.scatter(plan, broadcast=True, hash=False)
     futures = {}
     for job in jobs:
