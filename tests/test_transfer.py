@@ -546,3 +546,52 @@ def test_assess_reports_the_left_right_asymmetry_of_every_pair(tmp_path):
     # Without a mirror: empty.
     other = assess_models(REFERENCE, [TARGET], n_error=3, muscles=["soleus_r"]).report()
     assert other.mirror[0] == "" and np.isnan(other.optimal_fiber_length_asymmetry_percent[0])
+
+
+def test_assess_with_a_muscle_map_measures_the_models_muscle_of_each_reference_muscle(
+        tmp_path, capsys):
+    """assess --muscle-map: a renamed target's SOL is assessed as soleus_r
+    (the metrics of the same target with the reference's names), the report
+    names both; without the map it is not in the model. The Scale-tool
+    baseline pairs by name: with a map it is refused in one line, as a bad row is."""
+    from conftest import run_cli
+    from muscleopt.assess import assess_models, convergence
+    from muscleopt.mapping.names import read_muscle_map
+    target = _renamed_target(tmp_path)
+    muscle_map = read_muscle_map(_map(tmp_path, "reference,target\nsoleus_r,SOL\ntib_ant_r,TA\n"))
+    muscles = ["soleus_r", "tib_ant_r", "glut_med_r"]
+    mapped = assess_models(REFERENCE, [target], n_error=3, muscles=muscles,
+                           muscle_map=muscle_map).report().set_index("muscle")
+    same = assess_models(REFERENCE, [TARGET], n_error=3, muscles=muscles).report().set_index(
+        "muscle")
+    assert mapped.model_muscle.to_dict() == {"soleus_r": "SOL", "tib_ant_r": "TA",
+                                             "glut_med_r": "glut_med_r"}
+    assert (same.model_muscle == same.index).all() and len(same) == 3
+    for column in ("rmse", "mean_error_percent", "optimal_fiber_length", "tendon_slack_length",
+                   "poses_used"):
+        assert mapped[column].tolist() == same[column].tolist(), column
+    assert (mapped.status == "assessed").all()
+    unmapped = assess_models(REFERENCE, [target], n_error=3, muscles=muscles).report()
+    assert unmapped.set_index("muscle").reason["soleus_r"] == "not in the model"
+    profile = convergence(REFERENCE, target, [3, 4], n_error=3, muscles=["soleus_r"],
+                          muscle_map=muscle_map)
+    expected = convergence(REFERENCE, TARGET, [3, 4], n_error=3, muscles=["soleus_r"])
+    assert profile.muscles == ("soleus_r",)
+    assert profile.report().equals(expected.report())
+    good = _map(tmp_path, "reference,target\nsoleus_r,SOL\n", "good.csv")
+    report = tmp_path / "assess.csv"
+    code, _, err = run_cli(capsys, "-q", "assess", REFERENCE, target, "--n-error", 3,
+                           "--muscles", "soleus_r", "--muscle-map", good, "--report", report)
+    assert code == 0, err
+    import pandas as pd
+    row = pd.read_csv(report).iloc[0]
+    assert (row.muscle, row.model_muscle, row.status) == ("soleus_r", "SOL", "assessed")
+    for options, words in ((["--baseline", "scaletool"], ["--muscle-map", "by name"]),
+                           ([], ["bad.csv:2", '"soleus_r,SOLEUS"'])):
+        bad = _map(tmp_path, "reference,target\nsoleus_r,SOLEUS\n", "bad.csv")
+        chosen = good if options else bad
+        other = tmp_path / "other.csv"
+        code, _, err = run_cli(capsys, "assess", REFERENCE, target, "--n-error", 3,
+                               "--muscle-map", chosen, "--report", other, *options)
+        assert code == 2 and err.count("\n") == 1 and all(w in err for w in words), err
+        assert not other.exists()

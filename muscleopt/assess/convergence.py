@@ -108,9 +108,11 @@ def converged_from(n_evals: Sequence[int], changes: np.ndarray, tolerance: float
 
 def convergence(reference, target, n_evals: Sequence[int], settings: ScaleSettings | None = None,
                 *, n_error: int = 10, tolerance: float = 0.1,
-                progress: Callable[[int, int], None] | None = None, **options) -> Convergence:
+                progress: Callable[[int, int], None] | None = None, muscle_map=None,
+                **options) -> Convergence:
     """Scale ``target`` from ``reference`` at each n_eval and assess each
-    result at ``n_error``; ``settings``/``options`` as for ``scale``."""
+    result at ``n_error``; ``settings``/``options`` as for ``scale``;
+    ``muscle_map`` as map_onto's."""
     n_evals = tuple(int(n) for n in n_evals)
     if len(n_evals) < 2:
         raise UserError("a convergence profile needs at least two n_eval values")
@@ -122,8 +124,9 @@ def convergence(reference, target, n_evals: Sequence[int], settings: ScaleSettin
     muscles = assessing.muscles
     values = {q: np.full((len(muscles), len(n_evals)), math.nan) for q in QUANTITIES}
     for j, n_eval in enumerate(n_evals):
-        result = map_onto(plan_reference(reference, replace(settings, n_eval=n_eval)), target)
-        assessed = assess_model(assessing, result.optimized_model())
+        result = map_onto(plan_reference(reference, replace(settings, n_eval=n_eval)), target,
+                          muscle_map=muscle_map)
+        assessed = assess_model(assessing, result.optimized_model(), muscle_map=muscle_map)
         optimized = {m.muscle for m in result.muscles if m.status == OPTIMIZED}
         for i, name in enumerate(muscles):
             muscle = assessed.muscle(name)

@@ -33,7 +33,7 @@ import pandas as pd
 
 from muscleopt.errors import UserError
 from muscleopt.kinematics.skeleton import build_skeleton
-from muscleopt.mapping.names import MirrorPattern
+from muscleopt.mapping.names import MirrorPattern, MuscleMap
 from muscleopt.mapping.sampling import design_lengths, kept_poses_rule
 from muscleopt.mapping.scale import (ReferencePlan, immovable_coordinates, plan_reference,
                                      progress_half)
@@ -44,7 +44,7 @@ ASSESSED, SKIPPED = "assessed", "skipped"
 SCALETOOL = "scaletool"
 
 REPORT_COLUMNS = [
-    "model", "muscle", "status", "reason", "coordinates", "poses_sampled", "poses_used",
+    "model", "muscle", "model_muscle", "status", "reason", "coordinates", "poses_sampled", "poses_used",
     "rmse", "mean_error_percent", "sd_error_percent", "max_error_percent", "min_error_percent",
     "pearson_r", "p_value",
     "reference_optimal_fiber_length", "reference_tendon_slack_length",
@@ -122,7 +122,7 @@ class MuscleAssessment:
     both normalized fiber lengths over the whole grid (``used`` marks the
     poses that enter the metrics)."""
 
-    muscle: str
+    muscle: str  # the reference's name
     status: str  # assessed | skipped
     reason: str
     coordinates: tuple[str, ...]
@@ -131,6 +131,7 @@ class MuscleAssessment:
     optimal_fiber_length: float
     tendon_slack_length: float
     metrics: MappingMetrics | None = None
+    model_muscle: str = ""  # the model's name of it (another with a muscle map)
     poses: np.ndarray | None = None  # (n, len(coordinates)) joint coordinate values
     reference_fiber_length: np.ndarray | None = None  # (n,) normalized
     model_fiber_length: np.ndarray | None = None  # (n,) normalized
@@ -221,18 +222,22 @@ def _load(model) -> Model:
 
 
 def _model_fiber_lengths(plan: ReferencePlan, model: Model,
-                         lengths: Mapping[str, np.ndarray] | None = None):
+                         lengths: Mapping[str, np.ndarray] | None = None,
+                         names: Mapping[str, str] | None = None):
     """For each muscle of the plan that the model can be compared on:
     (reference sample, the model's musculotendon lengths at the same joint
     configurations, its equilibrium there); for the others, the reason.
     ``lengths`` {muscle: (n,)} are reused when given (a model with the same
-    geometry). The one place where assess reads the plan's grids and samples."""
+    geometry); ``names`` {reference muscle: the model's} where they differ.
+    The one place where assess reads the plan's grids and samples."""
     from muscleopt.mechanics import equilibrate
 
+    names = names or {}
+    own = lambda name: names.get(name, name)
     out: dict[str, object] = {}
     for name in plan.muscles:
         span = plan.spans[name]
-        if name not in model.muscles:
+        if own(name) not in model.muscles:
             out[name] = "not in the model"
         elif not span.coordinates:
             out[name] = "spans no unlocked coordinate"
@@ -241,34 +246,44 @@ def _model_fiber_lengths(plan: ReferencePlan, model: Model,
         elif fixed := immovable_coordinates(model, span.coordinates, "the model"):
             out[name] = f"spans {fixed}"
     skeleton = None
-    for coordinates, names in plan.groups.items():
-        names = [n for n in names if n not in out]
-        if not names:
+    for coordinates, group in plan.groups.items():
+        group = [n for n in group if n not in out]
+        if not group:
             continue
-        if lengths is None or any(n not in lengths for n in names):
+        if lengths is None or any(n not in lengths for n in group):
             skeleton = skeleton or build_skeleton(model)
-            group_lengths = design_lengths(skeleton, plan.designs[coordinates], names)
+            measured = design_lengths(skeleton, plan.designs[coordinates], [own(n) for n in group])
+            group_lengths = {n: measured[own(n)] for n in group}
         else:
-            group_lengths = {n: lengths[n] for n in names}
-        for name in names:
-            equilibrium = equilibrate(model.muscles[name], group_lengths[name],
+            group_lengths = {n: lengths[n] for n in group}
+        for name in group:
+            equilibrium = equilibrate(model.muscles[own(name)], group_lengths[name],
                                       plan.settings.activation)
             out[name] = (plan.samples[name], group_lengths[name], equilibrium)
     return {name: out[name] for name in plan.muscles}
 
 
 def assess_model(plan: ReferencePlan, model, name: str | None = None, *,
-                 lengths: Mapping[str, np.ndarray] | None = None) -> ModelAssessment:
+                 lengths: Mapping[str, np.ndarray] | None = None,
+                 muscle_map: MuscleMap | None = None) -> ModelAssessment:
     """The metrics of every muscle of the plan in ``model`` (a path or Model);
-    ``lengths`` as for ``_model_fiber_lengths``."""
+    ``lengths`` as for ``_model_fiber_lengths``; ``muscle_map``
+    (muscleopt.mapping.names.read_muscle_map) names the model's muscle of a
+    reference muscle where the names differ (checked against both models)."""
     model = _load(model)
     name = name or Path(model.file).name
     reference = plan.model
+    pairs = {}
+    if muscle_map is not None:
+        muscle_map.check(reference.muscles, model.muscles)
+        pairs = muscle_map.pairs()
     muscles = []
-    for muscle_name, found in _model_fiber_lengths(plan, model, lengths).items():
+    for muscle_name, found in _model_fiber_lengths(plan, model, lengths, pairs).items():
         described = reference.muscles[muscle_name]
-        own = model.muscles.get(muscle_name)
-        base = dict(muscle=muscle_name, coordinates=plan.spans[muscle_name].coordinates,
+        model_muscle = pairs.get(muscle_name, muscle_name)
+        own = model.muscles.get(model_muscle)
+        base = dict(muscle=muscle_name, model_muscle=model_muscle,
+                    coordinates=plan.spans[muscle_name].coordinates,
                     reference_optimal_fiber_length=described.optimal_fiber_length,
                     reference_tendon_slack_length=described.tendon_slack_length,
                     optimal_fiber_length=own.optimal_fiber_length if own else math.nan,
@@ -312,7 +327,7 @@ def assess_models(reference, models: Iterable, settings: ScaleSettings | None = 
                   n_error: int = 10, baseline: str | None = None,
                   names: Sequence[str] | None = None, mirror: MirrorPattern | None = None,
                   progress: Callable[[int, int], None] | None = None,
-                  **options) -> Assessment:
+                  muscle_map: MuscleMap | None = None, **options) -> Assessment:
     """Assess each model (paths or Models; versions of one target) against
     the reference. ``reference`` is a path, a Model, or a ReferencePlan from
     ``assessment_plan`` (then ``settings``/``n_error`` are the plan's);
@@ -321,7 +336,9 @@ def assess_models(reference, models: Iterable, settings: ScaleSettings | None = 
     the models' names in the report (default their file names). ``mirror``:
     how left and right muscles are named, for the asymmetry columns (default
     *_r,*_l). ``progress(done, total)``: the reference's plan is the first
-    half (as scale's), the models (and the baseline) the second."""
+    half (as scale's), the models (and the baseline) the second.
+    ``muscle_map``: the models' names of reference muscles named differently
+    (as scale's; not with the baseline, whose rule pairs muscles by name)."""
     started = time.perf_counter()
     half = (lambda offset: None) if progress is None else (
         lambda offset: progress_half(progress, offset))
@@ -334,6 +351,9 @@ def assess_models(reference, models: Iterable, settings: ScaleSettings | None = 
         raise UserError("assess needs at least one model")
     if baseline not in (None, SCALETOOL):
         raise UserError(f"baseline must be {SCALETOOL!r}, got {baseline!r}")
+    if baseline is not None and muscle_map is not None:
+        raise UserError("the scaletool baseline pairs muscles by name: it does not take a "
+                        "muscle map")
     if names is not None and len(names) != len(loaded):
         raise UserError(f"{len(names)} names for {len(loaded)} models")
     names = list(names) if names is not None else model_names([m.file for m in loaded])
@@ -342,7 +362,7 @@ def assess_models(reference, models: Iterable, settings: ScaleSettings | None = 
     assessing(0, total)
     assessed = []
     for model, name in zip(loaded, names):
-        assessed.append(assess_model(plan, model, name))
+        assessed.append(assess_model(plan, model, name, muscle_map=muscle_map))
         assessing(len(assessed), total)
     if baseline == SCALETOOL:
         from muscleopt.assess.baseline import scaletool_model
@@ -362,7 +382,9 @@ def report_frame(assessment: Assessment) -> pd.DataFrame:
     for model in assessment.models:
         for m in model.muscles:
             metrics = m.metrics
-            row = {"model": model.name, "muscle": m.muscle, "status": m.status, "reason": m.reason,
+            row = {"model": model.name, "muscle": m.muscle,
+                   "model_muscle": m.model_muscle or m.muscle, "status": m.status,
+                   "reason": m.reason,
                    "coordinates": " ".join(m.coordinates), "poses_sampled": m.poses_sampled,
                    "poses_used": metrics.poses_used if metrics else 0}
             for field in ("rmse", "mean_error_percent", "sd_error_percent", "max_error_percent",
@@ -373,7 +395,7 @@ def report_frame(assessment: Assessment) -> pd.DataFrame:
                           "optimal_fiber_length_change_percent",
                           "tendon_slack_length_change_percent"):
                 row[field] = getattr(m, field)
-            row.update(_asymmetry(model.model, m.muscle, assessment.mirror))
+            row.update(_asymmetry(model.model, m.model_muscle or m.muscle, assessment.mirror))
             rows.append(row)
     return pd.DataFrame(rows, columns=REPORT_COLUMNS)
 

@@ -135,12 +135,15 @@ def report_bytes(assessment, path: Path, convergence=None) -> bytes:
 @click.option("--mirror", "mirror_pattern", default=None, metavar="RIGHT,LEFT",
               help="How mirrored muscles are named for the left/right asymmetry columns, one * "
                    "for the shared part (default *_r,*_l).")
+@click.option("--muscle-map", type=click.Path(path_type=Path), default=None,
+              help="CSV with columns reference,target pairing the reference's muscles with "
+                   "the MODELs' where the names differ (as scale's; not with --baseline).")
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
 @click.pass_obj
 def assess(obj, reference, models, n_error, sampling, max_poses, activation, muscle_patterns,
            coordinate_patterns, muscles_file, reference_muscles_file, baseline, write_baseline,
            convergence_range, tolerance, plots_folder, report, output_format, max_rmse,
-           max_mean_error_percent, mirror_pattern, force):
+           max_mean_error_percent, mirror_pattern, muscle_map, force):
     """How closely each MODEL (a version of the target: scaled, optimized)
     tracks REFERENCE's normalized fiber length over the joint ranges, with
     the metrics of Modenese et al. (2016): RMSE, mean/SD/max/min error [%],
@@ -189,7 +192,7 @@ def assess(obj, reference, models, n_error, sampling, max_poses, activation, mus
     if report is not None and report.suffix.lower() not in (".csv", ".json"):
         raise UserError(f"{report}: --report must end in .csv or .json")
     # As every command: never over an input or another output, nor an existing file without --force.
-    inputs = [reference, reference_muscles_file, *models, *muscles_files]
+    inputs = [reference, reference_muscles_file, *models, *muscles_files, muscle_map]
     check_outputs([("--report", report), ("--write-baseline", write_baseline)], inputs, force)
     if write_baseline is not None:  # written in the format of the first MODEL's edited file
         check_model_suffix(write_baseline, muscles_files[0] or models[0], "--write-baseline")
@@ -200,6 +203,13 @@ def assess(obj, reference, models, n_error, sampling, max_poses, activation, mus
         if not (plots_folder.parent if str(plots_folder.parent) else Path(".")).is_dir():
             raise UserError(f"{plots_folder}: the folder {plots_folder.parent} does not exist")
 
+    pairs = None
+    if muscle_map is not None:
+        if baseline is not None or write_baseline is not None:
+            raise UserError("--muscle-map: the Scale-tool baseline pairs muscles by name; give "
+                            "one or the other")
+        from muscleopt.mapping.names import read_muscle_map
+        pairs = read_muscle_map(muscle_map)
     reference_model = read_model(reference, reference_muscles_file)
     loaded = [read_model(m, f) for m, f in zip(models, muscles_files)]
     profile = None
@@ -207,7 +217,7 @@ def assess(obj, reference, models, n_error, sampling, max_poses, activation, mus
         progress = Progress(not quiet, "convergence")
         try:
             profile = convergence(reference_model, loaded[0], n_evals, settings, n_error=n_error,
-                                  tolerance=tolerance, progress=progress)
+                                  tolerance=tolerance, progress=progress, muscle_map=pairs)
         finally:
             progress.close()
     # A model read with a muscles file is named by it (two may share one URDF).
@@ -215,6 +225,7 @@ def assess(obj, reference, models, n_error, sampling, max_poses, activation, mus
     try:
         assessment = assess_models(reference_model, loaded, settings, n_error=n_error,
                                    baseline=baseline, mirror=mirror, progress=progress,
+                                   muscle_map=pairs,
                                    names=model_names([f or m for m, f in zip(models,
                                                                              muscles_files)]))
     finally:
