@@ -1,0 +1,147 @@
+"""Issue 29's four goals in one run, each measured in a process of its own:
+
+- µs of CPU per muscle-pose: Rajagopal2016's musculotendon lengths of the
+  muscles with wrap objects at 2000 random poses, compiled kernels loaded;
+- `map_onto` of one OpenSim-scaled Rajagopal copy at N = 10 (reading the
+  target included; the reference's plan from a cache), CPU seconds;
+- `batch` of 40 copies with 2 local workers (benchmarks/bench_batch.py):
+  targets per minute, wall and from CPU;
+- the test2 `scale` end to end (benchmarks/bench_scale.py's case: import,
+  both reads, the scale, the written bytes), wall and CPU seconds.
+
+Each number is the best of --reps runs; the load average at the end of each
+is printed (the machine may be shared: compare CPU figures there). Run:
+
+    .venv/bin/python benchmarks/bench_goals.py [--reps 3] [--skip batch]
+
+Goals (issue 29): ≤ 0.5 µs, ≤ 0.3 s, ≥ 250 targets/min, ≤ 0.45 s.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared" / "models"
+RAJAGOPAL = SHARED / "opensim-models" / "Rajagopal2016.osim"
+WORK = Path(tempfile.gettempdir()) / "muscleopt-bench-batch"
+POSES = 2000
+
+# case: (the issue's "today", the goal, the unit, True when larger is better)
+GOALS = {"lengths": (5.0, 0.5, "µs/muscle-pose", False),
+         "map_onto": (1.03, 0.3, "s CPU", False),
+         "batch": (90.0, 250.0, "targets/min", True),
+         "test2": (0.67, 0.45, "s", False)}
+
+
+def _best_cpu(function, reps: int) -> float:
+    best = float("inf")
+    for _ in range(reps):
+        started = time.process_time()
+        function()
+        best = min(best, time.process_time() - started)
+    return best
+
+
+def measure_lengths(reps: int) -> dict:
+    import numpy as np
+
+    from muscleopt.io import read_osim
+    from muscleopt.kinematics.skeleton import build_skeleton, coordinate_values
+    from muscleopt.paths.length import musculotendon_lengths
+    from muscleopt.paths.moment_arms import independent_coordinates
+    from muscleopt.paths.wrapping import load_compiled_kernels
+
+    compiled = load_compiled_kernels()
+    model = read_osim(RAJAGOPAL)
+    skeleton = build_skeleton(model)
+    rng = np.random.default_rng(29)
+    given = {c: rng.uniform(*model.coordinates[c].range, POSES)
+             for c in independent_coordinates(skeleton)}
+    coordinates = coordinate_values(skeleton, given, POSES)
+    wrapped = [name for name, muscle in model.muscles.items() if muscle.wraps]
+    musculotendon_lengths(skeleton, coordinates, wrapped)  # first calls load the kernels' code
+    seconds = _best_cpu(lambda: musculotendon_lengths(skeleton, coordinates, wrapped), reps)
+    return {"value": seconds / (len(wrapped) * POSES) * 1e6, "compiled": compiled,
+            "detail": f"{len(wrapped)} muscles x {POSES} poses"}
+
+
+def measure_map_onto(reps: int) -> dict:
+    from muscleopt.cohort.cache import cached_plan
+    from muscleopt.mapping.scale import map_onto
+    from muscleopt.mapping.settings import ScaleSettings
+    from muscleopt.paths.wrapping import load_compiled_kernels
+
+    targets = _cohort(1)
+    compiled = load_compiled_kernels()
+    with tempfile.TemporaryDirectory() as cache:
+        plan = cached_plan(RAJAGOPAL, ScaleSettings(n_eval=10), cache_dir=cache)
+        map_onto(plan, targets[0])
+        seconds = _best_cpu(lambda: map_onto(plan, targets[0]), reps)
+    return {"value": seconds, "compiled": compiled, "detail": targets[0].name}
+
+
+def _cohort(count: int) -> list[Path]:
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    from bench_batch import generate  # the OpenSim-scaled copies (made once, with OpenSim)
+
+    return generate(WORK, max(count, 40))[:count]
+
+
+def _child(args: list[str]) -> dict:
+    environment = {**os.environ, "PYTHONPATH": str(REPO)}
+    output = subprocess.run([sys.executable, *args], check=True, capture_output=True,
+                            text=True, env=environment).stdout
+    return json.loads(output.strip().splitlines()[-1])
+
+
+def measure(case: str, reps: int) -> dict:
+    """One case in a new process (or several, best of)."""
+    if case == "batch":
+        _cohort(40)
+        runs = [_child([str(REPO / "benchmarks" / "bench_batch.py"), "--inner", "local2",
+                        "--targets", "40", "--work", str(WORK)]) for _ in range(reps)]
+        best = max(runs, key=lambda r: r["targets_per_minute"])
+        return {"value": best["targets_per_minute"],
+                "detail": f"from CPU {max(r['cpu_targets_per_minute'] for r in runs):.0f}/min, "
+                          f"{min(r['cpu_per_target'] for r in runs):.3f} s CPU a target"}
+    if case == "test2":
+        runs = [_child([str(REPO / "benchmarks" / "bench_scale.py"), "--inner", "test2-N10"])
+                for _ in range(reps)]
+        return {"value": min(r["seconds"] for r in runs),
+                "detail": f"CPU {min(r['cpu'] for r in runs):.2f} s"}
+    return _child([__file__, "--inner", case, "--reps", str(reps)])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--reps", type=int, default=3)
+    parser.add_argument("--skip", choices=sorted(GOALS), action="append", default=[])
+    parser.add_argument("--inner", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.inner:
+        measured = {"lengths": measure_lengths, "map_onto": measure_map_onto}[args.inner]
+        print(json.dumps(measured(args.reps)))
+        return
+    if not RAJAGOPAL.exists():
+        sys.exit(f"{RAJAGOPAL} is not here: the benchmark needs the shared real models")
+    print(f"{'case':<10} {'issue':>8} {'now':>9} {'goal':>8}  {'unit':<15} {'met':<4} "
+          f"{'load':>5}  detail")
+    for case, (before, goal, unit, larger) in GOALS.items():
+        if case in args.skip:
+            continue
+        r = measure(case, args.reps)
+        met = r["value"] >= goal if larger else r["value"] <= goal
+        detail = r["detail"] + ("" if r.get("compiled", True) else ", numpy (no numba)")
+        print(f"{case:<10} {before:>8.3g} {r['value']:>9.3g} {goal:>8.3g}  {unit:<15} "
+              f"{'yes' if met else 'no':<4} {os.getloadavg()[0]:>5.1f}  {detail}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
