@@ -14,7 +14,7 @@ Units: metres, radians. Rotations (P, 3, 3) map body coordinates to world.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Mapping
 
 import numpy as np
@@ -48,6 +48,12 @@ class Skeleton:
     joint_translation: np.ndarray  # (njoints, 3)
     joint_axis: np.ndarray  # (njoints, 3)
     joint_revolute: np.ndarray  # (njoints,) bool: revolute, else prismatic
+    # The walk's steps (index = joint id; 0 unused) and each body's
+    # (joint, offset rotation, offset translation); identity/zero constants
+    # are None, so the walk skips them.
+    steps: tuple = ()
+    body_steps: Mapping[str, tuple] = None  # type: ignore[assignment]
+    memo: dict = field(default_factory=dict, compare=False, repr=False)  # per muscle list
 
     @property
     def nq(self) -> int:
@@ -110,9 +116,44 @@ def build_skeleton(model: Model) -> Skeleton:
         joint_model = pin_model.joints[j].extract()
         axes[j] = joint_model.axis
         revolute[j] = "Revolute" in pin_model.joints[j].shortname()
+    parents = np.array(pin_model.parents)
+    steps = [None] + [_Step(int(parents[j]), pin_model.idx_qs[j], _unless(rotation[j], np.eye(3)),
+                            _unless(translation[j], np.zeros(3)), bool(revolute[j]),
+                            *_aligned(axes[j]), axes[j].copy())
+                      for j in range(1, njoints)]
+    body_steps = {body: (body_joint[body], _unless(offset.rotation, np.eye(3)),
+                         _unless(offset.translation, np.zeros(3)))
+                  for body, offset in body_offset.items()}
     return Skeleton(model, pin_model, tuple(drivers), body_joint, body_offset,
-                    tuple(model.coordinates), np.array(pin_model.parents), rotation, translation,
-                    axes, revolute)
+                    tuple(model.coordinates), parents, rotation, translation,
+                    axes, revolute, tuple(steps), body_steps)
+
+
+@dataclass(frozen=True)
+class _Step:
+    """One joint of the forward-kinematics walk."""
+
+    parent: int
+    q: int  # its configuration entry
+    rotation: np.ndarray | None  # placement in the parent joint's frame; None: identity
+    translation: np.ndarray | None  # None: zero
+    revolute: bool
+    along: int  # the axis is sign * e_along (-1: a general axis)
+    sign: float
+    axis: np.ndarray
+
+
+def _unless(value: np.ndarray, neutral: np.ndarray):
+    value = np.array(value, dtype=float)
+    return None if np.array_equal(value, neutral) else value
+
+
+def _aligned(axis: np.ndarray) -> tuple[int, float]:
+    """(k, sign) when ``axis`` is exactly sign * e_k, else (-1, 1.0)."""
+    nonzero = np.flatnonzero(axis)
+    if nonzero.size == 1 and abs(axis[nonzero[0]]) == 1.0:
+        return int(nonzero[0]), float(axis[nonzero[0]])
+    return -1, 1.0
 
 
 def coordinate_values(skeleton: Skeleton, given: Mapping[str, np.ndarray] | None = None,
@@ -138,12 +179,27 @@ def coordinate_values(skeleton: Skeleton, given: Mapping[str, np.ndarray] | None
     return values
 
 
-def configurations(skeleton: Skeleton, coordinates: np.ndarray) -> np.ndarray:
-    """Pinocchio configurations (P, nq) for full coordinate values (P, n_coordinates)."""
+def configurations(skeleton: Skeleton, coordinates: np.ndarray, joints=None) -> np.ndarray:
+    """Pinocchio configurations (P, nq) for full coordinate values (P, n_coordinates).
+    With ``joints``, only the entries of those and their ancestors (others 0).
+    Each distinct (function, coordinate) is evaluated once, and on one value
+    when the coordinate has the same value in every pose (a design's fixed
+    coordinates)."""
     index = {name: i for i, name in enumerate(skeleton.coordinate_names)}
     q = np.zeros((coordinates.shape[0], skeleton.nq))
+    wanted = None
+    if joints is not None:
+        wanted = {skeleton.pin_model.idx_qs[j] for j in ancestor_joints(skeleton, joints)}
+    done: dict = {}
     for driver in skeleton.drivers:
-        q[:, driver.index] = driver.function(coordinates[:, index[driver.coordinate]])
+        if wanted is not None and driver.index not in wanted:
+            continue
+        key = (id(driver.function), driver.coordinate)
+        if key in done:
+            q[:, driver.index] = q[:, done[key]]
+            continue
+        q[:, driver.index] = driver.function(_varying(coordinates[:, index[driver.coordinate]]))
+        done[key] = driver.index
     return q
 
 
@@ -174,6 +230,64 @@ def _rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     ], -2)
 
 
+# The walk works on poses-last arrays: rotations (3, 3, n), translations (3, n),
+# n = P or 1 (a placement that is the same in every pose, computed once and
+# broadcast). Its arithmetic is elementwise numpy along the pose axis: no BLAS
+# (whose blocking would make a pose's last bits depend on how many poses share
+# the call), no stacked 3x3 matmul (one BLAS call a pose), and numpy's inner
+# loops run over the poses. Sums run over the inner index in order; terms with
+# a zero constant factor are skipped.
+
+def rotate(rotation: np.ndarray, vector: np.ndarray) -> np.ndarray:
+    """``rotation @ vector``: (3, n) for poses-last rotations (3, 3, n) and a constant (3,)."""
+    result = None
+    for m in np.flatnonzero(vector):
+        term = rotation[:, m] * vector[m]
+        result = term if result is None else np.add(result, term, out=result)
+    return np.zeros(rotation.shape[::2]) if result is None else result
+
+
+def compose(rotation: np.ndarray, constant: np.ndarray) -> np.ndarray:
+    """``rotation @ constant``: (3, 3, n) for poses-last rotations (3, 3, n) and a constant (3, 3)."""
+    result = np.empty(rotation.shape)
+    for k in range(3):
+        column = result[:, k]
+        terms = np.flatnonzero(constant[:, k])
+        if terms.size == 0:
+            column[...] = 0.0
+            continue
+        np.multiply(rotation[:, terms[0]], constant[terms[0], k], out=column)
+        for m in terms[1:]:
+            column += rotation[:, m] * constant[m, k]
+    return result
+
+
+def _spin(base: np.ndarray, step: "_Step", angle: np.ndarray) -> np.ndarray:
+    """base @ R(axis, angle), poses last; about a frame axis only two columns mix."""
+    count = max(base.shape[-1], angle.size)
+    out = np.empty((3, 3, count))
+    if step.along < 0:
+        turn = _rotation(step.axis, angle)
+        for k in range(3):
+            column = out[:, k]
+            np.multiply(base[:, 0], turn[:, 0, k], out=column)
+            column += base[:, 1] * turn[:, 1, k]
+            column += base[:, 2] * turn[:, 2, k]
+        return out
+    c = np.cos(angle)
+    s = np.sin(angle)
+    if step.sign < 0:
+        s = -s
+    a = step.along
+    u, v = (a + 1) % 3, (a + 2) % 3  # R_a(angle) e_u = c e_u + s e_v
+    out[:, a] = base[:, a]
+    np.multiply(base[:, u], c, out=out[:, u])
+    out[:, u] += base[:, v] * s
+    np.multiply(base[:, v], c, out=out[:, v])
+    out[:, v] -= base[:, u] * s
+    return out
+
+
 def ancestor_joints(skeleton: Skeleton, joints) -> list[int]:
     """``joints`` and all their ancestors (not the universe), parents first."""
     needed = set()
@@ -184,6 +298,50 @@ def ancestor_joints(skeleton: Skeleton, joints) -> list[int]:
     return sorted(needed)  # Pinocchio numbers parents before children
 
 
+def _varying(column: np.ndarray) -> np.ndarray:
+    """The column, or its first value alone when every pose has it."""
+    if column.size > 1 and np.all(column == column[0]):
+        return column[:1]
+    return column
+
+
+def walk(skeleton: Skeleton, q: np.ndarray, joints=None) -> tuple[list, list]:
+    """Poses-last world placements of the joints: lists by joint id of
+    rotations (3, 3, n) and translations (3, n), n = P, or 1 where the
+    placement is the same in every pose (its ancestors' configuration entries
+    are). With ``joints``, only those and their ancestors (others None)."""
+    njoints = skeleton.parents.size
+    rotation: list = [None] * njoints
+    translation: list = [None] * njoints
+    rotation[0] = np.eye(3)[:, :, None]
+    translation[0] = np.zeros((3, 1))
+    order = range(1, njoints) if joints is None else ancestor_joints(skeleton, joints)
+    for j in order:
+        step = skeleton.steps[j]
+        parent_rotation = rotation[step.parent]
+        offset = translation[step.parent]
+        if step.translation is not None:
+            offset = offset + rotate(parent_rotation, step.translation)
+        base = parent_rotation if step.rotation is None else compose(parent_rotation, step.rotation)
+        value = _varying(q[:, step.q])
+        if step.revolute:
+            rotation[j] = _spin(base, step, value)
+            translation[j] = offset
+            continue
+        rotation[j] = base
+        along = (base[:, step.along] * (value * step.sign) if step.along >= 0
+                 else rotate(base, step.axis) * value)
+        translation[j] = offset + along
+    return rotation, translation
+
+
+def _in_poses(array: np.ndarray, count: int) -> np.ndarray:
+    """A poses-last array (..., n) as (count, ...), contiguous."""
+    result = np.empty((count,) + array.shape[:-1])
+    result[...] = np.moveaxis(array, -1, 0)
+    return result
+
+
 def joint_placements(skeleton: Skeleton, q: np.ndarray, joints=None
                      ) -> tuple[np.ndarray, np.ndarray]:
     """World placement of the Pinocchio joint frames: rotations (njoints, P, 3, 3)
@@ -191,33 +349,45 @@ def joint_placements(skeleton: Skeleton, q: np.ndarray, joints=None
     ancestors are computed (the others are left undefined)."""
     count = q.shape[0]
     njoints = skeleton.parents.size
+    rotations, translations = walk(skeleton, q, joints)
     rotation = np.empty((njoints, count, 3, 3))
     translation = np.empty((njoints, count, 3))
-    rotation[0] = np.eye(3)
-    translation[0] = 0.0
-    idx_q = skeleton.pin_model.idx_qs
-    order = range(1, njoints) if joints is None else ancestor_joints(skeleton, joints)
-    for j in order:
-        parent = skeleton.parents[j]
-        parent_rotation = rotation[parent]
-        base_rotation = parent_rotation @ skeleton.joint_rotation[j]
-        base_translation = translation[parent] + parent_rotation @ skeleton.joint_translation[j]
-        value = q[:, idx_q[j]]
-        if skeleton.joint_revolute[j]:
-            rotation[j] = base_rotation @ _rotation(skeleton.joint_axis[j], value)
-            translation[j] = base_translation
-        else:
-            rotation[j] = base_rotation
-            translation[j] = base_translation + (base_rotation @ skeleton.joint_axis[j]) * value[:, None]
+    for j in range(njoints):
+        if rotations[j] is not None:
+            rotation[j] = np.moveaxis(rotations[j], -1, 0)
+            translation[j] = translations[j].T
     return rotation, translation
+
+
+def body_frames(skeleton: Skeleton, rotations, translations, bodies
+                ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Poses-last world placement (rotation (3, 3, n), translation (3, n)) of
+    ``bodies`` from their joints' (``walk``'s lists, or poses-last views)."""
+    result = {}
+    for body in bodies:
+        j, offset_rotation, offset_translation = skeleton.body_steps[body]
+        rotation, translation = rotations[j], translations[j]
+        if offset_translation is not None:
+            translation = translation + rotate(rotation, offset_translation)
+        if offset_rotation is not None:
+            rotation = compose(rotation, offset_rotation)
+        result[body] = (rotation, translation)
+    return result
+
+
+def poses_last(placements, bodies) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Views (3, 3, P), (3, P) of the ``bodies``' placements (P, 3, 3), (P, 3)."""
+    return {b: (np.moveaxis(placements[b][0], 0, -1), placements[b][1].T) for b in bodies}
 
 
 def body_placements(skeleton: Skeleton, q: np.ndarray, bodies=None
                     ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """World placement (rotation (P,3,3), translation (P,3)) of each body."""
     bodies = list(bodies if bodies is not None else skeleton.body_joint)
-    return bodies_on_joints(skeleton, joint_placements(
-        skeleton, q, [skeleton.body_joint[b] for b in bodies]), bodies)
+    rotations, translations = walk(skeleton, q, [skeleton.body_joint[b] for b in bodies])
+    frames = body_frames(skeleton, rotations, translations, bodies)
+    count = q.shape[0]
+    return {b: (_in_poses(r, count), _in_poses(t, count)) for b, (r, t) in frames.items()}
 
 
 def bodies_on_joints(skeleton: Skeleton, placements, bodies
@@ -225,10 +395,9 @@ def bodies_on_joints(skeleton: Skeleton, placements, bodies
     """World placement of ``bodies`` from their joints' ``placements``
     (joint_placements' rotations and translations)."""
     rotation, translation = placements
-    result = {}
-    for body in bodies:
-        j = skeleton.body_joint[body]
-        offset = skeleton.body_offset[body]
-        result[body] = (rotation[j] @ offset.rotation,
-                        translation[j] + rotation[j] @ offset.translation)
-    return result
+    count = rotation.shape[1]
+    joints = {skeleton.body_joint[b] for b in bodies}
+    rotations = {j: np.moveaxis(rotation[j], 0, -1) for j in joints}
+    translations = {j: translation[j].T for j in joints}
+    frames = body_frames(skeleton, rotations, translations, bodies)
+    return {b: (_in_poses(r, count), _in_poses(t, count)) for b, (r, t) in frames.items()}

@@ -5,17 +5,25 @@ As OpenSim's GeometryPath: the path is the active points in their declared
 order (ConditionalPathPoint active while its coordinate is within range, with
 a 1e-5 tolerance; MovingPathPoint locations are functions of their
 coordinates, clamped into the coordinate's range), wrapped over the wrap
-objects of the path, and the length is the sum of its segments.
+objects of the path, and the length is the sum of its segments, in order.
+
+``musculotendon_lengths`` computes the placements of the bodies once, all
+fixed path points of all its muscles on one body in one array operation, and
+the straight lengths of all its unwrapped muscles with fixed points together;
+``path_points`` and ``straight_path_length`` do the same arithmetic one muscle
+at a time (the same bits).
 
 Units: metres, radians.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Iterable, Mapping
 
 import numpy as np
 
-from muscleopt.kinematics.skeleton import Skeleton, body_placements, configurations
+from muscleopt.kinematics.skeleton import (Skeleton, body_frames, compose, configurations,
+                                           poses_last, rotate, walk)
 from muscleopt.model.description import Muscle, WrapObject
 from muscleopt.paths.wrapping import wrapped_path_length
 
@@ -25,41 +33,84 @@ _CONDITIONAL_TOLERANCE = 1e-5
 Placements = Mapping[str, tuple[np.ndarray, np.ndarray]]
 
 
+def _world(rotation: np.ndarray, translation: np.ndarray, local: np.ndarray,
+           out: np.ndarray | None = None) -> np.ndarray:
+    """Points in the world (3, K, n) from body-frame ``local`` (3, K) or
+    (3, K, P), poses last: ((R0 x + R1 y) + R2 z) + t, as Simbody's Vec3 sums."""
+    if local.ndim == 2:
+        local = local[:, :, None]
+    shape = np.broadcast_shapes((3, local.shape[1], rotation.shape[-1]), (3,) + local.shape[1:])
+    out = np.empty(shape) if out is None else out
+    np.multiply(rotation[:, 0, None, :], local[0], out=out)
+    out += rotation[:, 1, None, :] * local[1]
+    out += rotation[:, 2, None, :] * local[2]
+    out += translation[:, None, :]
+    return out
+
+
+def _in_body(point) -> np.ndarray:
+    """A fixed point's location in its body (3,)."""
+    offset = point.frame.offset
+    return offset.rotation @ point.location + offset.translation
+
+
+def _points(skeleton: Skeleton, muscle: Muscle, coordinates: np.ndarray, frames
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Poses-last world positions (3, K, P) of the muscle's points and active (P, K)."""
+    model = skeleton.model
+    index = {name: i for i, name in enumerate(skeleton.coordinate_names)}
+    count = coordinates.shape[0]
+    points = np.empty((3, len(muscle.path), count))
+    active = np.ones((count, len(muscle.path)), dtype=bool)
+    for k, point in enumerate(muscle.path):
+        rotation, translation = frames[point.frame.body]
+        if point.kind == "moving":
+            local = np.empty((3, count))
+            for axis, (coordinate, function) in enumerate(point.location_functions):
+                if coordinate is None:
+                    local[axis] = function(np.zeros(1))[0]
+                    continue
+                low, high = model.coordinates[coordinate].range
+                local[axis] = function(np.clip(coordinates[:, index[coordinate]], low, high))
+            offset = point.frame.offset
+            in_body = _world(offset.rotation[:, :, None], offset.translation[:, None],
+                             local[:, None, :])
+        else:
+            in_body = _in_body(point)[:, None]
+        points[:, k:k + 1] = _world(rotation, translation, in_body)
+        if point.kind == "conditional":
+            value = coordinates[:, index[point.coordinate]]
+            low, high = point.range
+            active[:, k] = ((value >= low - _CONDITIONAL_TOLERANCE)
+                            & (value <= high + _CONDITIONAL_TOLERANCE))
+    return points, active
+
+
+def _in_poses(points: np.ndarray) -> np.ndarray:
+    """Poses-last points (3, K, P) as (P, K, 3), contiguous."""
+    result = np.empty(points.shape[::-1])
+    result[...] = points.T
+    return result
+
+
 def path_points(skeleton: Skeleton, muscle: Muscle, coordinates: np.ndarray,
                 placements: Placements) -> tuple[np.ndarray, np.ndarray]:
     """World positions (P, K, 3) of the muscle's K declared path points, and
     whether each is active (P, K)."""
-    model = skeleton.model
-    index = {name: i for i, name in enumerate(skeleton.coordinate_names)}
-    count = coordinates.shape[0]
-    points = np.empty((count, len(muscle.path), 3))
-    active = np.ones((count, len(muscle.path)), dtype=bool)
-    for k, point in enumerate(muscle.path):
-        rotation, translation = placements[point.frame.body]
-        offset = point.frame.offset
-        if point.kind == "moving":
-            local = np.empty((count, 3))
-            for axis, (coordinate, function) in enumerate(point.location_functions):
-                if coordinate is None:
-                    local[:, axis] = function(np.zeros(1))[0]
-                    continue
-                low, high = model.coordinates[coordinate].range
-                value = np.clip(coordinates[:, index[coordinate]], low, high)
-                local[:, axis] = function(value)
-            in_body = local @ offset.rotation.T + offset.translation
-            points[:, k] = np.einsum("pij,pj->pi", rotation, in_body) + translation
-        else:
-            in_body = offset.rotation @ point.location + offset.translation
-            points[:, k] = rotation @ in_body + translation
-        if point.kind == "conditional":
-            value = coordinates[:, index[point.coordinate]]
-            low, high = point.range
-            active[:, k] = (value >= low - _CONDITIONAL_TOLERANCE) & (value <= high + _CONDITIONAL_TOLERANCE)
-    return points, active
+    frames = poses_last(placements, {p.frame.body for p in muscle.path})
+    points, active = _points(skeleton, muscle, coordinates, frames)
+    return _in_poses(points), active
+
+
+def _segment_lengths(start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """|end - start| over the first axis (3, ...): sqrt((x² + y²) + z²)."""
+    segment = end - start
+    segment *= segment
+    return np.sqrt((segment[0] + segment[1]) + segment[2])
 
 
 def straight_path_length(points: np.ndarray, active: np.ndarray) -> np.ndarray:
-    """Sum of the segments between consecutive active points (P,)."""
+    """Sum of the segments between consecutive active points (P,), in order."""
     count, k = active.shape
     # For each point, the index of the last active point before it.
     marks = np.where(active, np.arange(k), -1)
@@ -67,15 +118,84 @@ def straight_path_length(points: np.ndarray, active: np.ndarray) -> np.ndarray:
     previous = np.concatenate([np.full((count, 1), -1), last[:, :-1]], axis=1)
     has_previous = active & (previous >= 0)
     rows = np.arange(count)[:, None]
-    segment = points - points[rows, np.maximum(previous, 0)]
-    return np.where(has_previous, np.linalg.norm(segment, axis=-1), 0.0).sum(axis=1)
+    start = points[rows, np.maximum(previous, 0)]
+    lengths = np.where(has_previous, _segment_lengths(start.T, points.T).T, 0.0)
+    total = lengths[:, 0].copy()
+    for column in range(1, k):
+        total += lengths[:, column]
+    return total
 
 
 def wrap_frame(wrap: WrapObject, placements: Placements) -> tuple[np.ndarray, np.ndarray]:
     """The wrap surface's frame in the world: rotations (P,3,3), translations (P,3)."""
     rotation, translation = placements[wrap.body]
-    return (rotation @ wrap.placement.rotation,
-            rotation @ wrap.placement.translation + translation)
+    frame = _wrap_frame(wrap, np.moveaxis(rotation, 0, -1), translation.T)
+    return _frame_in_poses(frame, rotation.shape[0])
+
+
+def _wrap_frame(wrap: WrapObject, rotation: np.ndarray, translation: np.ndarray):
+    """Poses-last wrap frame from its body's poses-last placement."""
+    return (compose(rotation, wrap.placement.rotation),
+            translation + rotate(rotation, wrap.placement.translation))
+
+
+def _frame_in_poses(frame, count: int) -> tuple[np.ndarray, np.ndarray]:
+    rotation, translation = frame
+    result = np.empty((count, 3, 3)), np.empty((count, 3))
+    result[0][...] = np.moveaxis(rotation, -1, 0)
+    result[1][...] = translation.T
+    return result
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """How ``musculotendon_lengths`` batches a list of muscles (built once a list)."""
+
+    bodies: tuple[str, ...]  # bodies of the points and active wraps
+    blocks: tuple  # (body, first column, local points (3, Kb)) of the fixed points
+    columns: Mapping[str, np.ndarray]  # muscle with fixed points only -> its columns
+    straight: tuple[str, ...]  # of those, the unwrapped ones
+    starts: np.ndarray  # (S, M) segment start columns of the straight muscles, padded
+    ends: np.ndarray  # (S, M)
+
+
+def _layout(skeleton: Skeleton, names: tuple[str, ...]) -> _Layout:
+    memo = skeleton.memo.get(("lengths", names))
+    if memo is not None:
+        return memo
+    model = skeleton.model
+    bodies: dict[str, None] = {}
+    on_body: dict[str, list] = {}
+    fixed = []
+    for name in names:
+        muscle = model.muscles[name]
+        for point in muscle.path:
+            bodies[point.frame.body] = None
+        for w in muscle.wraps:
+            bodies[model.wrap_objects[w.wrap_object].body] = None
+        if all(p.kind == "fixed" for p in muscle.path):
+            fixed.append(name)
+            for k, point in enumerate(muscle.path):
+                on_body.setdefault(point.frame.body, []).append((name, k, _in_body(point)))
+    blocks, columns, first = [], {n: np.empty(len(model.muscles[n].path), dtype=int)
+                                  for n in fixed}, 0
+    for body, entries in on_body.items():
+        blocks.append((body, first, np.array([e[2] for e in entries]).T))
+        for c, (name, k, _) in enumerate(entries):
+            columns[name][k] = first + c
+        first += len(entries)
+    straight = tuple(n for n in fixed if not any(model.wrap_objects[w.wrap_object].active
+                                                 for w in model.muscles[n].wraps))
+    depth = max((len(columns[n]) - 1 for n in straight), default=0)
+    starts = np.zeros((depth, len(straight)), dtype=int)
+    ends = np.zeros((depth, len(straight)), dtype=int)
+    for m, name in enumerate(straight):
+        col = columns[name]
+        starts[:, m] = ends[:, m] = col[-1]  # padding: a zero-length segment
+        starts[:len(col) - 1, m], ends[:len(col) - 1, m] = col[:-1], col[1:]
+    layout = _Layout(tuple(bodies), tuple(blocks), columns, straight, starts, ends)
+    skeleton.memo[("lengths", names)] = layout
+    return layout
 
 
 def musculotendon_lengths(skeleton: Skeleton, coordinates: np.ndarray,
@@ -84,19 +204,49 @@ def musculotendon_lengths(skeleton: Skeleton, coordinates: np.ndarray,
     """Musculotendon length (P,) of each muscle for full coordinate values
     (P, n_coordinates)."""
     model = skeleton.model
-    names = list(model.muscles if muscles is None else muscles)
+    names = tuple(model.muscles if muscles is None else muscles)
     if model.length_engine is not None:  # lengths defined by another engine (MJCF: MuJoCo)
-        return model.length_engine.lengths(skeleton.coordinate_names, coordinates, names)
+        return model.length_engine.lengths(skeleton.coordinate_names, coordinates, list(names))
+    layout = _layout(skeleton, names)
+    joints = [skeleton.body_joint[b] for b in layout.bodies]
     if q is None:
-        q = configurations(skeleton, coordinates)
-    bodies = set()
+        q = configurations(skeleton, coordinates, joints)
+    count = coordinates.shape[0]
+    frames = body_frames(skeleton, *walk(skeleton, q, joints), layout.bodies)
+    fixed = np.empty((3, sum(b[2].shape[1] for b in layout.blocks), count))
+    for body, first, local in layout.blocks:
+        _world(*frames[body], local, out=fixed[:, first:first + local.shape[1]])
+    lengths: dict[str, np.ndarray] = {}
+    if layout.straight:
+        segments = _segment_lengths(fixed[:, layout.starts], fixed[:, layout.ends])  # (S, M, P)
+        total = segments[0].copy()
+        for row in segments[1:]:
+            total += row
+        lengths.update(zip(layout.straight, total))
+    wrap_frames: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for name in names:
+        if name in lengths:
+            continue
         muscle = model.muscles[name]
-        bodies.update(p.frame.body for p in muscle.path)
-        bodies.update(model.wrap_objects[w.wrap_object].body for w in muscle.wraps)
-    placements = body_placements(skeleton, q, bodies)
-    return {name: muscle_length(skeleton, model.muscles[name], coordinates, placements)
-            for name in names}
+        if name in layout.columns:
+            points = _in_poses(fixed[:, layout.columns[name]])
+            active = np.ones(points.shape[:2], dtype=bool)
+        else:
+            points, active = _points(skeleton, muscle, coordinates, frames)
+            points = _in_poses(points)
+        # Inactive wrap objects are left out of the path, as OpenSim does.
+        wraps = [(model.wrap_objects[w.wrap_object], w) for w in muscle.wraps]
+        wraps = [(wrap, path_wrap) for wrap, path_wrap in wraps if wrap.active]
+        if not wraps:
+            lengths[name] = straight_path_length(points, active)
+            continue
+        for wrap, _ in wraps:
+            if wrap.name not in wrap_frames:
+                wrap_frames[wrap.name] = _frame_in_poses(
+                    _wrap_frame(wrap, *frames[wrap.body]), count)
+        lengths[name] = wrapped_path_length(points, active, wraps,
+                                            [wrap_frames[wrap.name] for wrap, _ in wraps])
+    return {name: lengths[name] for name in names}
 
 
 def muscle_length(skeleton: Skeleton, muscle: Muscle, coordinates: np.ndarray,
