@@ -22,8 +22,8 @@ from typing import Iterable, Mapping
 
 import numpy as np
 
-from muscleopt.kinematics.skeleton import (Skeleton, body_frames, compose, configurations,
-                                           poses_last, rotate, walk)
+from muscleopt.kinematics.skeleton import (Skeleton, body_frames, configurations, poses_last,
+                                           walk)
 from muscleopt.model.description import Muscle, WrapObject
 from muscleopt.paths.wrapping import wrapped_path_length
 
@@ -35,16 +35,17 @@ Placements = Mapping[str, tuple[np.ndarray, np.ndarray]]
 
 def _world(rotation: np.ndarray, translation: np.ndarray, local: np.ndarray,
            out: np.ndarray | None = None) -> np.ndarray:
-    """Points in the world (3, K, n) from body-frame ``local`` (3, K) or
-    (3, K, P), poses last: ((R0 x + R1 y) + R2 z) + t, as Simbody's Vec3 sums."""
+    """Points in the world (K, 3, n) from their body-frame ``local`` (K, 3) or
+    (K, 3, P), poses last: ((R0 x + R1 y) + R2 z) + t, as Simbody's Vec3 sums."""
     if local.ndim == 2:
         local = local[:, :, None]
-    shape = np.broadcast_shapes((3, local.shape[1], rotation.shape[-1]), (3,) + local.shape[1:])
-    out = np.empty(shape) if out is None else out
-    np.multiply(rotation[:, 0, None, :], local[0], out=out)
-    out += rotation[:, 1, None, :] * local[1]
-    out += rotation[:, 2, None, :] * local[2]
-    out += translation[:, None, :]
+    if out is None:
+        out = np.empty(np.broadcast_shapes((local.shape[0], 3, rotation.shape[-1]),
+                                           local.shape))
+    np.multiply(rotation[None, :, 0], local[:, 0, None], out=out)
+    out += rotation[None, :, 1] * local[:, 1, None]
+    out += rotation[None, :, 2] * local[:, 2, None]
+    out += translation
     return out
 
 
@@ -56,28 +57,27 @@ def _in_body(point) -> np.ndarray:
 
 def _points(skeleton: Skeleton, muscle: Muscle, coordinates: np.ndarray, frames
             ) -> tuple[np.ndarray, np.ndarray]:
-    """Poses-last world positions (3, K, P) of the muscle's points and active (P, K)."""
+    """Poses-last world positions (K, 3, P) of the muscle's points and active (P, K)."""
     model = skeleton.model
     index = {name: i for i, name in enumerate(skeleton.coordinate_names)}
     count = coordinates.shape[0]
-    points = np.empty((3, len(muscle.path), count))
+    points = np.empty((len(muscle.path), 3, count))
     active = np.ones((count, len(muscle.path)), dtype=bool)
     for k, point in enumerate(muscle.path):
         rotation, translation = frames[point.frame.body]
         if point.kind == "moving":
-            local = np.empty((3, count))
+            local = np.empty((1, 3, count))
             for axis, (coordinate, function) in enumerate(point.location_functions):
                 if coordinate is None:
-                    local[axis] = function(np.zeros(1))[0]
+                    local[0, axis] = function(np.zeros(1))[0]
                     continue
                 low, high = model.coordinates[coordinate].range
-                local[axis] = function(np.clip(coordinates[:, index[coordinate]], low, high))
+                local[0, axis] = function(np.clip(coordinates[:, index[coordinate]], low, high))
             offset = point.frame.offset
-            in_body = _world(offset.rotation[:, :, None], offset.translation[:, None],
-                             local[:, None, :])
+            in_body = _world(offset.rotation[:, :, None], offset.translation[:, None], local)
         else:
-            in_body = _in_body(point)[:, None]
-        points[:, k:k + 1] = _world(rotation, translation, in_body)
+            in_body = _in_body(point)[None, :]
+        points[k:k + 1] = _world(rotation, translation, in_body)
         if point.kind == "conditional":
             value = coordinates[:, index[point.coordinate]]
             low, high = point.range
@@ -87,10 +87,9 @@ def _points(skeleton: Skeleton, muscle: Muscle, coordinates: np.ndarray, frames
 
 
 def _in_poses(points: np.ndarray) -> np.ndarray:
-    """Poses-last points (3, K, P) as (P, K, 3), contiguous."""
-    result = np.empty(points.shape[::-1])
-    result[...] = points.T
-    return result
+    """Poses-last points (K, 3, P) as (P, K, 3), contiguous (one 2-d transpose)."""
+    k, _, count = points.shape
+    return points.reshape(3 * k, count).T.copy().reshape(count, k, 3)
 
 
 def path_points(skeleton: Skeleton, muscle: Muscle, coordinates: np.ndarray,
@@ -102,11 +101,12 @@ def path_points(skeleton: Skeleton, muscle: Muscle, coordinates: np.ndarray,
     return _in_poses(points), active
 
 
-def _segment_lengths(start: np.ndarray, end: np.ndarray) -> np.ndarray:
-    """|end - start| over the first axis (3, ...): sqrt((x² + y²) + z²)."""
+def _segment_lengths(start: np.ndarray, end: np.ndarray, axis: int = 0) -> np.ndarray:
+    """|end - start| over ``axis`` (of length 3): sqrt((x² + y²) + z²)."""
     segment = end - start
     segment *= segment
-    return np.sqrt((segment[0] + segment[1]) + segment[2])
+    x, y, z = (np.take(segment, i, axis=axis) for i in range(3))
+    return np.sqrt((x + y) + z)
 
 
 def straight_path_length(points: np.ndarray, active: np.ndarray) -> np.ndarray:
@@ -119,7 +119,7 @@ def straight_path_length(points: np.ndarray, active: np.ndarray) -> np.ndarray:
     has_previous = active & (previous >= 0)
     rows = np.arange(count)[:, None]
     start = points[rows, np.maximum(previous, 0)]
-    lengths = np.where(has_previous, _segment_lengths(start.T, points.T).T, 0.0)
+    lengths = np.where(has_previous, _segment_lengths(start, points, axis=-1), 0.0)
     total = lengths[:, 0].copy()
     for column in range(1, k):
         total += lengths[:, column]
@@ -129,22 +129,31 @@ def straight_path_length(points: np.ndarray, active: np.ndarray) -> np.ndarray:
 def wrap_frame(wrap: WrapObject, placements: Placements) -> tuple[np.ndarray, np.ndarray]:
     """The wrap surface's frame in the world: rotations (P,3,3), translations (P,3)."""
     rotation, translation = placements[wrap.body]
-    frame = _wrap_frame(wrap, np.moveaxis(rotation, 0, -1), translation.T)
-    return _frame_in_poses(frame, rotation.shape[0])
+    return _wrap_frames([wrap], np.moveaxis(rotation, 0, -1), translation.T, rotation.shape[0])[0]
 
 
-def _wrap_frame(wrap: WrapObject, rotation: np.ndarray, translation: np.ndarray):
-    """Poses-last wrap frame from its body's poses-last placement."""
-    return (compose(rotation, wrap.placement.rotation),
-            translation + rotate(rotation, wrap.placement.translation))
-
-
-def _frame_in_poses(frame, count: int) -> tuple[np.ndarray, np.ndarray]:
-    rotation, translation = frame
-    result = np.empty((count, 3, 3)), np.empty((count, 3))
-    result[0][...] = np.moveaxis(rotation, -1, 0)
-    result[1][...] = translation.T
-    return result
+def _wrap_frames(wraps, rotation: np.ndarray, translation: np.ndarray, count: int) -> list:
+    """World frames ((P, 3, 3), (P, 3), contiguous) of ``wraps`` on one body
+    from its poses-last placement, all in one set of array operations."""
+    local = np.array([w.placement.rotation for w in wraps])  # (W, 3, 3)
+    offset = np.array([w.placement.translation for w in wraps])  # (W, 3)
+    # [w, i, k, p] = sum over m of R[i, m, p] C_w[m, k], m in order; then t + R v_w.
+    rotations = rotation[None, :, 0, None, :] * local[:, None, 0, :, None]
+    rotations += rotation[None, :, 1, None, :] * local[:, None, 1, :, None]
+    rotations += rotation[None, :, 2, None, :] * local[:, None, 2, :, None]
+    moved = rotation[None, :, 0, :] * offset[:, 0, None, None]
+    moved += rotation[None, :, 1, :] * offset[:, 1, None, None]
+    moved += rotation[None, :, 2, :] * offset[:, 2, None, None]
+    moved += translation
+    size = rotations.shape[-1]
+    frames = []
+    for w in range(len(wraps)):
+        r = rotations[w].reshape(9, size).T.copy().reshape(size, 3, 3)
+        t = moved[w].T.copy()
+        if size != count:  # the same in every pose
+            r, t = np.repeat(r, count, axis=0), np.repeat(t, count, axis=0)
+        frames.append((r, t))
+    return frames
 
 
 @dataclass(frozen=True)
@@ -152,8 +161,9 @@ class _Layout:
     """How ``musculotendon_lengths`` batches a list of muscles (built once a list)."""
 
     bodies: tuple[str, ...]  # bodies of the points and active wraps
-    blocks: tuple  # (body, first column, local points (3, Kb)) of the fixed points
-    columns: Mapping[str, np.ndarray]  # muscle with fixed points only -> its columns
+    blocks: tuple  # (body, first row, local points (Kb, 3)) of the fixed points
+    columns: Mapping[str, np.ndarray]  # muscle with fixed points only -> its rows
+    wraps: tuple  # (body, active wrap objects on it) of the wrapped muscles
     straight: tuple[str, ...]  # of those, the unwrapped ones
     starts: np.ndarray  # (S, M) segment start columns of the straight muscles, padded
     ends: np.ndarray  # (S, M)
@@ -180,7 +190,7 @@ def _layout(skeleton: Skeleton, names: tuple[str, ...]) -> _Layout:
     blocks, columns, first = [], {n: np.empty(len(model.muscles[n].path), dtype=int)
                                   for n in fixed}, 0
     for body, entries in on_body.items():
-        blocks.append((body, first, np.array([e[2] for e in entries]).T))
+        blocks.append((body, first, np.array([e[2] for e in entries])))
         for c, (name, k, _) in enumerate(entries):
             columns[name][k] = first + c
         first += len(entries)
@@ -193,7 +203,14 @@ def _layout(skeleton: Skeleton, names: tuple[str, ...]) -> _Layout:
         col = columns[name]
         starts[:, m] = ends[:, m] = col[-1]  # padding: a zero-length segment
         starts[:len(col) - 1, m], ends[:len(col) - 1, m] = col[:-1], col[1:]
-    layout = _Layout(tuple(bodies), tuple(blocks), columns, straight, starts, ends)
+    surfaces: dict[str, dict] = {}
+    for name in names:
+        for w in model.muscles[name].wraps:
+            wrap = model.wrap_objects[w.wrap_object]
+            if wrap.active:
+                surfaces.setdefault(wrap.body, {})[wrap.name] = wrap
+    wraps = tuple((body, tuple(on.values())) for body, on in surfaces.items())
+    layout = _Layout(tuple(bodies), tuple(blocks), columns, wraps, straight, starts, ends)
     skeleton.memo[("lengths", names)] = layout
     return layout
 
@@ -213,23 +230,25 @@ def musculotendon_lengths(skeleton: Skeleton, coordinates: np.ndarray,
         q = configurations(skeleton, coordinates, joints)
     count = coordinates.shape[0]
     frames = body_frames(skeleton, *walk(skeleton, q, joints), layout.bodies)
-    fixed = np.empty((3, sum(b[2].shape[1] for b in layout.blocks), count))
+    fixed = np.empty((sum(b[2].shape[0] for b in layout.blocks), 3, count))
     for body, first, local in layout.blocks:
-        _world(*frames[body], local, out=fixed[:, first:first + local.shape[1]])
+        _world(*frames[body], local, out=fixed[first:first + local.shape[0]])
     lengths: dict[str, np.ndarray] = {}
     if layout.straight:
-        segments = _segment_lengths(fixed[:, layout.starts], fixed[:, layout.ends])  # (S, M, P)
+        segments = _segment_lengths(fixed[layout.starts], fixed[layout.ends], axis=2)  # (S, M, P)
         total = segments[0].copy()
         for row in segments[1:]:
             total += row
         lengths.update(zip(layout.straight, total))
     wrap_frames: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    for body, wraps in layout.wraps:
+        wrap_frames.update(zip((w.name for w in wraps), _wrap_frames(wraps, *frames[body], count)))
     for name in names:
         if name in lengths:
             continue
         muscle = model.muscles[name]
         if name in layout.columns:
-            points = _in_poses(fixed[:, layout.columns[name]])
+            points = _in_poses(fixed[layout.columns[name]])
             active = np.ones(points.shape[:2], dtype=bool)
         else:
             points, active = _points(skeleton, muscle, coordinates, frames)
@@ -240,10 +259,6 @@ def musculotendon_lengths(skeleton: Skeleton, coordinates: np.ndarray,
         if not wraps:
             lengths[name] = straight_path_length(points, active)
             continue
-        for wrap, _ in wraps:
-            if wrap.name not in wrap_frames:
-                wrap_frames[wrap.name] = _frame_in_poses(
-                    _wrap_frame(wrap, *frames[wrap.body]), count)
         lengths[name] = wrapped_path_length(points, active, wraps,
                                             [wrap_frames[wrap.name] for wrap, _ in wraps])
     return {name: lengths[name] for name in names}
