@@ -190,6 +190,7 @@ def configurations(skeleton: Skeleton, coordinates: np.ndarray, joints=None) -> 
     wanted = None
     if joints is not None:
         wanted = {skeleton.pin_model.idx_qs[j] for j in ancestor_joints(skeleton, joints)}
+    same = _same_in_every_pose(coordinates)
     done: dict = {}
     for driver in skeleton.drivers:
         if wanted is not None and driver.index not in wanted:
@@ -198,7 +199,8 @@ def configurations(skeleton: Skeleton, coordinates: np.ndarray, joints=None) -> 
         if key in done:
             q[:, driver.index] = q[:, done[key]]
             continue
-        q[:, driver.index] = driver.function(_varying(coordinates[:, index[driver.coordinate]]))
+        column = index[driver.coordinate]
+        q[:, driver.index] = driver.function(coordinates[:1 if same[column] else None, column])
         done[key] = driver.index
     return q
 
@@ -276,15 +278,22 @@ def _spin(base: np.ndarray, step: "_Step", angle: np.ndarray) -> np.ndarray:
         return out
     c = np.cos(angle)
     s = np.sin(angle)
-    if step.sign < 0:
-        s = -s
     a = step.along
     u, v = (a + 1) % 3, (a + 2) % 3  # R_a(angle) e_u = c e_u + s e_v
     out[:, a] = base[:, a]
+    term = base[:, v] * s
+    if step.sign < 0:  # R_-a(angle) = R_a(-angle): s enters with the other sign
+        np.multiply(base[:, u], c, out=out[:, u])
+        out[:, u] -= term
+        np.multiply(base[:, v], c, out=out[:, v])
+        np.multiply(base[:, u], s, out=term)
+        out[:, v] += term
+        return out
     np.multiply(base[:, u], c, out=out[:, u])
-    out[:, u] += base[:, v] * s
+    out[:, u] += term
     np.multiply(base[:, v], c, out=out[:, v])
-    out[:, v] -= base[:, u] * s
+    np.multiply(base[:, u], s, out=term)
+    out[:, v] -= term
     return out
 
 
@@ -298,11 +307,9 @@ def ancestor_joints(skeleton: Skeleton, joints) -> list[int]:
     return sorted(needed)  # Pinocchio numbers parents before children
 
 
-def _varying(column: np.ndarray) -> np.ndarray:
-    """The column, or its first value alone when every pose has it."""
-    if column.size > 1 and np.all(column == column[0]):
-        return column[:1]
-    return column
+def _same_in_every_pose(values: np.ndarray) -> np.ndarray:
+    """Which columns of ``values`` (P, n) have one value in every pose (n,)."""
+    return (values == values[:1]).all(axis=0)
 
 
 def walk(skeleton: Skeleton, q: np.ndarray, joints=None) -> tuple[list, list]:
@@ -316,6 +323,7 @@ def walk(skeleton: Skeleton, q: np.ndarray, joints=None) -> tuple[list, list]:
     rotation[0] = np.eye(3)[:, :, None]
     translation[0] = np.zeros((3, 1))
     order = range(1, njoints) if joints is None else ancestor_joints(skeleton, joints)
+    same = _same_in_every_pose(q)
     for j in order:
         step = skeleton.steps[j]
         parent_rotation = rotation[step.parent]
@@ -323,7 +331,7 @@ def walk(skeleton: Skeleton, q: np.ndarray, joints=None) -> tuple[list, list]:
         if step.translation is not None:
             offset = offset + rotate(parent_rotation, step.translation)
         base = parent_rotation if step.rotation is None else compose(parent_rotation, step.rotation)
-        value = _varying(q[:, step.q])
+        value = q[:1 if same[step.q] else None, step.q]
         if step.revolute:
             rotation[j] = _spin(base, step, value)
             translation[j] = offset

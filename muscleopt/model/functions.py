@@ -86,8 +86,34 @@ class _Knotted(Function):
     c: np.ndarray
     d: np.ndarray
 
+    def __post_init__(self):
+        # One piece table, pieces found by one searchsorted: row 0 continues
+        # below the first knot (linear), rows 1..n-1 are the cubics, row n
+        # continues above the last knot. The last break is just above the last
+        # knot, so a value equal to it stays on the last cubic, as before.
+        x, n = np.asarray(self.x, dtype=float), np.size(self.x)
+        zero = np.zeros(1)
+        inner = slice(0, max(n - 1, 0))
+        table = (np.concatenate([x[:1], x[inner], x[-1:]]),
+                 np.concatenate([self.y[:1], self.y[inner], self.y[-1:]]),
+                 np.concatenate([self.b[:1], self.b[inner], self.b[-1:]]),
+                 np.concatenate([zero, self.c[inner], zero]),
+                 np.concatenate([zero, self.d[inner], zero]))
+        breaks = np.append(x[:max(n - 1, 0)], np.nextafter(x[-1], np.inf))
+        object.__setattr__(self, "_table", table)
+        object.__setattr__(self, "_breaks", breaks)
+
     def __call__(self, x):
         x = np.asarray(x, dtype=float)
+        if not np.isfinite(x).all():  # infinities (NaN too): the two-sided form
+            return self._evaluate(x)
+        piece = np.searchsorted(self._breaks, x, side="right")
+        knot, y, b, c, d = (t.take(piece) for t in self._table)
+        dx = x - knot
+        # In the linear rows c = d = 0 adds exact zeros: y + dx b, as _evaluate.
+        return y + dx * (b + dx * (c + dx * d))
+
+    def _evaluate(self, x):
         knots, n = self.x, self.x.size
         k = np.clip(np.searchsorted(knots, x, side="right") - 1, 0, max(n - 2, 0))
         dx = x - knots[k]
