@@ -138,12 +138,18 @@ def _wrap_frames(wraps, rotation: np.ndarray, translation: np.ndarray, count: in
     local = np.array([w.placement.rotation for w in wraps])  # (W, 3, 3)
     offset = np.array([w.placement.translation for w in wraps])  # (W, 3)
     # [w, i, k, p] = sum over m of R[i, m, p] C_w[m, k], m in order; then t + R v_w.
-    rotations = rotation[None, :, 0, None, :] * local[:, None, 0, :, None]
-    rotations += rotation[None, :, 1, None, :] * local[:, None, 1, :, None]
-    rotations += rotation[None, :, 2, None, :] * local[:, None, 2, :, None]
+    # Products into two buffers (fresh memory costs page faults: fewer arrays).
+    shape = (len(wraps), 3, 3, rotation.shape[-1])
+    rotations, term = np.empty(shape), np.empty(shape)
+    np.multiply(rotation[None, :, 0, None, :], local[:, None, 0, :, None], out=rotations)
+    for m in (1, 2):
+        np.multiply(rotation[None, :, m, None, :], local[:, None, m, :, None], out=term)
+        rotations += term
     moved = rotation[None, :, 0, :] * offset[:, 0, None, None]
-    moved += rotation[None, :, 1, :] * offset[:, 1, None, None]
-    moved += rotation[None, :, 2, :] * offset[:, 2, None, None]
+    step = term[:, 0]
+    for m in (1, 2):
+        np.multiply(rotation[None, :, m, :], offset[:, m, None, None], out=step)
+        moved += step
     moved += translation
     size = rotations.shape[-1]
     frames = []
@@ -163,7 +169,8 @@ class _Layout:
     bodies: tuple[str, ...]  # bodies of the points and active wraps
     blocks: tuple  # (body, first row, local points (Kb, 3)) of the fixed points
     columns: Mapping[str, np.ndarray]  # muscle with fixed points only -> its rows
-    wraps: tuple  # (body, active wrap objects on it) of the wrapped muscles
+    wraps: Mapping[str, tuple]  # body -> active wrap objects on it of the wrapped muscles
+    last_use: Mapping[str, tuple]  # muscle -> wrap objects no later muscle uses
     straight: tuple[str, ...]  # of those, the unwrapped ones
     starts: np.ndarray  # (S, M) segment start columns of the straight muscles, padded
     ends: np.ndarray  # (S, M)
@@ -209,8 +216,24 @@ def _layout(skeleton: Skeleton, names: tuple[str, ...]) -> _Layout:
             wrap = model.wrap_objects[w.wrap_object]
             if wrap.active:
                 surfaces.setdefault(wrap.body, {})[wrap.name] = wrap
-    wraps = tuple((body, tuple(on.values())) for body, on in surfaces.items())
-    layout = _Layout(tuple(bodies), tuple(blocks), columns, wraps, straight, starts, ends)
+    wraps = {body: tuple(on.values()) for body, on in surfaces.items()}
+    last: dict[str, str] = {}  # wrap object -> its last muscle in the list
+    for name in names:
+        if name not in straight:
+            for w in model.muscles[name].wraps:
+                if model.wrap_objects[w.wrap_object].active:
+                    last[w.wrap_object] = name
+    last_use: dict[str, list] = {}
+    for wrap, name in last.items():
+        last_use.setdefault(name, []).append(wrap)
+    # A body's frames are made together: keep them until all of them are done.
+    for body, on in wraps.items():
+        final = max((names.index(last[w.name]) for w in on))
+        for w in on:
+            last_use[last[w.name]].remove(w.name)
+            last_use.setdefault(names[final], []).append(w.name)
+    layout = _Layout(tuple(bodies), tuple(blocks), columns, wraps,
+                     {n: tuple(w) for n, w in last_use.items() if w}, straight, starts, ends)
     skeleton.memo[("lengths", names)] = layout
     return layout
 
@@ -240,9 +263,9 @@ def musculotendon_lengths(skeleton: Skeleton, coordinates: np.ndarray,
         for row in segments[1:]:
             total += row
         lengths.update(zip(layout.straight, total))
+    # Each body's wrap frames made when first needed and dropped after their
+    # last muscle: less memory alive, so fewer fresh pages.
     wrap_frames: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    for body, wraps in layout.wraps:
-        wrap_frames.update(zip((w.name for w in wraps), _wrap_frames(wraps, *frames[body], count)))
     for name in names:
         if name in lengths:
             continue
@@ -259,8 +282,15 @@ def musculotendon_lengths(skeleton: Skeleton, coordinates: np.ndarray,
         if not wraps:
             lengths[name] = straight_path_length(points, active)
             continue
+        for wrap, _ in wraps:
+            if wrap.name not in wrap_frames:
+                on_body = layout.wraps[wrap.body]
+                wrap_frames.update(zip((w.name for w in on_body),
+                                       _wrap_frames(on_body, *frames[wrap.body], count)))
         lengths[name] = wrapped_path_length(points, active, wraps,
                                             [wrap_frames[wrap.name] for wrap, _ in wraps])
+        for wrap in layout.last_use.get(name, ()):
+            del wrap_frames[wrap]
     return {name: lengths[name] for name in names}
 
 
