@@ -7,8 +7,11 @@ stub, so what is timed is everything of ``musculotendon_lengths`` before the
 wrap engine, in µs per muscle-pose. ``--batch``: ``design_lengths`` of one
 scaled Rajagopal copy (a batch target) over every group of the reference's
 N=10 layout, the wrap engine stubbed (placements, path points and the
-unwrapped muscles' lengths), and the placements alone. CPU time
-(``time.process_time``), best of ``--reps``.
+unwrapped muscles' lengths), the unwrapped muscles alone, and the placements
+alone (public ``body_placements`` of the bodies the paths need, in
+``design_lengths``' blocks). CPU time (``time.process_time``), best of
+``--reps``. glibc's page faults are a large part on big calls: compare runs
+with ``MALLOC_MMAP_THRESHOLD_=268435456 MALLOC_TRIM_THRESHOLD_=268435456``.
 
     .venv/bin/python benchmarks/bench_lengths.py --wrapped --batch
 """
