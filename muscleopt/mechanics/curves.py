@@ -13,6 +13,11 @@ from math import exp, log
 
 import numpy as np
 
+from muscleopt.model.functions import GCVSpline, MultiplierFunction
+
+# The ufunc np.clip calls for float arrays (numpy._core.umath.clip), when numpy has it.
+_clip = getattr(getattr(getattr(np, "_core", None), "umath", None), "clip", np.clip)
+
 
 class Curve:
     def value_and_derivative(self, x) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
@@ -237,7 +242,13 @@ class FunctionCurve(Curve):
     _step: float = field(default=1e-7, repr=False)
 
     def _value(self, x):
-        value = np.clip(np.asarray(self.function(x - self.shift), dtype=float), self.lower, self.upper)
+        value = np.asarray(self.function(x - self.shift), dtype=float)
+        # np.clip's own ufunc (np.clip itself adds ~6 us of checks a call),
+        # and neither it nor the zero where they cannot act: the same values.
+        if self.lower != -np.inf or self.upper != np.inf:
+            value = _clip(value, self.lower, self.upper)
+        if self.zero_below == -np.inf:
+            return value
         return np.where(x < self.zero_below, 0.0, value)
 
     def __call__(self, x):
@@ -246,7 +257,22 @@ class FunctionCurve(Curve):
     def value_and_derivative(self, x):
         x = np.asarray(x, dtype=float)
         h = self._step
-        return self._value(x), (self._value(x + h) - self._value(x - h)) / (2 * h)
+        if not _elementwise(self.function):
+            return self._value(x), (self._value(x + h) - self._value(x - h)) / (2 * h)
+        # x, x + h and x - h in one evaluation (a third of the calls: the
+        # equilibrium's cost on small arrays is per call); element by element
+        # the same arithmetic, so the same bits.
+        value, ahead, behind = self._value(np.stack((x, x + h, x - h)))
+        return value, (ahead - behind) / (2 * h)
+
+
+def _elementwise(function) -> bool:
+    """Whether ``function`` evaluates each element on its own: all but
+    GCVSpline, whose matrix product (BLAS) may sum in another order for
+    another number of rows."""
+    while isinstance(function, MultiplierFunction):
+        function = function.function
+    return not isinstance(function, GCVSpline)
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,7 @@ Units: metres, radians, newtons.
 """
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Any, Mapping
 
 import numpy as np
@@ -41,8 +42,15 @@ def function_property(properties: Mapping[str, Any], tag: str, default_knots):
         return value
     if default_knots is None:
         return None
+    return _default_spline(default_knots)
+
+
+@lru_cache(maxsize=None)
+def _default_spline(knots):
+    """OpenSim's default curve through ``knots`` ((x, y) tuples), fitted once:
+    every equilibrium builds its muscle's mechanics, and the fit is most of it."""
     from muscleopt.model.functions import SimmSpline
-    return SimmSpline.fit(*default_knots)
+    return SimmSpline.fit(*knots)
 
 
 def common_parameters(muscle) -> dict:
