@@ -13,6 +13,7 @@ Units: metres, radians.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable, Iterable
 
 import numpy as np
 
@@ -56,12 +57,13 @@ def candidate_coordinates(model: Model, muscle: Muscle) -> tuple[list[str], list
     return candidates, skipped
 
 
-def _length_changes(skeleton: Skeleton, muscle_name: str, swept: list[str],
-                    backgrounds: list[dict[str, float]]) -> np.ndarray:
-    """How much the muscle's length changes as each coordinate of ``swept``
+def _length_changes(skeleton: Skeleton, muscle_names: list[str], swept: list[str],
+                    backgrounds: list[dict[str, float]]) -> dict[str, np.ndarray]:
+    """How much each muscle's length changes as each coordinate of ``swept``
     sweeps its range with the other coordinates at each background's values
     (a background gives every candidate a value): the largest change over the
-    backgrounds. All probes go through one batch of poses."""
+    backgrounds. All probes of all the muscles go through one batch of poses
+    (the poses depend only on the coordinates, not on the muscle)."""
     model = skeleton.model
     blocks = [(name, background) for background in backgrounds for name in swept]
     count = _PROBE_POINTS * len(blocks)
@@ -72,48 +74,88 @@ def _length_changes(skeleton: Skeleton, muscle_name: str, swept: list[str],
             given[other][rows] = value
         given[name][rows] = np.linspace(*model.coordinates[name].range, _PROBE_POINTS)
     coordinates = coordinate_values(skeleton, given, count)
-    lengths = musculotendon_lengths(skeleton, coordinates, [muscle_name])[muscle_name]
-    lengths = lengths.reshape(len(backgrounds), len(swept), _PROBE_POINTS)
-    # NaN (a path that cannot wrap in some probe pose) counts as no information.
-    with np.errstate(invalid="ignore"):
-        spans = np.nan_to_num(np.nanmax(lengths, axis=2) - np.nanmin(lengths, axis=2), nan=0.0)
-    return spans.max(axis=0)
+    changes = {}
+    for muscle_name, lengths in musculotendon_lengths(skeleton, coordinates, muscle_names).items():
+        lengths = lengths.reshape(len(backgrounds), len(swept), _PROBE_POINTS)
+        # NaN (a path that cannot wrap in some probe pose) counts as no information.
+        with np.errstate(invalid="ignore"):
+            spans = np.nan_to_num(np.nanmax(lengths, axis=2) - np.nanmin(lengths, axis=2), nan=0.0)
+        changes[muscle_name] = spans.max(axis=0)
+    return changes
 
 
-def _confirm(skeleton: Skeleton, muscle_name: str, candidates: list[str]) -> list[bool]:
-    """Whether each candidate changes the length: first with the others at
-    their defaults; a candidate that seems not to is probed again with the
-    others at fixed pseudo-random values, so that a coordinate whose effect
-    vanishes only in the default pose is not missed."""
+def _confirm(skeleton: Skeleton, muscle_names: list[str], candidates: list[str]) -> dict[str, list[bool]]:
+    """Whether each candidate changes each muscle's length (muscles with the
+    same candidates): first with the others at their defaults; a candidate
+    that seems not to is probed again with the others at fixed pseudo-random
+    values, so that a coordinate whose effect vanishes only in the default
+    pose is not missed."""
     model = skeleton.model
     defaults = {name: model.coordinates[name].default_value for name in candidates}
-    changes = _length_changes(skeleton, muscle_name, candidates, [defaults])
-    doubtful = [name for name, change in zip(candidates, changes)
-                if not change > LENGTH_CHANGE_TOLERANCE]
+    changes = {muscle: list(change) for muscle, change in
+               _length_changes(skeleton, muscle_names, candidates, [defaults]).items()}
+    doubtful: dict[tuple[str, ...], list[str]] = {}  # the doubtful candidates -> muscles
+    for muscle in muscle_names:
+        names = tuple(name for name, change in zip(candidates, changes[muscle])
+                      if not change > LENGTH_CHANGE_TOLERANCE)
+        if names:
+            doubtful.setdefault(names, []).append(muscle)
     if doubtful:
         generator = np.random.default_rng(_BACKGROUND_SEED)
         backgrounds = [{name: generator.uniform(*model.coordinates[name].range)
                         for name in candidates} for _ in range(_RANDOM_BACKGROUNDS)]
-        again = dict(zip(doubtful, _length_changes(skeleton, muscle_name, doubtful, backgrounds)))
-        changes = [again.get(name, change) for name, change in zip(candidates, changes)]
-    return [change > LENGTH_CHANGE_TOLERANCE for change in changes]
+        for names, muscles in doubtful.items():
+            for muscle, again in _length_changes(skeleton, muscles, list(names),
+                                                 backgrounds).items():
+                again = dict(zip(names, again))
+                changes[muscle] = [again.get(name, change)
+                                   for name, change in zip(candidates, changes[muscle])]
+    return {muscle: [change > LENGTH_CHANGE_TOLERANCE for change in changes[muscle]]
+            for muscle in muscle_names}
 
 
 def spanned_coordinates(skeleton: Skeleton, muscle_name: str,
                         restrict: set[str] | None = None) -> SpannedCoordinates:
+    return spanned_coordinates_of(skeleton, [muscle_name], restrict)[muscle_name]
+
+
+def spanned_coordinates_of(skeleton: Skeleton, muscle_names: Iterable[str],
+                           restrict: set[str] | None = None,
+                           known: Callable[[str], None] | None = None
+                           ) -> dict[str, SpannedCoordinates]:
+    """``spanned_coordinates`` of several muscles, those with the same
+    candidates probed together (one batch of poses: most of a model's muscles
+    share their candidates with others). ``known(name)`` is called as each
+    muscle's span is known."""
     model = skeleton.model
-    muscle = model.muscles[muscle_name]
-    candidates, skipped = candidate_coordinates(model, muscle)
-    if restrict is not None:
-        for name in candidates:
-            if name not in restrict:
-                skipped.append((name, "not among the requested coordinates"))
-        candidates = [name for name in candidates if name in restrict]
-    confirmed = []
-    if candidates:
-        for name, changes in zip(candidates, _confirm(skeleton, muscle_name, candidates)):
-            if changes:
-                confirmed.append(name)
-            else:
-                skipped.append((name, "does not change the muscle's length"))
-    return SpannedCoordinates(muscle_name, tuple(confirmed), tuple(skipped))
+    muscle_names = list(muscle_names)
+    prepared: dict[str, tuple[list[str], list[tuple[str, str]]]] = {}
+    groups: dict[tuple[str, ...], list[str]] = {}
+    for muscle_name in muscle_names:
+        candidates, skipped = candidate_coordinates(model, model.muscles[muscle_name])
+        if restrict is not None:
+            for name in candidates:
+                if name not in restrict:
+                    skipped.append((name, "not among the requested coordinates"))
+            candidates = [name for name in candidates if name in restrict]
+        prepared[muscle_name] = candidates, skipped
+        if candidates:
+            groups.setdefault(tuple(candidates), []).append(muscle_name)
+    confirmed: dict[str, list[str]] = {name: [] for name in muscle_names}
+    for candidates, members in groups.items():
+        for muscle_name, changes in _confirm(skeleton, members, list(candidates)).items():
+            skipped = prepared[muscle_name][1]
+            for name, changed in zip(candidates, changes):
+                if changed:
+                    confirmed[muscle_name].append(name)
+                else:
+                    skipped.append((name, "does not change the muscle's length"))
+        if known is not None:
+            for muscle_name in members:
+                known(muscle_name)
+    if known is not None:
+        for muscle_name in muscle_names:
+            if not prepared[muscle_name][0]:
+                known(muscle_name)
+    return {name: SpannedCoordinates(name, tuple(confirmed[name]), tuple(prepared[name][1]))
+            for name in muscle_names}

@@ -19,7 +19,7 @@ import numpy as np
 
 from muscleopt.errors import UserError
 from muscleopt.kinematics.skeleton import build_skeleton
-from muscleopt.mapping.coordinates import SpannedCoordinates, spanned_coordinates
+from muscleopt.mapping.coordinates import SpannedCoordinates, spanned_coordinates_of
 from muscleopt.mapping.fit import LinearFit, dominant_poses, fit_parameters
 from muscleopt.mapping.names import MirrorPattern, MuscleMap
 from muscleopt.mapping.result import OPTIMIZED, SKIPPED, MuscleResult, ScaleResult  # noqa: F401 (re-exported)
@@ -113,11 +113,15 @@ def plan_layout(model: Model, settings: ScaleSettings,
         restrict = set(select_names(list(model.coordinates), settings.coordinates, "coordinate",
                                     where))
     skeleton = build_skeleton(model)
-    spans = {}
-    for name in chosen:
-        spans[name] = spanned_coordinates(skeleton, name, restrict)
+    spans_known = 0
+
+    def known(_name):
+        nonlocal spans_known
+        spans_known += 1
         if progress is not None:
-            progress(len(spans), 2 * len(chosen))
+            progress(spans_known, 2 * len(chosen))
+
+    spans = spanned_coordinates_of(skeleton, chosen, restrict, known)
     groups: dict[tuple[str, ...], list[str]] = {}
     for name in chosen:
         if spans[name].coordinates:
