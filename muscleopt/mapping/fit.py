@@ -131,6 +131,14 @@ def dominant_poses(residual: np.ndarray) -> DominantPoses | None:
     if not rmse > NEGLIGIBLE_RMSE:
         return None
     count = max(1, int(np.ceil(DOMINANT_FRACTION * poses)))
+    # Most muscles are not dominated: the largest squares by partition (O(n),
+    # no sort) say so when the rest's mean clears the bound by far more than
+    # its round-off (relative ~n eps); the figures of a warning come from the sort.
+    top = np.partition(squares, poses - count)[poses - count:]
+    with np.errstate(invalid="ignore"):  # inf - inf: NaN, which takes the sort
+        rest_mean = (squares.sum() - top.sum()) / (poses - count)
+    if rest_mean > (DOMINATED_BELOW * rmse) ** 2 * (1 + 1e-6):
+        return None
     order = np.argsort(squares, kind="stable")[::-1]
     rest = squares[order[count:]]
     without = float(np.sqrt(rest.mean()))

@@ -28,8 +28,8 @@ from muscleopt.mapping.design import (GRID, PoseDesign, grid_size, largest_fitti
 from muscleopt.mapping.sampling import (ReferenceSample, design_lengths, kept_poses_rule,
                                         sample_reference)
 from muscleopt.mapping.selection import select_names
-from muscleopt.mechanics.muscles import (equilibrate, length_columns, mechanics_of,
-                                         muscle_type, signed_tendon_length)
+from muscleopt.mechanics.muscles import (equilibrate, equilibrium_fiber_length, length_columns,
+                                         mechanics_of, muscle_type, signed_tendon_length)
 from muscleopt.mapping.settings import PoseBudgetError, ScaleSettings, resolve_settings
 from muscleopt.model.description import Model
 
@@ -478,11 +478,11 @@ def _fiber_rmse(target_muscle, fit: LinearFit, target_length: np.ndarray,
     """RMSE of the target's own normalized fiber length at the new values
     (its equilibrium at its lengths) against the reference's, over the poses
     where the target has an equilibrium: what assess computes."""
-    equilibrium = equilibrate(target_muscle, target_length, activation,
-                              optimal_fiber_length=fit.optimal_fiber_length,
-                              tendon_slack_length=fit.tendon_slack_length)
-    fiber = np.asarray(equilibrium.normalized_fiber_length, dtype=float)
-    ok = np.asarray(equilibrium.converged, dtype=bool) & np.isfinite(fiber)
+    fiber, converged = equilibrium_fiber_length(target_muscle, target_length, activation,
+                                                optimal_fiber_length=fit.optimal_fiber_length,
+                                                tendon_slack_length=fit.tendon_slack_length)
+    fiber = np.asarray(fiber, dtype=float)
+    ok = np.asarray(converged, dtype=bool) & np.isfinite(fiber)
     if not ok.any():
         return math.nan
     return float(np.sqrt(np.mean((reference_fiber[ok] - fiber[ok]) ** 2)))

@@ -250,7 +250,26 @@ def _as_opensim(mechanics: MuscleMechanics, length, activation, tolerance) -> Eq
     return EquilibriumResult(**fields)
 
 
-def _rigid(mechanics: MuscleMechanics, length, activation) -> EquilibriumResult:
+def equilibrium_fiber_length(mechanics: MuscleMechanics, musculotendon_length, activation=1.0,
+                             tolerance: float = FORCE_TOLERANCE):
+    """(normalized fiber length, converged) of ``equilibrate_mechanics``, the
+    same values, without the forces where they are not needed: a rigid
+    tendon's fiber length is geometry (the forces are most of its cost)."""
+    if not mechanics.rigid_tendon:
+        result = equilibrate_mechanics(mechanics, musculotendon_length, activation, tolerance)
+        return result.normalized_fiber_length, result.converged
+    length = np.atleast_1d(np.asarray(musculotendon_length, dtype=float)).ravel()
+    along, _, _ = _rigid_along(mechanics, length)
+    fiber_length, _ = fiber_length_and_cosine(along, mechanics.fiber_width)
+    force = mechanics.max_isometric_force
+    # _result's test on _rigid's zero residual.
+    converged = np.abs(np.zeros_like(length) * force) <= FORCE_TOLERANCE * force
+    return fiber_length / mechanics.optimal_fiber_length, converged
+
+
+def _rigid_along(mechanics: MuscleMechanics, length):
+    """A rigid tendon's (fiber length along the tendon, tendon length,
+    length beyond the slack length)."""
     slack = mechanics.tendon_slack_length
     raw = length - slack
     if mechanics.pennation == "rigid_tendon_muscle":
@@ -263,6 +282,11 @@ def _rigid(mechanics: MuscleMechanics, length, activation) -> EquilibriumResult:
         # DeGrooteFregly2016 (floored at zero here; OpenSim lets cos(alpha) < 0).
         along = np.maximum(raw, mechanics.minimum_fiber_length_along_tendon)
         tendon_length = length - along
+    return along, tendon_length, raw
+
+
+def _rigid(mechanics: MuscleMechanics, length, activation) -> EquilibriumResult:
+    along, tendon_length, raw = _rigid_along(mechanics, length)
     force, _ = mechanics.fiber_force_along_tendon(along, activation)
     status = np.where(along > raw, Status.SLACK_TENDON, Status.OK)
     return _result(mechanics, along, tendon_length, force, np.zeros_like(length),

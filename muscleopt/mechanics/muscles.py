@@ -19,6 +19,7 @@ from muscleopt.errors import ModelError, UnsupportedError
 from muscleopt.mechanics import curves, inextensible_tendon, length_split, mujoco_muscle
 from muscleopt.mechanics.equilibrium import (EquilibriumResult, MuscleMechanics,
                                              equilibrate_mechanics)
+from muscleopt.mechanics.equilibrium import equilibrium_fiber_length as _fiber_length_of
 from muscleopt.mechanics.millard_curves import millard_curves
 from muscleopt.mechanics.opensim_iteration import MILLARD2012, THELEN2003
 from muscleopt.mechanics.properties import common_parameters, flag, function_property, number
@@ -305,3 +306,11 @@ def equilibrate(muscle, musculotendon_length, activation=1.0, **overrides) -> Eq
     # the solver's bracket handles that, so keep numpy quiet about it.
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         return equilibrate_mechanics(mechanics, musculotendon_length, activation)
+
+
+def equilibrium_fiber_length(muscle, musculotendon_length, activation=1.0, **overrides):
+    """(normalized fiber length, converged) at each musculotendon length: those
+    of ``equilibrate``, without computing forces a rigid tendon does not need."""
+    mechanics = mechanics_of(muscle, **overrides)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        return _fiber_length_of(mechanics, musculotendon_length, activation)
