@@ -262,7 +262,11 @@ class FunctionCurve(Curve):
         # x, x + h and x - h in one evaluation (a third of the calls: the
         # equilibrium's cost on small arrays is per call); element by element
         # the same arithmetic, so the same bits.
-        value, ahead, behind = self._value(np.stack((x, x + h, x - h)))
+        stacked = np.empty((3,) + x.shape)
+        stacked[0] = x
+        np.add(x, h, out=stacked[1, ...])
+        np.subtract(x, h, out=stacked[2, ...])
+        value, ahead, behind = self._value(stacked)
         return value, (ahead - behind) / (2 * h)
 
 
