@@ -32,6 +32,8 @@ _BACKGROUND_SEED = 2016
 
 @dataclass(frozen=True)
 class SpannedCoordinates:
+    """The coordinates a muscle spans and the candidates skipped, with why."""
+
     muscle: str
     coordinates: tuple[str, ...]  # independent, unlocked, confirmed
     skipped: tuple[tuple[str, str], ...]  # (coordinate, reason)

@@ -34,6 +34,8 @@ SOBOL_SEED = 20161  # fixed: one design per (coordinates, size), run after run
 
 @dataclass(frozen=True)
 class PoseDesign:
+    """A pose design over coordinates: a grid or Sobol points within their ranges."""
+
     coordinates: tuple[str, ...]
     kind: str  # grid | sobol
     size: int  # number of poses

@@ -21,6 +21,8 @@ LSTSQ, NNLS, TENDON_FRACTION = "lstsq", "nnls", "tendon_fraction"
 
 @dataclass(frozen=True)
 class LinearFit:
+    """The least-squares fit of (l_o, l_s) to a muscle's rows, with its diagnostics."""
+
     optimal_fiber_length: float
     tendon_slack_length: float
     method: str  # lstsq | nnls | tendon_fraction

@@ -19,6 +19,8 @@ HEADER = ["reference", "target"]
 
 @dataclass(frozen=True)
 class MapRow:
+    """One reference,target row of a muscle map file."""
+
     reference: str
     target: str
     line: int  # in the file, 1-based
@@ -29,6 +31,8 @@ class MapRow:
 
 @dataclass(frozen=True)
 class MuscleMap:
+    """A muscle map: the target muscle of each reference muscle named in the file."""
+
     file: str
     rows: tuple[MapRow, ...]
 

@@ -23,6 +23,8 @@ OPTIMIZED, SKIPPED = "optimized", "skipped"
 
 @dataclass(frozen=True)
 class MuscleResult:
+    """One reference muscle's outcome: its values, method, diagnostics and warnings."""
+
     muscle: str
     type: str
     status: str  # optimized | skipped
@@ -73,6 +75,8 @@ class MuscleResult:
 
 @dataclass(frozen=True)
 class ScaleResult:
+    """A scaling's outcome: one MuscleResult a reference muscle, the models and settings."""
+
     reference: Model
     target: Model
     settings: ScaleSettings

@@ -55,6 +55,8 @@ def design_lengths(skeleton: Skeleton, design: PoseDesign, muscles: Iterable[str
 
 @dataclass(frozen=True)
 class ReferenceSample:
+    """A reference muscle over its pose design: what the fit needs of it."""
+
     muscle: str
     design: PoseDesign
     musculotendon_length: np.ndarray  # (n,) m

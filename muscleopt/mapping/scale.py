@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, replace
-from typing import Callable, Iterable, Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING, Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -21,7 +21,6 @@ from muscleopt.errors import UserError
 from muscleopt.kinematics.skeleton import build_skeleton
 from muscleopt.mapping.coordinates import SpannedCoordinates, spanned_coordinates_of
 from muscleopt.mapping.fit import LinearFit, dominant_poses, fit_parameters
-from muscleopt.mapping.names import MirrorPattern, MuscleMap
 from muscleopt.mapping.result import OPTIMIZED, SKIPPED, MuscleResult, ScaleResult  # noqa: F401 (re-exported)
 from muscleopt.mapping.design import (GRID, PoseDesign, grid_size, largest_fitting_n_eval,
                                       pose_design)
@@ -32,6 +31,10 @@ from muscleopt.mechanics.muscles import (equilibrate, equilibrium_fiber_length, 
                                          mechanics_of, muscle_type, signed_tendon_length)
 from muscleopt.mapping.settings import PoseBudgetError, ScaleSettings, resolve_settings
 from muscleopt.model.description import Model
+
+if TYPE_CHECKING:  # only named here: a plain scale reads no muscle map (csv, io.files)
+    from muscleopt.mapping.names import MirrorPattern, MuscleMap
+
 
 def _load(model) -> Model:
     if isinstance(model, Model):
@@ -346,6 +349,8 @@ def _system(muscle, target_muscle, sample: ReferenceSample, target_length: np.nd
 
 @dataclass(frozen=True)
 class _System:
+    """A muscle's linear system over its poses (see ``_system``)."""
+
     fiber_column: np.ndarray
     tendon_column: np.ndarray
     target_length: np.ndarray

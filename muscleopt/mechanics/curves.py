@@ -193,6 +193,8 @@ class DeGrooteForceVelocity(Curve):
 
 @dataclass(frozen=True)
 class ZajacActiveForceLength(Curve):
+    """Zajac (1989)'s active force-length curve."""
+
     def value_and_derivative(self, x):
         d = np.asarray(x, dtype=float) - 1.0
         value = np.exp(-17.33 * np.abs(d) ** 3)
@@ -201,6 +203,8 @@ class ZajacActiveForceLength(Curve):
 
 @dataclass(frozen=True)
 class ZajacPassiveForceLength(Curve):
+    """Zajac (1989)'s passive force-length curve."""
+
     def value_and_derivative(self, x):
         value = 3.0e4 * np.exp(6.0 * (np.asarray(x, dtype=float) - 3.2))
         return value, 6.0 * value
@@ -208,6 +212,8 @@ class ZajacPassiveForceLength(Curve):
 
 @dataclass(frozen=True)
 class ZajacForceVelocity(Curve):
+    """The Hill model's force-velocity curve after Zajac (1989)."""
+
     def value_and_derivative(self, x):
         grow = np.exp((0.04 - np.asarray(x, dtype=float)) / 0.18)
         value = 1.8 - 1.8 / (1.0 + grow)
@@ -216,6 +222,8 @@ class ZajacForceVelocity(Curve):
 
 @dataclass(frozen=True)
 class LinearTendon(Curve):
+    """A linear tendon: ``stiffness`` times the strain, none when slack."""
+
     stiffness: float = 37.5  # normalized force per unit strain
 
     def value_and_derivative(self, x):

@@ -222,6 +222,8 @@ def curve_properties(properties: Mapping[str, Any], element: str, tags) -> dict[
 
 @dataclass(frozen=True)
 class MillardCurves:
+    """A Millard2012EquilibriumMuscle's four curves, as the muscle uses them."""
+
     active_force_length: SmoothSegmentedCurve
     fiber_force_length: SmoothSegmentedCurve
     tendon_force_length: SmoothSegmentedCurve
