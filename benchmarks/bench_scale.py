@@ -147,6 +147,12 @@ def main() -> None:
         return
     if not SHARED.is_dir():
         sys.exit(f"{SHARED} is not here: the benchmark needs the shared real models")
+    package = Path(__file__).resolve().parents[1] / "muscleopt"
+    if sys.flags.dont_write_bytecode and not (package / "__pycache__").is_dir():
+        # Each case's process then compiles muscleopt's ~50 modules: ~7 % of test2's
+        # instructions (issue 29: 0.49 G of 7.0 G), counted in its time.
+        print("note: PYTHONDONTWRITEBYTECODE is set and muscleopt has no __pycache__: every "
+              "case compiles muscleopt's modules (~0.1 s of CPU a case)", flush=True)
     print(f"{'case':<34} {'muscles':>7} {'poses':>9} {'time [s]':>9} {'goal':>6} "
           f"{'cpu [s]':>8} {'poses/s':>10} {'peak MiB':>9} {'load':>5}")
     names = args.case or list(CASES)
