@@ -30,7 +30,8 @@ def _leg_with_probe():
     # Hip centre to hip centre: no coordinate changes its length (all skipped).
     Frame = hip.parent.__class__
     still = dataclasses.replace(template, name="still", wraps=(), path=(
-        dataclasses.replace(template.path[0], location=offset.translation, frame=Frame(hip.parent.body)),
+        dataclasses.replace(template.path[0], location=offset.translation,
+                            frame=Frame(hip.parent.body)),
         dataclasses.replace(template.path[-1], location=hip.child.offset.translation,
                             frame=Frame(hip.child.body))))
     return dataclasses.replace(model, muscles={**model.muscles, "probe": probe, "still": still})
@@ -77,7 +78,8 @@ def _spline_curves():
     from muscleopt.mechanics.muscles import DEFAULT_ACTIVE_FORCE_LENGTH, DEFAULT_TENDON_FORCE_LENGTH
     from muscleopt.model.functions import GCVSpline, MultiplierFunction, SimmSpline
 
-    active, tendon = SimmSpline.fit(*DEFAULT_ACTIVE_FORCE_LENGTH), SimmSpline.fit(*DEFAULT_TENDON_FORCE_LENGTH)
+    active = SimmSpline.fit(*DEFAULT_ACTIVE_FORCE_LENGTH)
+    tendon = SimmSpline.fit(*DEFAULT_TENDON_FORCE_LENGTH)
     gcv = GCVSpline.fit(*DEFAULT_ACTIVE_FORCE_LENGTH, half_order=3)
     return [FunctionCurve(active, lower=0.0), FunctionCurve(tendon, shift=1.0, zero_below=1.0),
             FunctionCurve(MultiplierFunction(active, 2.0), lower=0.1, upper=1.5),
@@ -129,7 +131,8 @@ def test_equilibrium_fiber_length_is_the_equilibriums(relative):
     rng = np.random.default_rng(2016)
     rigid = 0
     for muscle in model.muscles.values():
-        length = (muscle.optimal_fiber_length + muscle.tendon_slack_length) * rng.uniform(0.2, 1.8, 300)
+        whole = muscle.optimal_fiber_length + muscle.tendon_slack_length
+        length = whole * rng.uniform(0.2, 1.8, 300)
         length[:3] = np.nan, np.inf, 0.0
         for overrides in ({}, dict(optimal_fiber_length=0.9 * muscle.optimal_fiber_length,
                                    tendon_slack_length=1.1 * muscle.tendon_slack_length)):

@@ -86,7 +86,8 @@ def _length_changes(skeleton: Skeleton, muscle_names: list[str], swept: list[str
     return changes
 
 
-def _confirm(skeleton: Skeleton, muscle_names: list[str], candidates: list[str]) -> dict[str, list[bool]]:
+def _confirm(skeleton: Skeleton, muscle_names: list[str],
+             candidates: list[str]) -> dict[str, list[bool]]:
     """Whether each candidate changes each muscle's length (muscles with the
     same candidates): first with the others at their defaults; a candidate
     that seems not to is probed again with the others at fixed pseudo-random
