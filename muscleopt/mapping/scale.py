@@ -13,25 +13,28 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, replace
-from typing import Callable, Iterable, Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING, Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 
 from muscleopt.errors import UserError
 from muscleopt.kinematics.skeleton import build_skeleton
-from muscleopt.mapping.coordinates import SpannedCoordinates, spanned_coordinates
+from muscleopt.mapping.coordinates import SpannedCoordinates, spanned_coordinates_of
 from muscleopt.mapping.fit import LinearFit, dominant_poses, fit_parameters
-from muscleopt.mapping.names import MirrorPattern, MuscleMap
 from muscleopt.mapping.result import OPTIMIZED, SKIPPED, MuscleResult, ScaleResult  # noqa: F401 (re-exported)
 from muscleopt.mapping.design import (GRID, PoseDesign, grid_size, largest_fitting_n_eval,
                                       pose_design)
 from muscleopt.mapping.sampling import (ReferenceSample, design_lengths, kept_poses_rule,
                                         sample_reference)
 from muscleopt.mapping.selection import select_names
-from muscleopt.mechanics.muscles import (equilibrate, length_columns, mechanics_of,
-                                         muscle_type, signed_tendon_length)
+from muscleopt.mechanics.muscles import (equilibrate, equilibrium_fiber_length, length_columns,
+                                         mechanics_of, muscle_type, signed_tendon_length)
 from muscleopt.mapping.settings import PoseBudgetError, ScaleSettings, resolve_settings
 from muscleopt.model.description import Model
+
+if TYPE_CHECKING:  # only named here: a plain scale reads no muscle map (csv, io.files)
+    from muscleopt.mapping.names import MirrorPattern, MuscleMap
+
 
 def _load(model) -> Model:
     if isinstance(model, Model):
@@ -113,11 +116,15 @@ def plan_layout(model: Model, settings: ScaleSettings,
         restrict = set(select_names(list(model.coordinates), settings.coordinates, "coordinate",
                                     where))
     skeleton = build_skeleton(model)
-    spans = {}
-    for name in chosen:
-        spans[name] = spanned_coordinates(skeleton, name, restrict)
+    spans_known = 0
+
+    def known(_name):
+        nonlocal spans_known
+        spans_known += 1
         if progress is not None:
-            progress(len(spans), 2 * len(chosen))
+            progress(spans_known, 2 * len(chosen))
+
+    spans = spanned_coordinates_of(skeleton, chosen, restrict, known)
     groups: dict[tuple[str, ...], list[str]] = {}
     for name in chosen:
         if spans[name].coordinates:
@@ -342,6 +349,8 @@ def _system(muscle, target_muscle, sample: ReferenceSample, target_length: np.nd
 
 @dataclass(frozen=True)
 class _System:
+    """A muscle's linear system over its poses (see ``_system``)."""
+
     fiber_column: np.ndarray
     tendon_column: np.ndarray
     target_length: np.ndarray
@@ -474,11 +483,11 @@ def _fiber_rmse(target_muscle, fit: LinearFit, target_length: np.ndarray,
     """RMSE of the target's own normalized fiber length at the new values
     (its equilibrium at its lengths) against the reference's, over the poses
     where the target has an equilibrium: what assess computes."""
-    equilibrium = equilibrate(target_muscle, target_length, activation,
-                              optimal_fiber_length=fit.optimal_fiber_length,
-                              tendon_slack_length=fit.tendon_slack_length)
-    fiber = np.asarray(equilibrium.normalized_fiber_length, dtype=float)
-    ok = np.asarray(equilibrium.converged, dtype=bool) & np.isfinite(fiber)
+    fiber, converged = equilibrium_fiber_length(target_muscle, target_length, activation,
+                                                optimal_fiber_length=fit.optimal_fiber_length,
+                                                tendon_slack_length=fit.tendon_slack_length)
+    fiber = np.asarray(fiber, dtype=float)
+    ok = np.asarray(converged, dtype=bool) & np.isfinite(fiber)
     if not ok.any():
         return math.nan
     return float(np.sqrt(np.mean((reference_fiber[ok] - fiber[ok]) ** 2)))
