@@ -10,7 +10,10 @@
   both reads, the scale, the written bytes), wall and CPU seconds.
 
 Each number is the best of --reps runs; the load average at the end of each
-is printed (the machine may be shared: compare CPU figures there). Run:
+is printed (the machine may be shared: compare CPU figures there). The
+children run with muscleopt's bytecode compiled first, as an installed
+package has it (PYTHONDONTWRITEBYTECODE=1, set on some machines, would make
+every process compile ~50 modules again: ~0.1 s of a test2 run). Run:
 
     .venv/bin/python benchmarks/bench_goals.py [--reps 3] [--skip batch]
 
@@ -95,7 +98,9 @@ def _cohort(count: int) -> list[Path]:
 
 
 def _child(args: list[str]) -> dict:
-    environment = {**os.environ, "PYTHONPATH": str(REPO)}
+    environment = {key: value for key, value in os.environ.items()
+                   if key != "PYTHONDONTWRITEBYTECODE"}
+    environment["PYTHONPATH"] = str(REPO)
     output = subprocess.run([sys.executable, *args], check=True, capture_output=True,
                             text=True, env=environment).stdout
     return json.loads(output.strip().splitlines()[-1])
@@ -131,6 +136,9 @@ def main() -> None:
         return
     if not RAJAGOPAL.exists():
         sys.exit(f"{RAJAGOPAL} is not here: the benchmark needs the shared real models")
+    import compileall
+
+    compileall.compile_dir(REPO / "muscleopt", quiet=1)  # as pip install does
     print(f"{'case':<10} {'issue':>8} {'now':>9} {'goal':>8}  {'unit':<15} {'met':<4} "
           f"{'load':>5}  detail")
     for case, (before, goal, unit, larger) in GOALS.items():
