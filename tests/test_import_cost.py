@@ -1,5 +1,6 @@
 """A plain `muscleopt scale` run imports neither pandas (~0.35 s) nor
-scipy.optimize (~0.5 s): start-up is most of a small job's time."""
+scipy.optimize (~0.5 s) nor Pinocchio (~0.05 s; the inverse dynamics' RNEA
+only): start-up is most of a small job's time."""
 from __future__ import annotations
 
 import subprocess
@@ -10,7 +11,7 @@ from pathlib import Path
 from conftest import shared_model
 
 ROOT = Path(__file__).resolve().parents[1]
-HEAVY = ("pandas", "scipy.optimize")
+HEAVY = ("pandas", "scipy.optimize", "pinocchio")
 
 
 def imported_by_scale(reference, target, output, *options):

@@ -150,7 +150,7 @@ def joint_wrenches(skeleton: Skeleton, q: np.ndarray, loads, placements=None) ->
     ``placements``: joint_placements(skeleton, q) when the caller has them."""
     count = q.shape[0]
     rotation, translation = placements if placements is not None else joint_placements(skeleton, q)
-    wrenches = np.zeros((count, skeleton.pin_model.njoints, 6))
+    wrenches = np.zeros((count, skeleton.parents.size, 6))
     for body, point, force, torque in loads:
         joint = skeleton.body_joint[body] if body != skeleton.model.ground else 0
         if joint == 0:
@@ -179,7 +179,7 @@ def wrench_generalized_forces(dynamics: Dynamics, coordinates: np.ndarray,
     coordinates = np.atleast_2d(np.asarray(coordinates, float))
     q = configurations(skeleton, coordinates)
     rotation, translation = placements if placements is not None else joint_placements(skeleton, q)
-    idx_q = skeleton.pin_model.idx_qs
+    idx_q = skeleton.idx_qs
     wrenches = np.asarray(wrenches, float)
     axis_forces = np.zeros(wrenches.shape[:-2] + (skeleton.nq,))
     loaded = np.any(wrenches != 0.0, axis=tuple(range(wrenches.ndim - 2)) + (-1,))

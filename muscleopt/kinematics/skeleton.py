@@ -1,14 +1,19 @@
-"""The skeleton as a Pinocchio model, and forward kinematics over arrays of poses.
+"""The skeleton as a tree of 1-dof joints (a Pinocchio model's layout), and
+forward kinematics over arrays of poses.
 
-Each moving axis of a joint's spatial transform becomes one 1-dof Pinocchio
-joint (prismatic along, or revolute about, its axis); constant axes fold into
-the placements. The Pinocchio configuration is therefore the vector of axis
-values ``f_i(coordinates)``, and ``configurations`` maps OpenSim coordinate
-values (couplers applied) onto it.
+Each moving axis of a joint's spatial transform becomes one 1-dof joint
+(prismatic along, or revolute about, its axis), as Pinocchio's
+JointModelPrismaticUnaligned / RevoluteUnaligned; constant axes fold into
+the placements. The configuration is therefore the vector of axis values
+``f_i(coordinates)``, and ``configurations`` maps OpenSim coordinate values
+(couplers applied) onto it.
 
 ``placements`` evaluates forward kinematics for many poses at once with
-numpy, walking the Pinocchio model's joints; ``pinocchio.forwardKinematics``
-gives the same result one pose at a time (a test checks).
+numpy, walking the joints; ``Skeleton.pin_model`` is the same tree as a
+Pinocchio model (built when first asked for: the inverse dynamics' RNEA;
+importing Pinocchio costs a `scale` ~0.05 s it does not need), and
+``pinocchio.forwardKinematics`` on it gives the same result one pose at a
+time (a test checks).
 
 Units: metres, radians. Rotations (P, 3, 3) map body coordinates to world.
 """
@@ -18,7 +23,6 @@ from dataclasses import dataclass, field
 from typing import Mapping
 
 import numpy as np
-import pinocchio as pin
 
 from muscleopt.errors import UserError
 from muscleopt.model.description import Model, Transform, TransformAxis
@@ -37,12 +41,12 @@ class AxisDriver:
 @dataclass(frozen=True)
 class Skeleton:
     model: Model
-    pin_model: pin.Model
     drivers: tuple[AxisDriver, ...]
     body_joint: Mapping[str, int]  # body -> Pinocchio joint it moves with
     body_offset: Mapping[str, Transform]  # body frame in that joint's frame
     coordinate_names: tuple[str, ...]  # column order of coordinate arrays
-    # Joint table for the vectorized walk (index = Pinocchio joint id).
+    # Joint table for the vectorized walk (index = joint id, Pinocchio's: 0 the universe).
+    joint_names: tuple[str, ...]  # "<joint>/<axis>"
     parents: np.ndarray
     joint_rotation: np.ndarray  # (njoints, 3, 3) placement in parent joint frame
     joint_translation: np.ndarray  # (njoints, 3)
@@ -57,7 +61,41 @@ class Skeleton:
 
     @property
     def nq(self) -> int:
-        return self.pin_model.nq
+        return self.parents.size - 1  # one entry a 1-dof joint
+
+    @property
+    def idx_qs(self) -> tuple[int, ...]:
+        """Each joint's configuration entry (Pinocchio's idx_qs: 0 for the universe)."""
+        return (0, *range(self.parents.size - 1))
+
+    @property
+    def pin_model(self):
+        """The tree as a ``pinocchio.Model`` (joints and body frames; no inertias)."""
+        if "pin_model" not in self.memo:
+            self.memo["pin_model"] = _pinocchio_model(self)
+        return self.memo["pin_model"]
+
+
+def _pinocchio_model(skeleton: Skeleton):
+    import pinocchio as pin
+
+    pin_model = pin.Model()
+    pin_model.name = skeleton.model.name
+    for j in range(1, skeleton.parents.size):
+        axis = skeleton.joint_axis[j]
+        joint_model = (pin.JointModelRevoluteUnaligned(axis) if skeleton.joint_revolute[j]
+                       else pin.JointModelPrismaticUnaligned(axis))
+        pin_model.addJoint(int(skeleton.parents[j]), joint_model,
+                           pin.SE3(skeleton.joint_rotation[j], skeleton.joint_translation[j]),
+                           skeleton.joint_names[j])
+    for body, joint in skeleton.body_joint.items():
+        if body == skeleton.model.ground:
+            continue
+        offset = skeleton.body_offset[body]
+        pin_model.addFrame(pin.Frame(body, joint, joint, pin.SE3(offset.rotation,
+                                                                 offset.translation),
+                                     pin.FrameType.BODY))
+    return pin_model
 
 
 def _axis_transform(axis: TransformAxis, value: float) -> Transform:
@@ -67,11 +105,13 @@ def _axis_transform(axis: TransformAxis, value: float) -> Transform:
 
 
 def build_skeleton(model: Model) -> Skeleton:
-    pin_model = pin.Model()
-    pin_model.name = model.name
     body_joint = {model.ground: 0}
     body_offset = {model.ground: Transform()}
     drivers: list[AxisDriver] = []
+    # Joint 0 is the universe (the ground), as in Pinocchio.
+    names, parents = ["universe"], [0]
+    rotations, translations = [np.eye(3)], [np.zeros(3)]
+    axes, revolute = [np.zeros(3)], [False]
     for joint in model.joints:
         parent_id = body_joint[joint.parent.body]
         placement = body_offset[joint.parent.body].compose(joint.parent.offset)
@@ -89,44 +129,31 @@ def build_skeleton(model: Model) -> Skeleton:
                 continue
             if len(axis.coordinates) != 1:
                 raise UserError(f"{joint.source}: axis {axis.name} must depend on one coordinate")
-            joint_model = (pin.JointModelPrismaticUnaligned(axis.axis) if axis.kind == "translation"
-                           else pin.JointModelRevoluteUnaligned(axis.axis))
-            parent_id = pin_model.addJoint(parent_id, joint_model,
-                                           pin.SE3(placement.rotation, placement.translation),
-                                           f"{joint.name}/{axis.name}")
-            drivers.append(AxisDriver(pin_model.idx_qs[parent_id], axis.coordinates[0],
-                                      axis.function))
+            names.append(f"{joint.name}/{axis.name}")
+            parents.append(parent_id)
+            rotations.append(np.array(placement.rotation, dtype=float))
+            translations.append(np.array(placement.translation, dtype=float))
+            axes.append(np.array(axis.axis, dtype=float))
+            revolute.append(axis.kind != "translation")
+            parent_id = len(names) - 1
+            drivers.append(AxisDriver(parent_id - 1, axis.coordinates[0], axis.function))
             placement = Transform()
         body_joint[joint.child.body] = parent_id
         body_offset[joint.child.body] = placement.compose(joint.child.offset.inverse())
-        pin_model.addFrame(pin.Frame(joint.child.body, parent_id, parent_id,
-                                     pin.SE3(body_offset[joint.child.body].rotation,
-                                             body_offset[joint.child.body].translation),
-                                     pin.FrameType.BODY))
-    njoints = pin_model.njoints
-    rotation = np.zeros((njoints, 3, 3))
-    translation = np.zeros((njoints, 3))
-    axes = np.zeros((njoints, 3))
-    revolute = np.zeros(njoints, dtype=bool)
-    rotation[0] = np.eye(3)
-    for j in range(1, njoints):
-        placement = pin_model.jointPlacements[j]
-        rotation[j] = placement.rotation
-        translation[j] = placement.translation
-        joint_model = pin_model.joints[j].extract()
-        axes[j] = joint_model.axis
-        revolute[j] = "Revolute" in pin_model.joints[j].shortname()
-    parents = np.array(pin_model.parents)
-    steps = [None] + [_Step(int(parents[j]), pin_model.idx_qs[j], _unless(rotation[j], np.eye(3)),
+    njoints = len(names)
+    rotation, translation = np.array(rotations), np.array(translations)
+    axes, revolute, parents = np.array(axes), np.array(revolute), np.array(parents)
+    steps = [None] + [_Step(int(parents[j]), j - 1, _unless(rotation[j], np.eye(3)),
                             _unless(translation[j], np.zeros(3)), bool(revolute[j]),
                             *_aligned(axes[j]), axes[j].copy())
                       for j in range(1, njoints)]
     body_steps = {body: (body_joint[body], _unless(offset.rotation, np.eye(3)),
                          _unless(offset.translation, np.zeros(3)))
                   for body, offset in body_offset.items()}
-    return Skeleton(model, pin_model, tuple(drivers), body_joint, body_offset,
-                    tuple(model.coordinates), parents, rotation, translation,
+    return Skeleton(model, tuple(drivers), body_joint, body_offset,
+                    tuple(model.coordinates), tuple(names), parents, rotation, translation,
                     axes, revolute, tuple(steps), body_steps)
+
 
 
 @dataclass(frozen=True)
@@ -189,7 +216,7 @@ def configurations(skeleton: Skeleton, coordinates: np.ndarray, joints=None) -> 
     q = np.zeros((coordinates.shape[0], skeleton.nq))
     wanted = None
     if joints is not None:
-        wanted = {skeleton.pin_model.idx_qs[j] for j in ancestor_joints(skeleton, joints)}
+        wanted = {skeleton.idx_qs[j] for j in ancestor_joints(skeleton, joints)}
     same = _same_in_every_pose(coordinates)
     done: dict = {}
     for driver in skeleton.drivers:

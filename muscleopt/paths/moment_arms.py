@@ -284,7 +284,7 @@ def _body_twists(skeleton: Skeleton, coordinates: np.ndarray, joints, bodies,
     slope = axis_slopes(skeleton, coordinates)
     index = {name: i for i, name in enumerate(skeleton.coordinate_names)}
     driven_by = {d.index: index[d.coordinate] for d in skeleton.drivers}
-    idx_q = skeleton.pin_model.idx_qs
+    idx_q = skeleton.idx_qs
     zero = np.zeros(coupling.shape[:2] + (3,))
     cumulative = {0: (zero, zero)}  # ground
     for k in ancestor_joints(skeleton, [skeleton.body_joint[b] for b in bodies]):
