@@ -26,13 +26,37 @@ from muscleopt.io.limits import check_tags
 _MAX_BYTES = 512 * 1024 * 1024
 
 
-def parse_xml(path: str | os.PathLike) -> etree._ElementTree:
+def parse_xml(path: str | os.PathLike, shared: bool = False) -> etree._ElementTree:
     data = read_regular(path)  # regular files of bounded size only (io/limits.py)
     check_tags(data, str(path))
-    return parse_xml_bytes(data, str(path))
+    return parse_xml_bytes(data, str(path), shared)
 
 
-def parse_xml_bytes(data: bytes, name: str) -> etree._ElementTree:
+# The last document parsed with ``shared=True``: a model file is read, fitted,
+# then written (xml_edit finds the muscles in the same bytes), so its second
+# parse (~45 M instructions for a Rajagopal copy, half of writing it) is this
+# tree. Callers that share must not modify the tree. Documents up to this
+# size only (a tree takes ~6 times its file).
+_SHARED_MAX_BYTES = 8 * 1024 * 1024
+_shared: tuple[bytes, etree._ElementTree] | None = None
+
+
+def parse_xml_bytes(data: bytes, name: str, shared: bool = False) -> etree._ElementTree:
+    """The safe parse of ``data`` (``name`` for messages). With ``shared``,
+    the tree of the last shared parse when its bytes are ``data``'s (the
+    same bytes always parse alike), else a new one, remembered."""
+    global _shared
+    if shared:
+        last = _shared
+        if last is not None and last[0] == data:
+            return last[1]
+    tree = _parse_safely(data, name)
+    if shared and len(data) <= _SHARED_MAX_BYTES:
+        _shared = (data, tree)
+    return tree
+
+
+def _parse_safely(data: bytes, name: str) -> etree._ElementTree:
     if len(data) > _MAX_BYTES:
         raise ModelError("file too large for a model", name)
     try:

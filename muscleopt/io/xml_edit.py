@@ -14,12 +14,24 @@ The scanner's elements are matched to lxml's (safe parser, muscleopt.io.xml)
 in document order, and its tags must agree with lxml's, so that callers can
 find the elements to edit with lxml and the edit lands exactly on them.
 After the edit the result is parsed again and every written value read back.
+
+Finding the elements costs little (issue 29: a batch target's write was a
+quarter of its CPU): lxml parses the document (which refuses what is not
+well-formed), numpy finds the '<' of every tag outside comments, CDATA
+sections and processing instructions, and only the elements edited are
+scanned (``_Located``): the same spans ``scan`` gives, checked against lxml's
+tags at each one. An in-place value edit is read back from its own element
+bytes (one small parse), not from the whole document again. A file the fast
+path does not read alike (another encoding than UTF-8, a count or tag that
+disagrees with lxml) is located by ``scan`` as before.
 """
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
-from typing import Callable, Mapping
+from typing import Callable, Mapping, NamedTuple
+
+import numpy as np
+from lxml import etree
 
 from muscleopt.errors import ModelError
 from muscleopt.io.xml import display_tag, parse_xml_bytes, text_nodes
@@ -36,11 +48,11 @@ def format_value(value: float) -> str:
     return repr(float(value))
 
 
-@dataclass(frozen=True)
-class Span:
+class Span(NamedTuple):
     """Where one element is in the bytes of its document (offsets into the
     bytes; ``content`` is empty for a self-closing element, whose
-    ``content_start == content_end == end``)."""
+    ``content_start == content_end == end``). (A named tuple: made 2x
+    faster than a frozen dataclass, and edits make one per element.)"""
     tag: str
     start: int          # the '<' of the start tag
     content_start: int  # just after the start tag's '>'
@@ -51,8 +63,7 @@ class Span:
     children: tuple[int, ...] = ()  # indices of the child elements
 
 
-@dataclass(frozen=True)
-class Piece:
+class Piece(NamedTuple):
     """One node of an element's content: ``text``, ``cdata``, ``comment``,
     ``pi`` (processing instruction) or ``element``; [start, end) in bytes."""
     kind: str
@@ -181,6 +192,10 @@ def _text_edits(data: bytes, spans: list[Span], index: int, value: bytes, name: 
     if span.self_closing:
         slash = data.rindex(b"/", span.start, span.end)
         return [(slash, span.end, b">" + value + b"</" + span.tag.encode() + b">")]
+    if not span.children and data.find(b"<", span.content_start, span.content_end) < 0:
+        # Text only (the usual value element): what the general case below
+        # gives for one text piece, or none (its core, else its end).
+        return [(*_core(data, span.content_start, span.content_end), value)]
     pieces = content_pieces(data, spans, index)
     if any(piece.kind == "element" for piece in pieces):
         raise ModelError(f"<{span.tag}> holds elements, not a value", name,
@@ -244,6 +259,10 @@ def _insertion(data: bytes, spans: list[Span], index: int, tag: str, value: byte
 
 
 def _first_child(element, tag: str):
+    if tag.isidentifier():
+        # lxml's filter in C (a plain name matches only elements without a
+        # namespace, as ``==`` does; '*' and '{...}' would be patterns).
+        return next(element.iterchildren(tag), None)
     for child in element:
         if child.tag == tag:
             return child
@@ -255,7 +274,11 @@ def child_value(element, tag: str) -> float | None:
     readers (and OpenSim) read it; None when absent, not a number, or not
     one text node."""
     child = _first_child(element, tag)
-    pieces = None if child is None else text_nodes(child)
+    return None if child is None else _value_of(child)
+
+
+def _value_of(element) -> float | None:
+    pieces = text_nodes(element)
     if not pieces or len(pieces) > 1:
         return None
     try:
@@ -264,12 +287,155 @@ def child_value(element, tag: str) -> float | None:
         return None
 
 
+class _Mismatch(Exception):
+    """The fast locator does not read the file as ``scan`` would: locate by ``scan``."""
+
+
+# An encoding declaration other than UTF-8 or ASCII: names may then decode differently.
+_ENCODING = re.compile(rb"^(?:\xef\xbb\xbf)?<\?xml[^>]*?\bencoding\s*=\s*[\"']([A-Za-z0-9._-]+)")
+_UTF8 = (b"utf-8", b"utf8", b"us-ascii", b"ascii")
+
+
+def _tag_offsets(data: bytes) -> tuple[np.ndarray, np.ndarray] | None:
+    """The offsets of the '<' of every start (or empty-element) tag and of
+    every end tag, in document order, of a document lxml parsed (so
+    well-formed, without a DTD: a '<' is a tag, or opens or lies in a
+    comment, CDATA section or processing instruction). None when the
+    markup is not what that assumes (the caller then uses ``scan``)."""
+    a = np.frombuffer(data + b"\0" * 9, dtype=np.uint8)
+    lt = np.flatnonzero(a[:len(data)] == 0x3C)
+    after = a[lt + 1]
+    # Comments, CDATA sections and processing instructions, and where each
+    # ends: its first terminator after its opening, as scan's _after finds it.
+    opening = np.flatnonzero((after == 0x21) | (after == 0x3F))  # '<!', '<?'
+    starts = lt[opening]
+    bang = after[opening] == 0x21
+    comment = bang & (a[starts + 2] == 0x2D) & (a[starts + 3] == 0x2D)
+    cdata = bang & (a[starts + 2] == 0x5B)
+    for i in np.flatnonzero(cdata).tolist():
+        cdata[i] = data.startswith(b"<![CDATA[", int(starts[i]))
+    pi = ~bang
+    known = comment | cdata | pi
+    ends = starts + 2  # another '<!': fine inside a comment, else a declaration (below)
+    gt = None
+    for kind, skip, terminator in ((comment, 4, b"-->"), (cdata, 9, b"]]>"), (pi, 2, b"?>")):
+        count = int(kind.sum())
+        if count == 0:
+            continue
+        if count < 16:  # a few (the XML declaration): find each
+            for i in np.flatnonzero(kind).tolist():
+                found = data.find(terminator, int(starts[i]) + skip)
+                if found < 0:
+                    return None  # unterminated
+                ends[i] = found + len(terminator)
+            continue
+        if gt is None:
+            gt = np.flatnonzero(a[:len(data)] == 0x3E)
+        closing = gt  # the '>' that end this kind: after its terminator's other bytes
+        for i, byte in enumerate(reversed(terminator[:-1])):
+            closing = closing[a[np.maximum(closing - 1 - i, 0)] == byte]
+        first = closing - (len(terminator) - 1)  # where each terminator starts
+        found = np.searchsorted(first, starts[kind] + skip)
+        if np.any(found >= len(first)):
+            return None  # unterminated
+        ends[kind] = first[found] + len(terminator)
+    if len(starts) > 1 and np.any(starts[1:] < ends[:-1]):
+        # An opening inside another section (e.g. '<?' in a comment): keep
+        # the ones that start after the previous kept one ends, as scan does.
+        kept, reach = [], -1
+        for i, (start, end) in enumerate(zip(starts.tolist(), ends.tolist())):
+            if start >= reach:
+                kept.append(i)
+                reach = end
+        opening, ends, known = opening[kept], ends[kept], known[kept]
+    if not np.all(known):
+        return None  # a declaration (<!DOCTYPE ...>), which scan refuses
+    if len(opening):
+        # '<' from a section's opening up to its end are not tags: +1 at the
+        # opening, -1 at the first '<' after its end (sections do not overlap).
+        depth = np.zeros(len(lt) + 1, dtype=np.int8)
+        depth[opening] = 1
+        depth[np.searchsorted(lt, ends)] -= 1  # (distinct: one section ends before the next opens)
+        visible = np.cumsum(depth[:-1]) == 0
+        lt, after = lt[visible], after[visible]
+    closing_tag = after == 0x2F  # '</'
+    return lt[~closing_tag], lt[closing_tag]
+
+
+class _Located:
+    """The spans ``scan`` gives, each computed when asked for (``spans[i]``)
+    from the tag offsets and lxml's elements; ``position[element]`` is an
+    element's index. Raises _Mismatch where the bytes and lxml disagree."""
+
+    def __init__(self, data: bytes, elements: list, starts: list[int], ends: list[int]):
+        self.data, self.elements, self.starts, self.ends = data, elements, starts, ends
+        self.spans: dict[int, Span] = {}
+        self.indices: dict[object, int] = {}
+        self.hint = 0
+        self.position = self  # so that ``position[element]`` reads as for a dict
+
+    def __len__(self) -> int:
+        return len(self.elements)
+
+    def index(self, element) -> int:
+        """The element's index among all, searched from the last one found
+        (edits go through the document mostly in order)."""
+        index = self.indices.get(element)
+        if index is None:
+            try:
+                index = self.elements.index(element, self.hint)
+            except ValueError:
+                index = self.elements.index(element, 0, self.hint)
+            self.indices[element] = index
+        self.hint = index
+        return index
+
+    def __getitem__(self, key):
+        if not isinstance(key, int):
+            return self.index(key)
+        span = self.spans.get(key)
+        if span is None:
+            span = self.spans[key] = self._span(key)
+        return span
+
+    def _span(self, index: int) -> Span:
+        data, element = self.data, self.elements[index]
+        start = int(self.starts[index])
+        match = _START_TAG.match(data, start)
+        if match is None:
+            raise _Mismatch
+        tag = match.group(1).decode("utf-8", "replace")
+        if tag != element.tag and _local(tag) != _local(element.tag):
+            raise _Mismatch
+        parent = element.getparent()
+        parent_index = None if parent is None else self.index(parent)
+        children, position = [], index + 1
+        for child in (element.iterchildren(etree.Element) if len(element) else ()):
+            self.indices[child] = position = self.elements.index(child, position)
+            children.append(position)
+        if match.group(3):
+            if children:
+                raise _Mismatch
+            return Span(tag, start, match.end(), match.end(), match.end(), True, parent_index)
+        # The end tag: the first after the last child element (or the start tag).
+        after = self[children[-1]].end if children else match.end()
+        found = int(self.ends.searchsorted(after))
+        if found >= len(self.ends):
+            raise _Mismatch
+        end = _END_TAG.match(data, int(self.ends[found]))
+        if end is None or end.group(1).decode("utf-8", "replace") != tag:
+            raise _Mismatch
+        return Span(tag, start, match.end(), end.start(), end.end(), False, parent_index,
+                    tuple(children))
+
+
 def _locate(data: bytes, name: str, owners, values: Mapping, what: str):
     """The owners found in ``data``, its element spans and each element's
     index among them (the byte offsets the edits are made at); None when
     ``values`` asks for no edit. Refuses owners that are absent, and a file
-    whose elements the scanner and lxml do not see alike."""
-    tree = parse_xml_bytes(data, name)
+    whose elements the scanner and lxml do not see alike. The spans are a
+    ``_Located`` when the fast locator applies, else ``scan``'s list."""
+    tree = parse_xml_bytes(data, name, shared=True)  # (the reader's, after reading this file)
     found = owners(tree.getroot())
     if not found:
         raise ModelError(f"the model has no {what} to write into", name)
@@ -278,13 +444,82 @@ def _locate(data: bytes, name: str, owners, values: Mapping, what: str):
         raise ModelError(f"{what} not found to write: {', '.join(missing)}", name)
     if not any(values.values()):
         return None
+    _refuse_wide_encodings(data, name)
+    encoding = _ENCODING.match(data)
+    if encoding is None or encoding.group(1).lower() in _UTF8:
+        elements = list(tree.getroot().iter(etree.Element))
+        offsets = _tag_offsets(data)
+        if offsets is not None and len(offsets[0]) == len(elements):
+            located = _Located(data, elements, *offsets)
+            return found, located, located.position, tree
+    return (*_scanned(data, name, tree), tree)
+
+
+def _scanned(data: bytes, name: str, tree):
+    """``_locate``'s owners, spans and positions by ``scan`` of the whole file."""
     spans = scan(data, name)
     elements = [e for e in tree.getroot().iter() if isinstance(e.tag, str)]
     if len(elements) != len(spans) or any(
             _local(element.tag) != _local(span.tag) for element, span in zip(elements, spans)):
         raise ModelError("cannot locate the elements to edit (the file's structure is not "
                          "what the XML parser reads)", name)
-    return found, spans, {element: i for i, element in enumerate(elements)}
+    return spans, {element: i for i, element in enumerate(elements)}
+
+
+def _edit_located(edit, data: bytes, name: str, owners, values: Mapping, what: str) -> bytes:
+    """``edit(found, spans, position)`` with the fast locator, and again with
+    ``scan``'s spans where the fast one disagrees with lxml (it gives the
+    same spans where it agrees, so the same edit); ``data`` when ``values``
+    asks for no edit."""
+    located = _locate(data, name, owners, values, what)
+    if located is None:
+        return data
+    found, spans, position, tree = located
+    try:
+        return edit(found, spans, position)
+    except _Mismatch:
+        spans, position = _scanned(data, name, tree)
+        return edit(found, spans, position)
+
+
+def _same_element(parsed, original) -> bool:
+    if parsed.tag != original.tag or len(parsed) != len(original):
+        return False
+    if len(original) == 0:  # no child nodes: its one text
+        same_text = parsed.text == original.text
+    else:
+        same_text = text_nodes(parsed) == text_nodes(original)
+    return same_text and (parsed.attrib == original.attrib if original.attrib else
+                          not parsed.attrib)
+
+
+def _read_back_in_place(data: bytes, name: str, edited: list) -> bool:
+    """Whether each edited value element [(key, tag, value, element, span,
+    replacements)], parsed from its own bytes, holds its new value. Those
+    bytes must first parse as lxml read the element in the whole document
+    (else False: no local answer). The rest of the file is unchanged, so
+    this is the whole document's read-back, at the cost of ~1 % of it."""
+    old, new = [], []
+    for _, _, _, _, span, replacements in edited:
+        fragment = data[span.start:span.end]
+        if any(start < span.start or end > span.end for start, end, _ in replacements):
+            return False
+        old.append(fragment)
+        new.append(_apply(fragment, [(start - span.start, end - span.start, text)
+                                     for start, end, text in replacements], name))
+    try:
+        root = parse_xml_bytes(b"<c><o>" + b"".join(old) + b"</o><n>" + b"".join(new)
+                               + b"</n></c>", name).getroot()
+    except ModelError:
+        return False
+    if len(root) != 2 or len(root[0]) != len(edited) or len(root[1]) != len(edited):
+        return False
+    for (_, _, value, element, _, _), before, after in zip(edited, root[0], root[1]):
+        if not _same_element(before, element) or after.tag != element.tag:
+            return False
+        if _value_of(after) != float(value):
+            return False  # the whole document's check says which value failed
+    return True
 
 
 def write_child_values(data: bytes, name: str, owners: Callable[[object], Mapping[str, object]],
@@ -296,29 +531,40 @@ def write_child_values(data: bytes, name: str, owners: Callable[[object], Mappin
 
     ``owners`` finds the owner elements (e.g. muscles by name) in an lxml
     root; it is applied to the original and to the edited document, whose
-    values are then read back."""
-    located = _locate(data, name, owners, values, what)
-    if located is None:
-        return data
-    found, spans, position = located
+    values are then read back (an edit in place: from the edited elements'
+    own bytes)."""
+    return _edit_located(lambda found, spans, position: _write_child_values(
+        data, name, owners, values, found, spans, position), data, name, owners, values, what)
+
+
+def _write_child_values(data, name, owners, values, found, spans, position) -> bytes:
     replacements = []
+    edited = []  # the values written in place, to read back
+    inserted = False
     for key, tags in values.items():
         owner = found[key]
+        position[owner]  # (the fast locator then finds its children from there)
         for tag, value in tags.items():
             text = format_value(value).encode()
             child = _first_child(owner, tag)
             if child is None:
                 replacements.append(_insertion(data, spans, position[owner], tag, text))
+                inserted = True
             else:
-                replacements.extend(_text_edits(data, spans, position[child], text, name))
-    edited = _apply(data, replacements, name)
+                index = position[child]
+                edits = _text_edits(data, spans, index, text, name)
+                replacements.extend(edits)
+                edited.append((key, tag, value, child, spans[index], edits))
+    result = _apply(data, replacements, name)
+    if not inserted and isinstance(spans, _Located) and _read_back_in_place(data, name, edited):
+        return result
     # Check the edit: the result parses and holds exactly the new values.
-    check = owners(parse_xml_bytes(edited, name).getroot())
+    check = owners(parse_xml_bytes(result, name).getroot())
     for key, tags in values.items():
         for tag, value in tags.items():
             if key not in check or child_value(check[key], tag) != float(value):
                 raise ModelError(f"writing <{tag}> of {key} failed", name)
-    return edited
+    return result
 
 
 def _local(tag: str) -> str:
@@ -380,10 +626,11 @@ def write_attribute_values(data: bytes, name: str, owners: Callable[[object], Ma
     default, or the program's) is added at the end of the start tag. Every
     other byte is kept; the result is parsed again and every written value
     read back. ``owners`` as for ``write_child_values``."""
-    located = _locate(data, name, owners, values, what)
-    if located is None:
-        return data
-    found, spans, position = located
+    return _edit_located(lambda found, spans, position: _write_attribute_values(
+        data, name, owners, values, found, spans, position), data, name, owners, values, what)
+
+
+def _write_attribute_values(data, name, owners, values, found, spans, position) -> bytes:
     replacements = []
     for key, attributes in values.items():
         span = spans[position[found[key]]]
@@ -408,10 +655,13 @@ def insert_child_elements(data: bytes, name: str, owners: Callable[[object], Map
     ``owners(root)[key]``, indented one level deeper than its siblings (as
     OpenSim writes an object property). Refuses an owner that has a ``<tag>``
     already."""
-    located = _locate(data, name, owners, {k: dict(v[1]) for k, v in elements.items()}, what)
-    if located is None:
-        return data
-    found, spans, position = located
+    def edit(found, spans, position):
+        return _insert_child_elements(data, name, owners, elements, found, spans, position)
+    return _edit_located(edit, data, name, owners, {k: dict(v[1]) for k, v in elements.items()},
+                         what)
+
+
+def _insert_child_elements(data, name, owners, elements, found, spans, position) -> bytes:
     replacements = []
     for key, (tag, children) in elements.items():
         owner = found[key]

@@ -89,7 +89,7 @@ class OsimReader:
     @classmethod
     def load(cls, path: str) -> "OsimReader":
         reader = cls(path)
-        reader.tree = parse_xml(path)
+        reader.tree = parse_xml(path, shared=True)  # read only: the writer may parse it again
         root = reader.tree.getroot()
         if not isinstance(root.tag, str) or root.tag != "OpenSimDocument":
             raise ModelError(f"not an OpenSim model (root element is <{root.tag}>, "
