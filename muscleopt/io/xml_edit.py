@@ -452,7 +452,7 @@ def _locate(data: bytes, name: str, owners, values: Mapping, what: str):
         if offsets is not None and len(offsets[0]) == len(elements):
             located = _Located(data, elements, *offsets)
             return found, located, located.position, tree
-    return (*_scanned(data, name, tree), tree)
+    return (found, *_scanned(data, name, tree), tree)
 
 
 def _scanned(data: bytes, name: str, tree):
