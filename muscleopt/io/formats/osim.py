@@ -115,7 +115,12 @@ class OsimReader:
         return kind(message, self.path, source.line, source.element)
 
     def child(self, element, tag: str):
-        if tag.isidentifier():
+        plain = _PLAIN_TAGS.get(tag)
+        if plain is None:
+            plain = tag.isidentifier()
+            if len(_PLAIN_TAGS) < 4096:  # (a file's own tags too: bounded)
+                _PLAIN_TAGS[tag] = plain
+        if plain:
             # lxml's filter in C: the first child element so named (comments and
             # processing instructions skipped), without a Python loop. (Only plain
             # names: lxml reads '*' and '{...}' as wildcards and namespaces.)
@@ -128,6 +133,9 @@ class OsimReader:
     def value(self, node) -> str | None:
         """A value element's text as OpenSim reads it (its one text node, also
         after a comment), stripped; None when it has none."""
+        if len(node) == 0:  # no child nodes: value_text's first case, without its call
+            text = node.text
+            return (text.strip() or None) if text is not None else None
         return value_text(node, self.path)
 
     def text(self, element, tag: str, default: str | None = None) -> str | None:
@@ -137,35 +145,48 @@ class OsimReader:
 
     def floats(self, element, tag: str, count: int | None = None, default=None) -> np.ndarray | None:
         node = self.child(element, tag)
-        if node is None or self.value(node) is None:
+        text = None if node is None else self.value(node)
+        if text is None:
             if default is None:
                 return None
             return np.asarray(default, dtype=float)
-        return self.parse_floats(node, count)
+        return np.array(self.numbers(node, text, count))
 
     def parse_floats(self, node, count: int | None = None) -> np.ndarray:
-        text = self.value(node) or ""
+        return np.array(self.numbers(node, self.value(node) or "", count))
+
+    def numbers(self, node, text: str, count: int | None = None) -> list[float]:
+        """The numbers of ``node``'s text, checked (``count`` of them, finite,
+        at most MAX_MAGNITUDE), as a list: most elements hold one to three, and
+        Python's loop costs less than numpy's reductions for those."""
         try:
-            values = np.array([float(v) for v in text.split()])
+            numbers = list(map(float, text.split()))
         except ValueError:
             raise self.error(node, f"<{node.tag}> must hold numbers, got {text!r}") from None
-        if count is not None and values.size != count:
-            raise self.error(node, f"<{node.tag}> must hold {count} numbers, got {values.size}")
-        return self.check_numbers(node, values)
+        if count is not None and len(numbers) != count:
+            raise self.error(node, f"<{node.tag}> must hold {count} numbers, got {len(numbers)}")
+        return self.check_list(node, numbers)
 
     def check_numbers(self, node, values: np.ndarray) -> np.ndarray:
-        # A few numbers an element: Python's loop costs less than numpy's reductions.
-        numbers = values.ravel().tolist()
+        self.check_list(node, values.ravel().tolist())
+        return values
+
+    def check_list(self, node, numbers: list[float]) -> list[float]:
+        if len(numbers) == 1 and -MAX_MAGNITUDE <= numbers[0] <= MAX_MAGNITUDE:
+            return numbers  # (the usual one number: False for nan and inf too)
         if not all(map(math.isfinite, numbers)):
             raise self.error(node, f"<{node.tag}> holds a value that is not finite")
         if max(map(abs, numbers), default=0.0) > MAX_MAGNITUDE:
             raise self.error(node, f"<{node.tag}> holds a value larger than {MAX_MAGNITUDE:g} "
                              "in magnitude")
-        return values
+        return numbers
 
     def number(self, element, tag: str, default: float | None = None) -> float | None:
-        values = self.floats(element, tag, 1, None if default is None else [default])
-        return None if values is None else float(values[0])
+        node = self.child(element, tag)
+        text = None if node is None else self.value(node)
+        if text is None:
+            return None if default is None else float(default)
+        return self.numbers(node, text, 1)[0]
 
     def flag(self, element, tag: str, default: bool) -> bool:
         value = self.text(element, tag)
@@ -342,8 +363,9 @@ class OsimReader:
 
     def socket_frame(self, owner, socket: str) -> Frame:
         """The physical frame the socket ``socket`` of ``owner`` connects to."""
-        path = self.text(owner, socket)
-        where = self.child(owner, socket) if self.child(owner, socket) is not None else owner
+        node = self.child(owner, socket)
+        path = None if node is None else self.value(node)
+        where = node if node is not None else owner
         if path is None:
             raise self.error(owner, f"missing <{socket}>")
         target = self.resolve_path(owner, path, where)
@@ -778,9 +800,10 @@ class OsimReader:
         # updateDefaultObjectsFromXMLNode).
         default_node = self.defaults.get(node.tag)
         own = [c for c in node if isinstance(c.tag, str) and c.tag != "GeometryPath"]
+        own_tags = {c.tag for c in own}  # (child(node, tag) is None: tag not among them)
         inherited = [c for c in (default_node if default_node is not None else [])
                      if isinstance(c.tag, str) and c.tag != "GeometryPath"
-                     and self.child(node, c.tag) is None]
+                     and c.tag not in own_tags]
         properties = {self.property_name(child): self.property_value(child)
                       for child in (*inherited, *own)}
         values = {}
@@ -822,22 +845,25 @@ class OsimReader:
     def property_value(self, node):
         if node.tag in _FUNCTION_TAGS:
             return self.function(node)
-        # (len counts every child node: most properties have none)
-        children = [c for c in node if isinstance(c.tag, str)] if len(node) else []
-        if children:
-            if len(children) == 1 and children[0].tag in _FUNCTION_TAGS:
-                return self.function(children[0])
-            return {self.property_name(c): self.property_value(c) for c in children}
-        text = self.value(node) or ""
-        if text.lower() in ("true", "false"):
-            return text.lower() == "true"
-        parts = text.split()
+        if len(node):  # (len counts every child node: most properties have none)
+            children = [c for c in node if isinstance(c.tag, str)]
+            if children:
+                if len(children) == 1 and children[0].tag in _FUNCTION_TAGS:
+                    return self.function(children[0])
+                return {self.property_name(c): self.property_value(c) for c in children}
+            text = self.value(node) or ""
+        else:  # self.value's first case
+            text = node.text
+            text = text.strip() if text is not None else ""
+        lowered = text.lower()
+        if lowered == "true" or lowered == "false":
+            return lowered == "true"
         try:
-            numbers = [float(p) for p in parts]
+            numbers = list(map(float, text.split()))
         except ValueError:
             return text
         if numbers:
-            self.check_numbers(node, np.array(numbers))
+            self.check_list(node, numbers)
         if len(numbers) == 1:
             return numbers[0]
         return np.array(numbers) if numbers else text
@@ -899,6 +925,20 @@ class OsimReader:
 
 
 def normalize_component_path(path: str) -> tuple[bool, tuple[str, ...]]:
+    """``_normalize_component_path``, remembered: a model's sockets name a few
+    hundred paths, most of them many times."""
+    normalized = _NORMALIZED.get(path)
+    if normalized is None:
+        normalized = _normalize_component_path(path)
+        if len(_NORMALIZED) < 65536:
+            _NORMALIZED[path] = normalized
+    return normalized
+
+
+_NORMALIZED: dict[str, tuple[bool, tuple[str, ...]]] = {}
+
+
+def _normalize_component_path(path: str) -> tuple[bool, tuple[str, ...]]:
     """(absolute, elements) of an OpenSim component path, reduced as
     ComponentPath's constructor does: repeated and trailing separators
     dropped, "." elements removed, "x/.." cancelled; ".." may only lead a
@@ -928,6 +968,9 @@ def normalize_component_path(path: str) -> tuple[bool, tuple[str, ...]]:
 
 
 _PATH_INVALID_CHARACTERS = "\\*+ \t\n"
+# Whether a tag is a plain name (OsimReader.child), by tag: the few dozen
+# property names of a model, asked ~40 000 times a Rajagopal read.
+_PLAIN_TAGS: dict[str, bool] = {}
 # Components whose name is their class's, not the file's name attribute
 # (Model::constructProperties; the ground and a frame's wrap object set).
 _FIXED_NAMES = {tag: tag.lower() for tag in (
