@@ -464,3 +464,58 @@ def test_every_format_reads_and_writes_its_own_models():
         assert write_parameters(model, {}) == path.read_bytes()
     with pytest.raises(UserError, match="applies to URDF models only"):
         read_model(LEG, ARM)
+
+
+# -- the fast locator (issue 29): the same spans as the scanner, or the scanner -------------
+
+_TRICKY = (b"<?xml version='1.0'?>\r<!-- <a> <?x --><r k=\"1 > 0\"><a/><![CDATA[<b> <!-- ]]>"
+           b"<b x='/>'>t<!-- </b> <![CDATA[ --></b><?p <c/> <!-- ?><!-- <!DOCTYPE x> -->"
+           b"<m name='a'><v>1.5</v><w><v>2</v></w></m></r>\r<!-- after -->")
+
+
+@pytest.mark.parametrize("data", [LEG.read_bytes(), ARM.read_bytes(), _TRICKY],
+                         ids=["leg", "arm", "tricky"])
+def test_the_fast_locator_gives_the_scanners_spans(data):
+    from lxml import etree
+
+    from muscleopt.io import xml_edit
+    from muscleopt.io.xml import parse_xml_bytes
+
+    elements = list(parse_xml_bytes(data, "d.xml").getroot().iter(etree.Element))
+    located = xml_edit._Located(data, elements, *xml_edit._tag_offsets(data))
+    assert [located[i] for i in range(len(elements))] == scan(data, "d.xml")
+
+
+def test_a_file_in_another_encoding_is_located_by_the_scanner(monkeypatch):
+    from muscleopt.io import xml_edit
+
+    calls = []
+    monkeypatch.setattr(xml_edit, "_tag_offsets", lambda data: calls.append(data))
+    document = "<?xml version='1.0' encoding='ISO-8859-1'?><r><m name='a'><v>1</v></m></r>"
+    assert _edit(document, {"a": {"v": 0.25}}) == document.replace(">1<", ">0.25<")
+    assert calls == []  # names may decode otherwise than the scanner's UTF-8: scan
+
+
+def test_a_value_that_does_not_read_back_is_refused():
+    # NaN is written as 'nan', which reads back as a NaN unequal to itself: the
+    # edit's own read-back defers to the whole document's check, which says so.
+    with pytest.raises(ModelError, match="writing <v> of a failed"):
+        _edit("<r><m name='a'><v>1</v></m></r>", {"a": {"v": float("nan")}})
+
+
+def test_the_reader_and_the_writer_share_one_parse(tmp_path):
+    from lxml import etree
+
+    from muscleopt.io import xml
+
+    path = tmp_path / "leg.osim"
+    path.write_bytes(LEG.read_bytes())
+    read_model(path)
+    tree = xml.parse_xml_bytes(path.read_bytes(), str(path), shared=True)
+    before = etree.tostring(tree)
+    written = write_parameters(read_model(path), _values_of(read_model(path), ["glut_med_r"]))
+    assert written == path.read_bytes()  # the same values: the same bytes
+    assert xml.parse_xml_bytes(path.read_bytes(), str(path), shared=True) is tree
+    assert etree.tostring(tree) == before  # the writer leaves the shared tree as it was
+    assert xml.parse_xml_bytes(path.read_bytes() + b" ", str(path), shared=True) is not tree
+    assert xml.parse_xml_bytes(path.read_bytes(), str(path)) is not tree  # not shared

@@ -317,6 +317,7 @@ def _tag_offsets(data: bytes) -> tuple[np.ndarray, np.ndarray] | None:
     pi = ~bang
     known = comment | cdata | pi
     ends = starts + 2  # another '<!': fine inside a comment, else a declaration (below)
+    unterminated = len(data) + 1  # (fine inside another section, e.g. '<![CDATA[' in a comment)
     gt = None
     for kind, skip, terminator in ((comment, 4, b"-->"), (cdata, 9, b"]]>"), (pi, 2, b"?>")):
         count = int(kind.sum())
@@ -325,9 +326,7 @@ def _tag_offsets(data: bytes) -> tuple[np.ndarray, np.ndarray] | None:
         if count < 16:  # a few (the XML declaration): find each
             for i in np.flatnonzero(kind).tolist():
                 found = data.find(terminator, int(starts[i]) + skip)
-                if found < 0:
-                    return None  # unterminated
-                ends[i] = found + len(terminator)
+                ends[i] = found + len(terminator) if found >= 0 else unterminated
             continue
         if gt is None:
             gt = np.flatnonzero(a[:len(data)] == 0x3E)
@@ -336,9 +335,8 @@ def _tag_offsets(data: bytes) -> tuple[np.ndarray, np.ndarray] | None:
             closing = closing[a[np.maximum(closing - 1 - i, 0)] == byte]
         first = closing - (len(terminator) - 1)  # where each terminator starts
         found = np.searchsorted(first, starts[kind] + skip)
-        if np.any(found >= len(first)):
-            return None  # unterminated
-        ends[kind] = first[found] + len(terminator)
+        ends[kind] = np.where(found < len(first), first[np.minimum(found, len(first) - 1)]
+                              + len(terminator), unterminated) if len(first) else unterminated
     if len(starts) > 1 and np.any(starts[1:] < ends[:-1]):
         # An opening inside another section (e.g. '<?' in a comment): keep
         # the ones that start after the previous kept one ends, as scan does.
@@ -348,8 +346,8 @@ def _tag_offsets(data: bytes) -> tuple[np.ndarray, np.ndarray] | None:
                 kept.append(i)
                 reach = end
         opening, ends, known = opening[kept], ends[kept], known[kept]
-    if not np.all(known):
-        return None  # a declaration (<!DOCTYPE ...>), which scan refuses
+    if not np.all(known) or np.any(ends == unterminated):
+        return None  # a declaration (<!DOCTYPE ...>), which scan refuses, or unterminated
     if len(opening):
         # '<' from a section's opening up to its end are not tags: +1 at the
         # opening, -1 at the first '<' after its end (sections do not overlap).

@@ -182,7 +182,10 @@ class OsimReader:
         return numbers
 
     def number(self, element, tag: str, default: float | None = None) -> float | None:
-        node = self.child(element, tag)
+        return self.number_in(self.child(element, tag), default)
+
+    def number_in(self, node, default: float | None = None) -> float | None:
+        """``number`` of the child element found already (None: none)."""
         text = None if node is None else self.value(node)
         if text is None:
             return None if default is None else float(default)
@@ -800,17 +803,20 @@ class OsimReader:
         # updateDefaultObjectsFromXMLNode).
         default_node = self.defaults.get(node.tag)
         own = [c for c in node if isinstance(c.tag, str) and c.tag != "GeometryPath"]
-        own_tags = {c.tag for c in own}  # (child(node, tag) is None: tag not among them)
+        first: dict[str, Any] = {}  # tag -> child(node, tag), from one pass over the children
+        for c in own:
+            first.setdefault(c.tag, c)
         inherited = [c for c in (default_node if default_node is not None else [])
                      if isinstance(c.tag, str) and c.tag != "GeometryPath"
-                     and c.tag not in own_tags]
-        properties = {self.property_name(child): self.property_value(child)
+                     and c.tag not in first]
+        properties = {(child.get("name") or child.tag if child.tag in _FUNCTION_TAGS else
+                       child.tag): self.property_value(child)  # (property_name, inline)
                       for child in (*inherited, *own)}
         values = {}
         for tag, default in (("max_isometric_force", None), ("optimal_fiber_length", None),
                              ("tendon_slack_length", None), ("pennation_angle_at_optimal", 0.0),
                              ("max_contraction_velocity", 10.0)):
-            value = self.number(node, tag)
+            value = self.number_in(first.get(tag))
             if value is None and default_node is not None:
                 value = self.number(default_node, tag)
             if value is None:
@@ -821,9 +827,9 @@ class OsimReader:
         for tag in ("max_isometric_force", "optimal_fiber_length", "tendon_slack_length",
                     "max_contraction_velocity"):
             if not values[tag] > 0:
-                raise self.error(self.child(node, tag), f"<{tag}> must be positive, got {values[tag]}")
+                raise self.error(first.get(tag), f"<{tag}> must be positive, got {values[tag]}")
         for tag, low in muscle_type(node.tag).lower_bounds.items():
-            child = self.child(node, tag)
+            child = first.get(tag)
             if tag not in properties or child is None:
                 continue
             value = properties[tag]
@@ -832,7 +838,7 @@ class OsimReader:
             if not value > low:
                 raise self.error(child, f"<{tag}> must be greater than {low:g}, got {value:g}")
         if not 0 <= values["pennation_angle_at_optimal"] < math.pi / 2:
-            raise self.error(self.child(node, "pennation_angle_at_optimal"),
+            raise self.error(first.get("pennation_angle_at_optimal"),
                              "pennation angle must be in [0, pi/2)")
         return Muscle(name=node.get("name"), type=node.tag, path=points, wraps=tuple(path_wraps),
                       properties=properties, source=self.source(node), **values)
@@ -984,10 +990,10 @@ _PLAIN_SETS = ("PathPointSet", "PathWrapSet")
 # Named objects that are not components (and hold none a socket could name).
 _NOT_COMPONENTS = ("defaults", "SpatialTransform", "ObjectGroup", "groups")
 
-_FUNCTION_TAGS = ("Constant", "LinearFunction", "PolynomialFunction", "MultiplierFunction",
+_FUNCTION_TAGS = frozenset(("Constant", "LinearFunction", "PolynomialFunction", "MultiplierFunction",
                   "SimmSpline", "NaturalCubicSpline", "PiecewiseLinearFunction",
                   "PiecewiseConstantFunction", "GCVSpline", "StepFunction", "Sine",
-                  "ExpressionBasedFunction")
+                  "ExpressionBasedFunction"))
 
 
 def read_osim(path) -> Model:
