@@ -12,8 +12,10 @@ target is written: the writer then uses the reader's parse, io/xml.py). Default 
 Rajagopal 2016 (/tmp/muscleopt-bench-batch/cohort/subject000.osim), else the
 shared Rajagopal2016.osim.
 
-Measured (2 cores shared, CPU ms, best of 5, subject000.osim, 898 KB):
-    main (scan: a Python loop over every tag) read 89, write 235
+Measured (subject000.osim, 898 KB, 80 muscles; shared 2-core machine at load 5-7,
+CPU ms, best of 9; callgrind instructions in brackets):
+    main (scan: a Python loop over every tag): read 53 (232 M), write 79-87 (522 M)
+    issue 29 session 6: read 38-42 (178 M), write 14-20 (98 M), after the read 9-11 (51 M)
 """
 from __future__ import annotations
 

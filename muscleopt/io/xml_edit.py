@@ -51,8 +51,8 @@ def format_value(value: float) -> str:
 class Span(NamedTuple):
     """Where one element is in the bytes of its document (offsets into the
     bytes; ``content`` is empty for a self-closing element, whose
-    ``content_start == content_end == end``). (A named tuple: made 2x
-    faster than a frozen dataclass, and edits make one per element.)"""
+    ``content_start == content_end == end``). (A named tuple: cheaper to
+    make than a frozen dataclass, and scan makes one per element.)"""
     tag: str
     start: int          # the '<' of the start tag
     content_start: int  # just after the start tag's '>'
