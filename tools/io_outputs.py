@@ -6,7 +6,7 @@ byte (issue 29: the faster reader and writer must change nothing):
     PYTHONPATH=NEW python tools/io_outputs.py after
     diff -r before after
 
-The inputs are made in /tmp/muscleopt-io-inputs (the same paths in both runs:
+The shared models are ../shared/models, or $MUSCLEOPT_SHARED_MODELS. The inputs are made in /tmp/muscleopt-io-inputs (the same paths in both runs:
 a Model and its messages hold its file's path).
 
 For each model and each layout (as it is, minified, CRLF and CR line ends,
@@ -20,13 +20,14 @@ refuses is still written.
 from __future__ import annotations
 
 import hashlib
+import os
 import pickle
 import re
 import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = REPO.parent / "shared" / "models"
+SHARED = Path(os.environ.get("MUSCLEOPT_SHARED_MODELS", REPO.parent / "shared" / "models"))
 INPUTS = Path("/tmp/muscleopt-io-inputs")
 TAGS = ("optimal_fiber_length", "tendon_slack_length", "max_isometric_force")
 
@@ -62,11 +63,13 @@ def main(out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     work = INPUTS  # one folder for both runs: the Model holds its file's path
     work.mkdir(exist_ok=True)
-    models = sorted(SHARED.rglob("*.osim")) + sorted((REPO / "sample_models").glob("*.osim"))
-    for model in models:
+    models = [(SHARED, m) for m in sorted(SHARED.rglob("*.osim"))]
+    models += [(REPO, m) for m in sorted((REPO / "sample_models").glob("*.osim"))]
+    for root, model in models:
         text = model.read_bytes().decode("utf-8", "surrogateescape")
+        where = hashlib.sha1(str(model.relative_to(root)).encode()).hexdigest()[:6]
         for layout, change in LAYOUTS.items():
-            name = f"{model.stem}.{hashlib.sha1(str(model).encode()).hexdigest()[:6]}.{layout}"
+            name = f"{model.stem}.{where}.{layout}"
             path = work / f"{name}.osim"
             path.write_bytes(change(text).encode("utf-8", "surrogateescape"))
             try:
