@@ -14,7 +14,8 @@ segments and prints its time and the largest difference of r1, r2 and length.
 path: the tangent-point sliding), numpy code and compiled kernel (numba,
 issue 29) on the same segments, checked equal bit for bit. ``--lengths``:
 Rajagopal2016's musculotendon lengths at random poses (the muscles with wrap
-objects), CPU µs per muscle-pose, both ways. CPU time (process_time), best of
+objects), CPU µs per muscle-pose, both ways, and the wrapped-path part alone
+(``wrapped_path_length``: path.py's numpy, or the compiled _path_kernel). CPU time (process_time), best of
 --reps; the compiled kernel's start-up (numba's import and cache load) is
 printed on its own.
 
@@ -128,9 +129,11 @@ def bench_cylinder(n: int, reps: int) -> None:
 
 def bench_lengths(poses: int, reps: int) -> None:
     from muscleopt.io import read_osim
-    from muscleopt.kinematics.skeleton import build_skeleton, coordinate_values
-    from muscleopt.paths.length import musculotendon_lengths
+    from muscleopt.kinematics.skeleton import (body_placements, build_skeleton, configurations,
+                                               coordinate_values)
+    from muscleopt.paths.length import musculotendon_lengths, path_points, wrap_frame
     from muscleopt.paths.moment_arms import independent_coordinates
+    from muscleopt.paths.wrapping import wrapped_path_length
 
     path = SHARED / "opensim-models" / "Rajagopal2016.osim"
     if not path.exists():
@@ -151,6 +154,25 @@ def bench_lengths(poses: int, reps: int) -> None:
     print(f"Rajagopal2016 lengths, {len(wrapped)} wrapped muscles x {poses} poses: numpy "
           f"{slow / pairs * 1e6:5.2f} us/muscle-pose, compiled {fast / pairs * 1e6:5.2f} "
           f"({slow / fast:4.1f}x, same bits: {same})")
+    # The wrapped-path part alone (wrapped_path_length on the muscles' points
+    # and wrap frames, computed beforehand), and what is left (placements, points).
+    placements = body_placements(skeleton, configurations(skeleton, coordinates))
+    inputs = []
+    for m in wrapped:
+        muscle = model.muscles[m]
+        points, active = path_points(skeleton, muscle, coordinates, placements)
+        wraps = [(model.wrap_objects[w.wrap_object], w) for w in muscle.wraps]
+        wraps = [(wrap, path_wrap) for wrap, path_wrap in wraps if wrap.active]
+        inputs.append((points, active, wraps, [wrap_frame(w, placements) for w, _ in wraps]))
+
+    def wrap_part():
+        for args in inputs:
+            wrapped_path_length(*args)
+
+    for policy, total in (("numpy", slow), ("compiled", fast)):
+        part = best_cpu(policy, wrap_part, (), reps)
+        print(f"  {policy:8s} wrapped path {part / pairs * 1e6:5.2f} us/muscle-pose, "
+              f"the rest (placements, path points) {(total - part) / pairs * 1e6:5.2f}")
 
 
 def main() -> None:

@@ -122,3 +122,112 @@ def test_loading_the_kernels_makes_auto_use_them():
             "print(before, load_compiled_kernels(), "
             "_compiled.kernel_module('_cylinder_kernel') is not None)\n")
     assert run_python(code, MUSCLEOPT_WRAP_KERNELS="auto") == "True True True"
+
+
+# -- the compiled path (_path_kernel.py) ----------------------------------------------
+
+PATH_FIELDS = ("length", "wrapped", "r1", "r2", "wrap_length", "iterations", "sequence",
+               "positions", "ground_positions")
+
+
+def _cylinder(name, radius, quadrant, translation=(0.0, 0.0, 0.0)):
+    from muscleopt.model.description import Source, Transform, WrapObject
+    from muscleopt.paths.wrapping.cylinder import CylinderDimensions
+
+    return WrapObject(name, "WrapCylinder", "ground",
+                      Transform(np.eye(3), np.array(translation, float)), True, quadrant,
+                      CylinderDimensions(radius, 0.2), Source("test"))
+
+
+def _path_wrap(wrap_object, path_range=(-1, -1)):
+    from muscleopt.model.description import PathWrap, Source
+
+    return PathWrap(wrap_object.name, "hybrid", path_range, Source("test"))
+
+
+def _rotations(rng, count, tilt):
+    """Rotations (count, 3, 3) about random axes by up to ``tilt`` radians."""
+    axis = rng.normal(size=(count, 3))
+    axis /= np.linalg.norm(axis, axis=1)[:, None]
+    angle = rng.uniform(-tilt, tilt, count)
+    k = np.zeros((count, 3, 3))
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+    k -= k.transpose(0, 2, 1)
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+
+
+_A = _cylinder("a", 0.015, "-x")
+_B = _cylinder("b", 0.02, "all", (0.0, 0.01, 0.02))
+_SMALL = _cylinder("small", 0.012, "+x")
+_BIG = _cylinder("big", 0.05, "all", (0.03, 0.0, 0.0))
+PATH_CASES = {
+    "one": [(_A, _path_wrap(_A))],
+    "one, range": [(_B, _path_wrap(_B, (2, 5)))],
+    "two": [(_A, _path_wrap(_A)), (_B, _path_wrap(_B))],
+    # The second often holds an end point (INSIDE_RADIUS): the first two swap.
+    "swap": [(_SMALL, _path_wrap(_SMALL)), (_BIG, _path_wrap(_BIG))],
+    # One object twice (no segment between its own points), and a range
+    # (5, 6) often without an active point (the search ends for that pose).
+    "three": [(_A, _path_wrap(_A, (1, 4))), (_B, _path_wrap(_B)), (_A, _path_wrap(_A, (5, 6)))],
+}
+
+
+@pytest.mark.parametrize("case", PATH_CASES)
+@pytest.mark.parametrize("opensim_cache", [True, False])
+def test_the_compiled_path_is_the_numpy_path_bit_for_bit(monkeypatch, case, opensim_cache):
+    """Every field of compute_wrapped_path, with tilted frames per pose:
+    passes, the swap, stale ground locations, ranges, inactive points."""
+    from muscleopt.paths.wrapping.path import compute_wrapped_path
+
+    rng = np.random.default_rng(29)
+    P, K = 3000, 6
+    side = np.where(np.arange(K) % 2, 1.0, -1.0)
+    points = rng.uniform(-0.03, 0.03, (P, K, 3))
+    points[..., 0] += side * 0.06
+    points[..., 2] = np.linspace(-0.04, 0.04, K) + rng.uniform(-0.01, 0.01, (P, K))
+    active = rng.uniform(size=(P, K)) > 0.2
+    wraps = PATH_CASES[case]
+    frames = [(_rotations(rng, P, 0.4), np.broadcast_to(w.placement.translation, (P, 3)))
+              for w, _ in wraps]
+    monkeypatch.setenv(_compiled.POLICY_VARIABLE, "numpy")
+    theirs = compute_wrapped_path(points, active, wraps, frames, opensim_cache)
+    monkeypatch.setenv(_compiled.POLICY_VARIABLE, "compiled")
+    ours = compute_wrapped_path(points, active, wraps, frames, opensim_cache)
+    for field in PATH_FIELDS:
+        a, b = getattr(theirs, field), getattr(ours, field)
+        assert a.dtype == b.dtype and a.shape == b.shape, field
+        assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), field
+        if a.dtype.kind == "f":
+            assert np.array_equal(np.signbit(a), np.signbit(b)), field
+    # Not trivial: many poses wrap; with several wraps, several passes.
+    assert theirs.wrapped.any(axis=1).mean() > 0.3
+    if len(wraps) > 1:
+        assert theirs.iterations.max() >= 3
+
+
+def test_the_path_kernel_is_routed_only_with_compiled_surfaces(monkeypatch):
+    from muscleopt.paths.wrapping import _path_kernel, path
+
+    monkeypatch.setenv(_compiled.POLICY_VARIABLE, "compiled")
+    assert _path_kernel.surface_code(_A) == _path_kernel.CYLINDER
+    assert "WrapCylinder" in _path_kernel.COMPILED_SURFACES
+    points = np.zeros((2, 2, 3))
+    points[:, 1] = 1.0
+    frames = [(np.eye(3), np.zeros(3))]
+    assert path._compiled_path(points, np.ones((2, 2), bool), PATH_CASES["one"], frames,
+                               True) is not None
+    monkeypatch.setitem(_path_kernel.COMPILED_SURFACES, "WrapCylinder", None)
+    assert path._compiled_path(points, np.ones((2, 2), bool), PATH_CASES["one"], frames,
+                               True) is None
+    monkeypatch.setenv(_compiled.POLICY_VARIABLE, "numpy")
+    assert _compiled.kernel_module("_path_kernel") is None
+
+
+def test_the_path_kernel_is_compiled_with_the_surface_kernels_here():
+    """numba's cache sees only the kernel's own file: the fingerprint of the
+    surface kernels compiled in must be today's."""
+    from muscleopt.paths.wrapping import _path_kernel
+
+    _path_kernel.warm_up()
+    assert _path_kernel.built_with() == _path_kernel._FINGERPRINT

@@ -197,137 +197,151 @@ def _slide(p1, p2, a, b, long_wrap, radius):
     return a, b, length
 
 
+_NAN3 = (np.nan, np.nan, np.nan)
+
+
+@_jit
+def wrap_segment(p1, p2, dims, axis, sign, method, single_wrap):
+    """cylinder._compute on one segment p1->p2 (tuples, cylinder frame) over a
+    cylinder of dims = (radius, length): the per-segment contract of
+    ``_compiled`` (status, r1, r2, length, has_path); r1, r2 NaN and length 0
+    where the numpy code leaves them so. ``method`` is not used."""
+    radius = dims[0]
+    cylinder_length = dims[1]
+    r_sq = radius * radius
+    half = 0.5 * cylinder_length
+    vec2, mag2 = _unit_or_zero((0.0 - 0.0, 0.0 - 0.0, half - -half))
+    inside = (p1[0] * p1[0] + p1[1] * p1[1] < r_sq) or (p2[0] * p2[0] + p2[1] * p2[1] < r_sq)
+    if inside:
+        return INSIDE_RADIUS, _NAN3, _NAN3, 0.0, False
+    # intersect_lines(p1, p2, cyl_start, cyl_end): near12, t12, near00.
+    cyl_start = (0.0, 0.0, -half)
+    vec1, mag1 = _unit_or_zero(_sub(p2, p1))
+    normal = _cross(vec1, vec2)
+    denom = _dot(normal, normal)
+    d = _sub(cyl_start, p1)
+    crosses = False
+    near_axis = np.nan
+    if not (abs(denom) <= ROUNDOFF_ERROR):
+        t = _dot(d, _cross(vec1, normal)) / denom
+        s = _dot(d, _cross(vec2, normal)) / denom
+        near00 = _add(cyl_start, _scale(t, vec2))
+        near12 = _add(p1, _scale(s, vec1))
+        s = s / mag1
+        crosses = (_sumsq(_sub(near12, near00)) < r_sq) and (s > 0.0) and (s < 1.0)
+        near_axis = _component(near12, axis)
+    if sign == 0:
+        if not crosses:
+            return NO_WRAP, _NAN3, _NAN3, 0.0, False
+        status = MANDATORY_WRAP
+    else:
+        s1, s2 = _sign(_component(p1, axis)), _sign(_component(p2, axis))
+        either = s1 == sign or s2 == sign
+        if either and crosses:
+            status = MANDATORY_WRAP
+        elif either:
+            potential = s1 != s2 and _sign(near_axis) != sign
+            if not potential:
+                return NO_WRAP, _NAN3, _NAN3, 0.0, False
+            status = WRAPPED
+        else:
+            status = WRAPPED
+
+    p11, p22 = _axis_point(p1), _axis_point(p2)
+    r1a, r1b, p11_dist = _candidates(p1, p11, radius, r_sq)
+    r2a, r2b, p22_dist = _candidates(p2, p22, radius, r_sq)
+    far_side = False
+    long_wrap = False
+    if sign != 0:
+        r1am, r1bm, r2am, r2bm = _sub(r1a, p11), _sub(r1b, p11), _sub(r2a, p22), _sub(r2b, p22)
+        alpha = np.arccos(_dot(r1am, r2bm)
+                          / (np.sqrt(_dot(r1am, r1am)) * np.sqrt(_dot(r2bm, r2bm))))
+        beta = np.arccos(_dot(r1bm, r2am)
+                         / (np.sqrt(_dot(r1bm, r1bm)) * np.sqrt(_dot(r2am, r2am))))
+        g = alpha > beta
+        A = _sign(_component(r1a, axis)) == sign
+        B = _sign(_component(r1b, axis)) == sign
+        C = _sign(_component(r2a, axis)) == sign
+        D = _sign(_component(r2b, axis)) == sign
+        none_on = not A and not B and not C and not D
+        use_ab = ((A and B and not C) or (A and not B) or (not A and not B and not C and D)
+                  or (none_on and g))
+        far_side = True if none_on else (g if use_ab else not g)
+        r1 = r1a if use_ab else r1b
+        r2 = r2b if use_ab else r2a
+        sum_musc = _add(_sub(r1, p1), _sub(r2, p2))
+        sum_r = _add(_sub(r1, p11), _sub(r2, p22))
+        long_wrap = _dot(sum_r, sum_musc) < 0.0
+    else:
+        r1am, _ = _unit_or_zero(_sub(r1a, p11))
+        r1bm, _ = _unit_or_zero(_sub(r1b, p11))
+        r2am, _ = _unit_or_zero(_sub(r2a, p22))
+        r2bm, _ = _unit_or_zero(_sub(r2b, p22))
+        d1, d2 = _dot(r1am, r2am), _dot(r1am, r2bm)
+        d3, d4 = _dot(r1bm, r2am), _dot(r1bm, r2bm)
+        c1 = d1 > d2 and d1 > d3 and d1 > d4
+        c2 = not c1 and d2 > d3 and d2 > d4
+        c3 = not c1 and not c2 and d3 > d4
+        r1 = r1a if (c1 or c2) else r1b
+        r2 = r2a if (c1 or c3) else r2b
+
+    # Apex of the wrapping side.
+    t = p11_dist / (p11_dist + p22_dist)
+    mpt = _add(p1, _scale(t, _sub(p2, p1)))
+    axispt = _axis_point(mpt)
+    l1, _ = _unit_or_zero(_sub(p1, axispt))
+    l2, _ = _unit_or_zero(_sub(p2, axispt))
+    plane_normal, _ = _unit_or_zero(_unit_vec3(_cross(l1, l2)))
+    vert1, _ = _unit_or_zero(_z_cross(plane_normal))
+    vert2 = (-vert1[0], -vert1[1], -vert1[2])
+    apex1 = _add(axispt, _scale(radius, vert1))
+    apex2 = _add(axispt, _scale(radius, vert2))
+    dist1 = _sumsq(_sub(mpt, apex1))
+    dist2 = _sumsq(_sub(mpt, apex2))
+    pick1 = (not (dist1 < dist2)) if far_side else (dist1 < dist2)
+    apex = apex1 if pick1 else apex2
+
+    # Tangent points slid to the plane (p1, p2, apex).
+    uu, _ = _unit_or_zero(_sub(p1, apex))
+    vv, _ = _unit_or_zero(_sub(p2, apex))
+    plane_normal = _unit_vec3(_cross(uu, vv))
+    d_plane = -_dot(p1, plane_normal)
+    hit1, r1p = _segment_plane(r1, plane_normal, d_plane)
+    hit2, r2p = _segment_plane(r2, plane_normal, d_plane)
+    base = _sumsq(_sub(p11, p22))
+    q1 = _closest_point_on_line(r1p, p11, p22)
+    q2 = _closest_point_on_line(r2p, p11, p22)
+    if hit1 and _sumsq(_sub(q1, p22)) < base:
+        r1 = r1p
+    if hit2 and _sumsq(_sub(q2, p11)) < base:
+        r2 = r2p
+
+    if (((r1[2] < -half) or (r1[2] > half)) and ((r2[2] < -half) or (r2[2] > half))):
+        return NO_WRAP, _NAN3, _NAN3, 0.0, False
+    if single_wrap:
+        wrap_length = _helix(r1, r2, long_wrap, radius)[2]
+    else:
+        r1, r2, wrap_length = _slide(p1, p2, r1, r2, long_wrap, radius)
+    return status, r1, r2, wrap_length, True
+
+
 @_jit
 def wrap_cylinder_rows(p1s, p2s, radius, cylinder_length, axis, sign, single_wrap,
                        status, r1s, r2s, lengths, has_path):
     """cylinder._compute on each row of p1s, p2s ((n, 3), cylinder frame),
     written into the result arrays (filled as _common.empty_result)."""
-    r_sq = radius * radius
-    half = 0.5 * cylinder_length
-    vec2, mag2 = _unit_or_zero((0.0 - 0.0, 0.0 - 0.0, half - -half))
+    dims = np.array([radius, cylinder_length])
     for i in range(p1s.shape[0]):
         p1 = (p1s[i, 0], p1s[i, 1], p1s[i, 2])
         p2 = (p2s[i, 0], p2s[i, 1], p2s[i, 2])
-        inside = (p1[0] * p1[0] + p1[1] * p1[1] < r_sq) or (p2[0] * p2[0] + p2[1] * p2[1] < r_sq)
-        if inside:
-            status[i] = INSIDE_RADIUS
-            continue
-        # intersect_lines(p1, p2, cyl_start, cyl_end): near12, t12, near00.
-        cyl_start = (0.0, 0.0, -half)
-        vec1, mag1 = _unit_or_zero(_sub(p2, p1))
-        normal = _cross(vec1, vec2)
-        denom = _dot(normal, normal)
-        d = _sub(cyl_start, p1)
-        crosses = False
-        near_axis = np.nan
-        if not (abs(denom) <= ROUNDOFF_ERROR):
-            t = _dot(d, _cross(vec1, normal)) / denom
-            s = _dot(d, _cross(vec2, normal)) / denom
-            near00 = _add(cyl_start, _scale(t, vec2))
-            near12 = _add(p1, _scale(s, vec1))
-            s = s / mag1
-            crosses = (_sumsq(_sub(near12, near00)) < r_sq) and (s > 0.0) and (s < 1.0)
-            near_axis = _component(near12, axis)
-        if sign == 0:
-            if not crosses:
-                status[i] = NO_WRAP
-                continue
-            status[i] = MANDATORY_WRAP
-        else:
-            s1, s2 = _sign(_component(p1, axis)), _sign(_component(p2, axis))
-            either = s1 == sign or s2 == sign
-            if either and crosses:
-                status[i] = MANDATORY_WRAP
-            elif either:
-                potential = s1 != s2 and _sign(near_axis) != sign
-                if not potential:
-                    status[i] = NO_WRAP
-                    continue
-                status[i] = WRAPPED
-            else:
-                status[i] = WRAPPED
-
-        p11, p22 = _axis_point(p1), _axis_point(p2)
-        r1a, r1b, p11_dist = _candidates(p1, p11, radius, r_sq)
-        r2a, r2b, p22_dist = _candidates(p2, p22, radius, r_sq)
-        far_side = False
-        long_wrap = False
-        if sign != 0:
-            r1am, r1bm, r2am, r2bm = _sub(r1a, p11), _sub(r1b, p11), _sub(r2a, p22), _sub(r2b, p22)
-            alpha = np.arccos(_dot(r1am, r2bm)
-                              / (np.sqrt(_dot(r1am, r1am)) * np.sqrt(_dot(r2bm, r2bm))))
-            beta = np.arccos(_dot(r1bm, r2am)
-                             / (np.sqrt(_dot(r1bm, r1bm)) * np.sqrt(_dot(r2am, r2am))))
-            g = alpha > beta
-            A = _sign(_component(r1a, axis)) == sign
-            B = _sign(_component(r1b, axis)) == sign
-            C = _sign(_component(r2a, axis)) == sign
-            D = _sign(_component(r2b, axis)) == sign
-            none_on = not A and not B and not C and not D
-            use_ab = ((A and B and not C) or (A and not B) or (not A and not B and not C and D)
-                      or (none_on and g))
-            far_side = True if none_on else (g if use_ab else not g)
-            r1 = r1a if use_ab else r1b
-            r2 = r2b if use_ab else r2a
-            sum_musc = _add(_sub(r1, p1), _sub(r2, p2))
-            sum_r = _add(_sub(r1, p11), _sub(r2, p22))
-            long_wrap = _dot(sum_r, sum_musc) < 0.0
-        else:
-            r1am, _ = _unit_or_zero(_sub(r1a, p11))
-            r1bm, _ = _unit_or_zero(_sub(r1b, p11))
-            r2am, _ = _unit_or_zero(_sub(r2a, p22))
-            r2bm, _ = _unit_or_zero(_sub(r2b, p22))
-            d1, d2 = _dot(r1am, r2am), _dot(r1am, r2bm)
-            d3, d4 = _dot(r1bm, r2am), _dot(r1bm, r2bm)
-            c1 = d1 > d2 and d1 > d3 and d1 > d4
-            c2 = not c1 and d2 > d3 and d2 > d4
-            c3 = not c1 and not c2 and d3 > d4
-            r1 = r1a if (c1 or c2) else r1b
-            r2 = r2a if (c1 or c3) else r2b
-
-        # Apex of the wrapping side.
-        t = p11_dist / (p11_dist + p22_dist)
-        mpt = _add(p1, _scale(t, _sub(p2, p1)))
-        axispt = _axis_point(mpt)
-        l1, _ = _unit_or_zero(_sub(p1, axispt))
-        l2, _ = _unit_or_zero(_sub(p2, axispt))
-        plane_normal, _ = _unit_or_zero(_unit_vec3(_cross(l1, l2)))
-        vert1, _ = _unit_or_zero(_z_cross(plane_normal))
-        vert2 = (-vert1[0], -vert1[1], -vert1[2])
-        apex1 = _add(axispt, _scale(radius, vert1))
-        apex2 = _add(axispt, _scale(radius, vert2))
-        dist1 = _sumsq(_sub(mpt, apex1))
-        dist2 = _sumsq(_sub(mpt, apex2))
-        pick1 = (not (dist1 < dist2)) if far_side else (dist1 < dist2)
-        apex = apex1 if pick1 else apex2
-
-        # Tangent points slid to the plane (p1, p2, apex).
-        uu, _ = _unit_or_zero(_sub(p1, apex))
-        vv, _ = _unit_or_zero(_sub(p2, apex))
-        plane_normal = _unit_vec3(_cross(uu, vv))
-        d_plane = -_dot(p1, plane_normal)
-        hit1, r1p = _segment_plane(r1, plane_normal, d_plane)
-        hit2, r2p = _segment_plane(r2, plane_normal, d_plane)
-        base = _sumsq(_sub(p11, p22))
-        q1 = _closest_point_on_line(r1p, p11, p22)
-        q2 = _closest_point_on_line(r2p, p11, p22)
-        if hit1 and _sumsq(_sub(q1, p22)) < base:
-            r1 = r1p
-        if hit2 and _sumsq(_sub(q2, p11)) < base:
-            r2 = r2p
-
-        if (((r1[2] < -half) or (r1[2] > half)) and ((r2[2] < -half) or (r2[2] > half))):
-            status[i] = NO_WRAP
-            continue
-        if single_wrap:
-            wrap_length = _helix(r1, r2, long_wrap, radius)[2]
-        else:
-            r1, r2, wrap_length = _slide(p1, p2, r1, r2, long_wrap, radius)
-        for k in range(3):
-            r1s[i, k] = r1[k]
-            r2s[i, k] = r2[k]
-        lengths[i] = wrap_length
-        has_path[i] = True
+        code, r1, r2, wrap_length, wraps = wrap_segment(p1, p2, dims, axis, sign, 0, single_wrap)
+        status[i] = code
+        if wraps:
+            for k in range(3):
+                r1s[i, k] = r1[k]
+                r2s[i, k] = r2[k]
+            lengths[i] = wrap_length
+            has_path[i] = True
 
 
 def warm_up() -> None:

@@ -43,6 +43,7 @@ import numpy as np
 from muscleopt.model.description import PathWrap, WrapObject
 
 from ._common import INSIDE_RADIUS, MANDATORY_WRAP, NO_WRAP, WRAPPED, WrapResult, norm
+from ._compiled import kernel_module
 from .surfaces import wrap_surface
 
 _MAX_ITERATIONS = 8          # applyWrapObjects, with two or more wraps
@@ -116,6 +117,9 @@ def compute_wrapped_path(points, active, wraps: Sequence[tuple[WrapObject, PathW
                        np.broadcast_to(np.asarray(trans, float), (P, 3))))
     if len(frames) != W:
         raise ValueError(f"{W} wraps but {len(frames)} wrap frames")
+    compiled = _compiled_path(points, active, wraps, frames, opensim_cache)
+    if compiled is not None:
+        return compiled
     names = {}
     elem_obj = np.full(E, -1)
     for w, (wo, _) in enumerate(wraps):
@@ -142,6 +146,24 @@ def compute_wrapped_path(points, active, wraps: Sequence[tuple[WrapObject, PathW
     wrap_length = np.where(wrapped, elem_len[:, K + 1::2], 0.0) if W else np.zeros((P, 0))
     return WrappedPath(length, wrapped, r1, r2, wrap_length, iterations, seq, pos,
                        ground.value if ground.stale else pos)
+
+
+def _compiled_path(points, active, wraps, frames, opensim_cache) -> WrappedPath | None:
+    """The compiled path (_path_kernel.py, the same results bit for bit) when
+    the kernel policy allows it and every wrap's surface has a compiled kernel."""
+    kernel = kernel_module("_path_kernel")
+    if kernel is None or not all(kernel.surface_code(wo) is not None for wo, _ in wraps):
+        return None
+    arrays = kernel.compute(points, active, wraps, frames, opensim_cache)
+    if arrays is None:
+        return None
+    length, wrapped, iterations, seq, pos, ground, elem_len, stale = arrays
+    K = active.shape[1]
+    r1 = np.where(wrapped[..., None], pos[:, K::2], np.nan)
+    r2 = np.where(wrapped[..., None], pos[:, K + 1::2], np.nan)
+    wrap_length = np.where(wrapped, elem_len[:, K + 1::2], 0.0)
+    return WrappedPath(length, wrapped, r1, r2, wrap_length, iterations, seq, pos,
+                       ground if stale else pos)
 
 
 class _GroundCache:
