@@ -3,6 +3,29 @@
 A kernel module (``_cylinder_kernel``) computes what its surface's numpy code
 computes, segment by segment, with the same operations in the same order: the
 results are the same bit for bit, so which one runs is a matter of speed only.
+``_path_kernel`` is path.py's wrapped path (GeometryPath::applyWrapObjects)
+pose by pose; path.py uses it when the policy allows and every wrap of the
+path has a compiled surface kernel (``_path_kernel.COMPILED_SURFACES``).
+
+The per-segment contract of a surface kernel: module ``_<surface>_kernel.py``
+(``_cylinder_kernel``, ``_sphere_kernel``, ``_ellipsoid_kernel``,
+``_torus_kernel``: the names ``_path_kernel._SURFACE_MODULES`` imports)
+defines an ``@njit(cache=True)`` function
+
+    wrap_segment(p1, p2, dims, axis, sign, method, single_wrap)
+        -> (status, r1, r2, length, has_path)
+
+p1, p2: UniTuple(float64, 3), the segment's end points in the surface frame;
+dims: a 1-D float64 array of the surface's sizes in the order of its
+dimensions dataclass's fields (cylinder: radius, length; sphere: radius;
+ellipsoid: the 3 radii; torus: inner, outer); axis, sign: ints from
+``_common.parse_quadrant`` (sign 0: all); method: int, 0 hybrid, 1 midpoint,
+2 axial; single_wrap: bool, the path has one wrap. Returns status (int,
+``_common``'s NO_WRAP .. MANDATORY_WRAP), r1, r2 (UniTuple(float64, 3),
+surface frame; NaN where the numpy surface leaves them NaN), length (float64,
+0.0 where not wrapped) and has_path (bool): the numpy surface's row for that
+segment, bit for bit. It must be a pure function of its arguments (the path
+kernel reuses a segment's result in a later pass of the same pose).
 
 Choice (environment variable MUSCLEOPT_WRAP_KERNELS):
 - ``auto`` (default): the compiled kernels once numba is imported (e.g. by

@@ -49,6 +49,7 @@ _MAX_ITERATIONS = 8          # path._MAX_ITERATIONS
 _CONVERGED = 0.0005          # path._CONVERGED (m)
 
 _jit = njit(cache=True, error_model="numpy", nogil=True)
+_inline = njit(cache=True, error_model="numpy", nogil=True, inline="always")
 
 # Surface type codes, and the kernel module of each.
 CYLINDER, SPHERE, ELLIPSOID, TORUS = 0, 1, 2, 3
@@ -105,7 +106,7 @@ def _surface(code, p1, p2, dims, axis, sign, method, single_wrap):
     return _torus(p1, p2, dims, axis, sign, method, single_wrap)
 
 
-@_jit
+@_inline
 def _to_local(R, t, x):
     """path._to_local on one point: R^T (x - t)."""
     d0, d1, d2 = x[0] - t[0], x[1] - t[1], x[2] - t[2]
@@ -114,7 +115,7 @@ def _to_local(R, t, x):
             (R[0, 2] * d0 + R[1, 2] * d1) + R[2, 2] * d2)
 
 
-@_jit
+@_inline
 def _to_world(R, t, x):
     """path._to_world on one point: R x + t."""
     return (((R[0, 0] * x[0] + R[0, 2] * x[2]) + R[0, 1] * x[1]) + t[0],
@@ -122,14 +123,14 @@ def _to_world(R, t, x):
             ((R[2, 0] * x[0] + R[2, 2] * x[2]) + R[2, 1] * x[1]) + t[2])
 
 
-@_jit
+@_inline
 def _distance(a0, a1, a2, b0, b1, b2):
     """_common.norm(a - b)."""
     d0, d1, d2 = a0 - b0, a1 - b1, a2 - b2
     return np.sqrt((d0 * d0 + d2 * d2) + d1 * d1)
 
 
-@_jit
+@_inline
 def _pairwise_sum(x, n):
     """np.sum of x[:n] as numpy's pairwise summation computes it (n <= 128)."""
     if n < 8:
@@ -157,7 +158,7 @@ def _pairwise_sum(x, n):
     return res
 
 
-@_jit
+@_inline
 def _locate(p, e, pos, ground, cached, stale):
     """_GroundCache.get of element e: its ground location (caching it)."""
     if stale:
@@ -170,7 +171,7 @@ def _locate(p, e, pos, ground, cached, stale):
     return pos[p, e, 0], pos[p, e, 1], pos[p, e, 2]
 
 
-@_jit
+@_inline
 def _path_length(p, seq, pos, ground, cached, stale, elem_len, elem_obj, pieces):
     """path._path_length of pose p."""
     E = seq.shape[1]
@@ -191,7 +192,29 @@ def _path_length(p, seq, pos, ground, cached, stale, elem_len, elem_obj, pieces)
     return 0.0 + _pairwise_sum(pieces, E - 1)
 
 
-@_jit
+@_inline
+def _same_bits(a, b):
+    """a and b are the same float64 (signed zeros apart; NaN never)."""
+    return a == b and np.copysign(1.0, a) == np.copysign(1.0, b)
+
+
+@_inline
+def _recall(memo_key, memo_count, w, p, e1, e2, pos):
+    """The index of the memo entry of wrap w for the segment pos[e1] -> pos[e2]
+    (the same bits), or -1."""
+    for m in range(memo_count[w]):
+        hit = True
+        for c in range(3):
+            if not (_same_bits(memo_key[w, m, c], pos[p, e1, c])
+                    and _same_bits(memo_key[w, m, 3 + c], pos[p, e2, c])):
+                hit = False
+                break
+        if hit:
+            return m
+    return -1
+
+
+@_inline
 def _remove_wrap(p, w, K, seq, wrapped):
     """path._remove_wrap for pose p."""
     if not wrapped[p, w]:
@@ -208,10 +231,16 @@ def _remove_wrap(p, w, K, seq, wrapped):
     wrapped[p, w] = False
 
 
-@_jit
+@_inline
 def _apply_one(p, w, K, active, seq, pos, ground, cached, stale, elem_len, elem_obj, wrapped,
-               rot, trans, kind, dims, axis, sign, method, lo, hi, wrap_active, single_wrap):
-    """path._apply_one for pose p and wrap w: (still running, WrapAction or -1)."""
+               rot, trans, kind, dims, axis, sign, method, lo, hi, wrap_active, single_wrap,
+               memo_key, memo_status, memo_points, memo_length, memo_has, memo_count):
+    """path._apply_one for pose p and wrap w: (still running, WrapAction or -1).
+
+    A surface's result is a function of the segment alone (the surfaces keep
+    no state): a segment wrapped again in a later pass of the pose with the
+    same end points (often: the other wraps did not move) takes the memo's
+    result, the same bits."""
     _remove_wrap(p, w, K, seq, wrapped)
     if not wrap_active[w]:
         return True, -1
@@ -243,12 +272,29 @@ def _apply_one(p, w, K, active, seq, pos, ground, cached, stale, elem_len, elem_
         o1, o2 = elem_obj[e1], elem_obj[e2]
         if o1 >= 0 and o2 >= 0 and o1 == o2:
             continue
-        a = _to_local(R, t, (pos[p, e1, 0], pos[p, e1, 1], pos[p, e1, 2]))
-        b = _to_local(R, t, (pos[p, e2, 0], pos[p, e2, 1], pos[p, e2, 2]))
-        status, r1, r2, length, has_path = _surface(kind[w], a, b, dims[w], axis[w], sign[w],
-                                                    method[w], single_wrap)
-        r1 = _to_world(R, t, r1)
-        r2 = _to_world(R, t, r2)
+        m = _recall(memo_key, memo_count, w, p, e1, e2, pos)
+        if m >= 0:
+            status, length, has_path = memo_status[w, m], memo_length[w, m], memo_has[w, m]
+            r1 = (memo_points[w, m, 0], memo_points[w, m, 1], memo_points[w, m, 2])
+            r2 = (memo_points[w, m, 3], memo_points[w, m, 4], memo_points[w, m, 5])
+        else:
+            a = _to_local(R, t, (pos[p, e1, 0], pos[p, e1, 1], pos[p, e1, 2]))
+            b = _to_local(R, t, (pos[p, e2, 0], pos[p, e2, 1], pos[p, e2, 2]))
+            status, r1, r2, length, has_path = _surface(kind[w], a, b, dims[w], axis[w],
+                                                        sign[w], method[w], single_wrap)
+            r1 = _to_world(R, t, r1)
+            r2 = _to_world(R, t, r2)
+            m = memo_count[w]
+            if m < memo_key.shape[1]:
+                for c in range(3):
+                    memo_key[w, m, c] = pos[p, e1, c]
+                    memo_key[w, m, 3 + c] = pos[p, e2, c]
+                    memo_points[w, m, c] = r1[c]
+                    memo_points[w, m, 3 + c] = r2[c]
+                memo_status[w, m] = status
+                memo_length[w, m] = length
+                memo_has[w, m] = has_path
+                memo_count[w] = m + 1
         action = status
         if status == MANDATORY_WRAP:  # taken whatever the others gave; the rest untried
             chosen = j
@@ -303,6 +349,14 @@ def wrapped_paths(points, active, rot, trans, kind, dims, axis, sign, method, lo
     pieces = np.zeros(max(E, 1))
     order = np.zeros(max(W, 1), np.int64)
     actions = np.zeros(max(W, 1), np.int64)
+    # The memo of each wrap's segments in this pose (one pass tries < E).
+    M = _MAX_ITERATIONS * E if W > 1 else 0
+    memo_key = np.empty((W, M, 6))
+    memo_points = np.empty((W, M, 6))
+    memo_status = np.empty((W, M), np.int64)
+    memo_length = np.empty((W, M))
+    memo_has = np.empty((W, M), np.bool_)
+    memo_count = np.zeros(max(W, 1), np.int64)
     for p in range(P):
         n = 0
         for k in range(K):
@@ -324,6 +378,7 @@ def wrapped_paths(points, active, rot, trans, kind, dims, axis, sign, method, lo
         for w in range(W):
             wrapped[p, w] = False
             order[w] = w
+            memo_count[w] = 0
         iterations[p] = 0
         if W == 0:
             lengths[p] = _path_length(p, seq, pos, ground, cached, stale, elem_len, elem_obj,
@@ -341,7 +396,8 @@ def wrapped_paths(points, active, rot, trans, kind, dims, axis, sign, method, lo
                 running, action = _apply_one(
                     p, order[position], K, active, seq, pos, ground, cached, stale, elem_len,
                     elem_obj, wrapped, rot, trans, kind, dims, axis, sign, method, lo, hi,
-                    wrap_active, single_wrap)
+                    wrap_active, single_wrap, memo_key, memo_status, memo_points, memo_length,
+                    memo_has, memo_count)
                 if action >= 0:
                     actions[position] = action
                 if not running:
@@ -375,8 +431,8 @@ def _dimensions(dimensions) -> list[float]:
 def compute(points, active, wraps, frames, opensim_cache):
     """The arrays of path.compute_wrapped_path (points (P, K, 3) float and
     active (P, K) bool as path.py prepares them, frames broadcast to P):
-    (length, wrapped, iterations, sequence, positions, ground, element_length,
-    stale). None if a wrap's surface or method has no compiled code."""
+    (length, wrapped, iterations, sequence, positions, ground_positions,
+    element_length); None if a wrap's surface or method has no compiled code."""
     P, K = active.shape
     W = len(wraps)
     E = K + 2 * W
@@ -424,7 +480,7 @@ def compute(points, active, wraps, frames, opensim_cache):
     wrapped_paths(np.ascontiguousarray(points), np.ascontiguousarray(active), rot, trans, kind,
                   dims, axis, sign, method, lo, hi, wrap_active, elem_obj, stale, seq, pos,
                   ground, elem_len, wrapped, iterations, length)
-    return length, wrapped, iterations, seq, pos, ground, elem_len, stale
+    return length, wrapped, iterations, seq, pos, ground if stale else pos, elem_len
 
 
 def warm_up() -> None:

@@ -31,6 +31,11 @@ passes it to the surfaces; the surfaces overwrite every value they use
 (its stored scale factor is never copied and stays NaN, so reused points are
 NaN). Each pose here is computed on its own; no result depends on history.
 
+Compiled: when the kernel policy allows it (``_compiled``) and every wrap of
+the path has a compiled surface kernel, ``_path_kernel`` computes all this
+pose by pose, the same operations in the same order (the same bits); the
+numpy code here is the reference and the route without numba.
+
 Units: metres.
 """
 from __future__ import annotations
@@ -100,26 +105,29 @@ def wrapped_path_length(points, active, wraps, wrap_frames, opensim_cache: bool 
     (rotation (P, 3, 3), translation (P, 3)) of the surface frame in the world;
     opensim_cache: reproduce OpenSim's stale wrap-point ground locations
     (see the module notes)."""
+    compiled = _compiled_path(points, active, wraps, wrap_frames, opensim_cache)
+    if compiled is not None:
+        return compiled[0]
     return compute_wrapped_path(points, active, wraps, wrap_frames, opensim_cache).length
 
 
 def compute_wrapped_path(points, active, wraps: Sequence[tuple[WrapObject, PathWrap]],
                          wrap_frames, opensim_cache: bool = True) -> WrappedPath:
     """As :func:`wrapped_path_length`, with the wraps' details."""
+    compiled = _compiled_path(points, active, wraps, wrap_frames, opensim_cache)
+    if compiled is not None:
+        length, wrapped, iterations, seq, pos, ground, elem_len = compiled
+        K = seq.shape[1] - 2 * len(wraps)
+        r1 = np.where(wrapped[..., None], pos[:, K::2], np.nan)
+        r2 = np.where(wrapped[..., None], pos[:, K + 1::2], np.nan)
+        wrap_length = np.where(wrapped, elem_len[:, K + 1::2], 0.0)
+        return WrappedPath(length, wrapped, r1, r2, wrap_length, iterations, seq, pos, ground)
     points = np.asarray(points, float)
     active = np.asarray(active, bool)
     P, K = active.shape
     W = len(wraps)
     E = K + 2 * W                               # elements: K points, 2 per wrap
-    frames = []
-    for rot, trans in wrap_frames:
-        frames.append((np.broadcast_to(np.asarray(rot, float), (P, 3, 3)),
-                       np.broadcast_to(np.asarray(trans, float), (P, 3))))
-    if len(frames) != W:
-        raise ValueError(f"{W} wraps but {len(frames)} wrap frames")
-    compiled = _compiled_path(points, active, wraps, frames, opensim_cache)
-    if compiled is not None:
-        return compiled
+    frames = _frames(wrap_frames, P, W)
     names = {}
     elem_obj = np.full(E, -1)
     for w, (wo, _) in enumerate(wraps):
@@ -148,22 +156,28 @@ def compute_wrapped_path(points, active, wraps: Sequence[tuple[WrapObject, PathW
                        ground.value if ground.stale else pos)
 
 
-def _compiled_path(points, active, wraps, frames, opensim_cache) -> WrappedPath | None:
-    """The compiled path (_path_kernel.py, the same results bit for bit) when
-    the kernel policy allows it and every wrap's surface has a compiled kernel."""
+def _frames(wrap_frames, P, W):
+    """The wrap frames broadcast to the P poses."""
+    frames = []
+    for rot, trans in wrap_frames:
+        frames.append((np.broadcast_to(np.asarray(rot, float), (P, 3, 3)),
+                       np.broadcast_to(np.asarray(trans, float), (P, 3))))
+    if len(frames) != W:
+        raise ValueError(f"{W} wraps but {len(frames)} wrap frames")
+    return frames
+
+
+def _compiled_path(points, active, wraps, wrap_frames, opensim_cache):
+    """The compiled path's arrays (_path_kernel.compute: the same results bit
+    for bit) when the kernel policy allows it and every wrap's surface has a
+    compiled kernel; else None."""
     kernel = kernel_module("_path_kernel")
     if kernel is None or not all(kernel.surface_code(wo) is not None for wo, _ in wraps):
         return None
-    arrays = kernel.compute(points, active, wraps, frames, opensim_cache)
-    if arrays is None:
-        return None
-    length, wrapped, iterations, seq, pos, ground, elem_len, stale = arrays
-    K = active.shape[1]
-    r1 = np.where(wrapped[..., None], pos[:, K::2], np.nan)
-    r2 = np.where(wrapped[..., None], pos[:, K + 1::2], np.nan)
-    wrap_length = np.where(wrapped, elem_len[:, K + 1::2], 0.0)
-    return WrappedPath(length, wrapped, r1, r2, wrap_length, iterations, seq, pos,
-                       ground if stale else pos)
+    points = np.asarray(points, float)
+    active = np.asarray(active, bool)
+    frames = _frames(wrap_frames, active.shape[0], len(wraps))
+    return kernel.compute(points, active, wraps, frames, opensim_cache)
 
 
 class _GroundCache:
