@@ -231,3 +231,27 @@ def test_the_path_kernel_is_compiled_with_the_surface_kernels_here():
 
     _path_kernel.warm_up()
     assert _path_kernel.built_with() == _path_kernel._FINGERPRINT
+
+
+def test_the_compiled_path_takes_the_first_of_equal_changes(monkeypatch):
+    """OpenSim keeps the first segment among equal path-length changes
+    (strict <): the path A, B, A, B has two identical segments A->B, both a
+    potential wrap (WRAPPED) of a +x cylinder with A, B on its -x side."""
+    from muscleopt.paths.wrapping.path import compute_wrapped_path
+
+    rng = np.random.default_rng(5)
+    P = 500
+    a = np.array([-0.05, -0.05, -0.03]) + rng.uniform(-0.01, 0.01, (P, 3))
+    b = np.array([-0.05, 0.05, 0.03]) + rng.uniform(-0.01, 0.01, (P, 3))
+    points = np.stack([a, b, a, b], axis=1)
+    wrap = _cylinder("c", 0.02, "+x")
+    wraps = [(wrap, _path_wrap(wrap))]
+    frames = [(np.eye(3), np.zeros(3))]
+    monkeypatch.setenv(_compiled.POLICY_VARIABLE, "numpy")
+    theirs = compute_wrapped_path(points, np.ones((P, 4), bool), wraps, frames)
+    monkeypatch.setenv(_compiled.POLICY_VARIABLE, "compiled")
+    ours = compute_wrapped_path(points, np.ones((P, 4), bool), wraps, frames)
+    assert np.array_equal(theirs.sequence, ours.sequence)
+    assert np.array_equal(theirs.length, ours.length)
+    # Many poses wrap the first A->B (the tangent points right after point 0).
+    assert (theirs.sequence[:, 1] == 4).mean() > 0.3
