@@ -232,16 +232,17 @@ def _remove_wrap(p, w, K, seq, wrapped):
 
 
 @_inline
-def _apply_one(p, w, K, active, seq, pos, ground, cached, stale, elem_len, elem_obj, wrapped,
+def _apply_one(p, r, w, K, active, seq, pos, ground, cached, stale, elem_len, elem_obj, wrapped,
                rot, trans, kind, dims, axis, sign, method, lo, hi, wrap_active, single_wrap,
                memo_key, memo_status, memo_points, memo_length, memo_has, memo_count):
-    """path._apply_one for pose p and wrap w: (still running, WrapAction or -1).
+    """path._apply_one for pose p (its working rows r) and wrap w: (still
+    running, WrapAction or -1).
 
     A surface's result is a function of the segment alone (the surfaces keep
     no state): a segment wrapped again in a later pass of the pose with the
     same end points (often: the other wraps did not move) takes the memo's
     result, the same bits."""
-    _remove_wrap(p, w, K, seq, wrapped)
+    _remove_wrap(r, w, K, seq, wrapped)
     if not wrap_active[w]:
         return True, -1
     first = -1
@@ -255,10 +256,10 @@ def _apply_one(p, w, K, active, seq, pos, ground, cached, stale, elem_len, elem_
         return False, -1
     E = seq.shape[1]
     start = 0
-    while seq[p, start] != first:
+    while seq[r, start] != first:
         start += 1
     end = start
-    while seq[p, end] != last:
+    while seq[r, end] != last:
         end += 1
     R = rot[w, p]
     t = trans[w, p]
@@ -268,18 +269,18 @@ def _apply_one(p, w, K, active, seq, pos, ground, cached, stale, elem_len, elem_
     best = np.inf
     best_r1, best_r2, best_length, best_has = nan3, nan3, 0.0, False
     for j in range(start, end):
-        e1, e2 = seq[p, j], seq[p, j + 1]
+        e1, e2 = seq[r, j], seq[r, j + 1]
         o1, o2 = elem_obj[e1], elem_obj[e2]
         if o1 >= 0 and o2 >= 0 and o1 == o2:
             continue
-        m = _recall(memo_key, memo_count, w, p, e1, e2, pos)
+        m = _recall(memo_key, memo_count, w, r, e1, e2, pos)
         if m >= 0:
             status, length, has_path = memo_status[w, m], memo_length[w, m], memo_has[w, m]
             r1 = (memo_points[w, m, 0], memo_points[w, m, 1], memo_points[w, m, 2])
             r2 = (memo_points[w, m, 3], memo_points[w, m, 4], memo_points[w, m, 5])
         else:
-            a = _to_local(R, t, (pos[p, e1, 0], pos[p, e1, 1], pos[p, e1, 2]))
-            b = _to_local(R, t, (pos[p, e2, 0], pos[p, e2, 1], pos[p, e2, 2]))
+            a = _to_local(R, t, (pos[r, e1, 0], pos[r, e1, 1], pos[r, e1, 2]))
+            b = _to_local(R, t, (pos[r, e2, 0], pos[r, e2, 1], pos[r, e2, 2]))
             status, r1, r2, length, has_path = _surface(kind[w], a, b, dims[w], axis[w],
                                                         sign[w], method[w], single_wrap)
             r1 = _to_world(R, t, r1)
@@ -287,8 +288,8 @@ def _apply_one(p, w, K, active, seq, pos, ground, cached, stale, elem_len, elem_
             m = memo_count[w]
             if m < memo_key.shape[1]:
                 for c in range(3):
-                    memo_key[w, m, c] = pos[p, e1, c]
-                    memo_key[w, m, 3 + c] = pos[p, e2, c]
+                    memo_key[w, m, c] = pos[r, e1, c]
+                    memo_key[w, m, 3 + c] = pos[r, e2, c]
                     memo_points[w, m, c] = r1[c]
                     memo_points[w, m, 3 + c] = r2[c]
                 memo_status[w, m] = status
@@ -301,8 +302,8 @@ def _apply_one(p, w, K, active, seq, pos, ground, cached, stale, elem_len, elem_
             best_r1, best_r2, best_length, best_has = r1, r2, length, has_path
             break
         if status == WRAPPED:  # calcPathLengthChange
-            ga = _locate(p, e1, pos, ground, cached, stale)
-            gb = _locate(p, e2, pos, ground, cached, stale)
+            ga = _locate(r, e1, pos, ground, cached, stale)
+            gb = _locate(r, e2, pos, ground, cached, stale)
             change = ((_distance(ga[0], ga[1], ga[2], r1[0], r1[1], r1[2]) + length)
                       + _distance(gb[0], gb[1], gb[2], r2[0], r2[1], r2[2])
                       - _distance(ga[0], ga[1], ga[2], gb[0], gb[1], gb[2]))
@@ -315,16 +316,16 @@ def _apply_one(p, w, K, active, seq, pos, ground, cached, stale, elem_len, elem_
     # Insert the tangent points before the segment's second point.
     at = chosen + 1
     for i in range(E - 1, at + 1, -1):
-        seq[p, i] = seq[p, i - 2]
+        seq[r, i] = seq[r, i - 2]
     w1, w2 = K + 2 * w, K + 2 * w + 1
-    seq[p, at] = w1
-    seq[p, at + 1] = w2
+    seq[r, at] = w1
+    seq[r, at + 1] = w2
     for k in range(3):
-        pos[p, w1, k] = best_r1[k]
-        pos[p, w2, k] = best_r2[k]
-    elem_len[p, w1] = 0.0
-    elem_len[p, w2] = best_length
-    wrapped[p, w] = True
+        pos[r, w1, k] = best_r1[k]
+        pos[r, w2, k] = best_r2[k]
+    elem_len[r, w1] = 0.0
+    elem_len[r, w2] = best_length
+    wrapped[r, w] = True
     return True, action
 
 
@@ -339,8 +340,10 @@ def wrapped_paths(points, active, rot, trans, kind, dims, axis, sign, method, lo
     (W, D), axis, sign, method codes, lo, hi (0-based range, hi <= K - 1),
     wrap_active; elem_obj (E,) the wrap object of each element (-1: a path
     point); stale: getLocationInGround's stale wrap points (W >= 2).
-    Out (filled here): seq (P, E), pos, ground (P, E, 3), elem_len (P, E),
-    wrapped (P, W), iterations (P,), lengths (P,)."""
+    Out (filled here): iterations (P,), lengths (P,), and the working rows
+    seq (P, E), pos, ground (P, E, 3), elem_len (P, E), wrapped (P, W): one
+    row per pose, or a single row (shape (1, ...)) reused by every pose when
+    only the lengths are wanted."""
     P, K = active.shape
     W = kind.shape[0]
     E = K + 2 * W
@@ -357,31 +360,33 @@ def wrapped_paths(points, active, rot, trans, kind, dims, axis, sign, method, lo
     memo_length = np.empty((W, M))
     memo_has = np.empty((W, M), np.bool_)
     memo_count = np.zeros(max(W, 1), np.int64)
+    details = seq.shape[0] == P
     for p in range(P):
+        r = p if details else 0
         n = 0
         for k in range(K):
             for c in range(3):
-                pos[p, k, c] = points[p, k, c]
-                ground[p, k, c] = points[p, k, c]
+                pos[r, k, c] = points[p, k, c]
+                ground[r, k, c] = points[p, k, c]
             if active[p, k]:
-                seq[p, n] = k
+                seq[r, n] = k
                 n += 1
         for i in range(n, E):
-            seq[p, i] = -1
+            seq[r, i] = -1
         for e in range(K, E):
             for c in range(3):
-                pos[p, e, c] = np.nan
-                ground[p, e, c] = np.nan
+                pos[r, e, c] = np.nan
+                ground[r, e, c] = np.nan
         for e in range(E):
-            elem_len[p, e] = 0.0
+            elem_len[r, e] = 0.0
             cached[e] = e < K
         for w in range(W):
-            wrapped[p, w] = False
+            wrapped[r, w] = False
             order[w] = w
             memo_count[w] = 0
         iterations[p] = 0
         if W == 0:
-            lengths[p] = _path_length(p, seq, pos, ground, cached, stale, elem_len, elem_obj,
+            lengths[p] = _path_length(r, seq, pos, ground, cached, stale, elem_len, elem_obj,
                                       pieces)
             continue
         running = True
@@ -394,7 +399,7 @@ def wrapped_paths(points, active, rot, trans, kind, dims, axis, sign, method, lo
                 actions[position] = NO_WRAP
             for position in range(W):
                 running, action = _apply_one(
-                    p, order[position], K, active, seq, pos, ground, cached, stale, elem_len,
+                    p, r, order[position], K, active, seq, pos, ground, cached, stale, elem_len,
                     elem_obj, wrapped, rot, trans, kind, dims, axis, sign, method, lo, hi,
                     wrap_active, single_wrap, memo_key, memo_status, memo_points, memo_length,
                     memo_has, memo_count)
@@ -402,7 +407,7 @@ def wrapped_paths(points, active, rot, trans, kind, dims, axis, sign, method, lo
                     actions[position] = action
                 if not running:
                     break
-            length = _path_length(p, seq, pos, ground, cached, stale, elem_len, elem_obj,
+            length = _path_length(r, seq, pos, ground, cached, stale, elem_len, elem_obj,
                                   pieces)
             if abs(length - last) < _CONVERGED:
                 running = False
@@ -410,7 +415,7 @@ def wrapped_paths(points, active, rot, trans, kind, dims, axis, sign, method, lo
             if (pass_number == 0 and W > 1 and running and actions[0] == NO_WRAP
                     and actions[1] == INSIDE_RADIUS):
                 order[0], order[1] = 1, 0
-                _remove_wrap(p, 0, K, seq, wrapped)
+                _remove_wrap(r, 0, K, seq, wrapped)
         lengths[p] = last
 
 
@@ -428,11 +433,12 @@ def _dimensions(dimensions) -> list[float]:
     return values
 
 
-def compute(points, active, wraps, frames, opensim_cache):
+def compute(points, active, wraps, frames, opensim_cache, details=True):
     """The arrays of path.compute_wrapped_path (points (P, K, 3) float and
     active (P, K) bool as path.py prepares them, frames broadcast to P):
     (length, wrapped, iterations, sequence, positions, ground_positions,
-    element_length); None if a wrap's surface or method has no compiled code."""
+    element_length); None if a wrap's surface or method has no compiled code.
+    details False: the lengths only (the rest None)."""
     P, K = active.shape
     W = len(wraps)
     E = K + 2 * W
@@ -470,16 +476,19 @@ def compute(points, active, wraps, frames, opensim_cache):
         trans[w] = t
     stale = bool(opensim_cache and W >= 2)
     _check_fresh()
-    seq = np.empty((P, E), np.int64)
-    pos = np.empty((P, E, 3))
-    ground = np.empty((P, E, 3))
-    elem_len = np.empty((P, E))
-    wrapped = np.empty((P, W), np.bool_)
+    rows = P if details else 1
+    seq = np.empty((rows, E), np.int64)
+    pos = np.empty((rows, E, 3))
+    ground = np.empty((rows, E, 3))
+    elem_len = np.empty((rows, E))
+    wrapped = np.empty((rows, W), np.bool_)
     iterations = np.empty(P, np.int64)
     length = np.empty(P)
     wrapped_paths(np.ascontiguousarray(points), np.ascontiguousarray(active), rot, trans, kind,
                   dims, axis, sign, method, lo, hi, wrap_active, elem_obj, stale, seq, pos,
                   ground, elem_len, wrapped, iterations, length)
+    if not details:
+        return length, None, None, None, None, None, None
     return length, wrapped, iterations, seq, pos, ground if stale else pos, elem_len
 
 

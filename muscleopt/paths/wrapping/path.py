@@ -105,7 +105,7 @@ def wrapped_path_length(points, active, wraps, wrap_frames, opensim_cache: bool 
     (rotation (P, 3, 3), translation (P, 3)) of the surface frame in the world;
     opensim_cache: reproduce OpenSim's stale wrap-point ground locations
     (see the module notes)."""
-    compiled = _compiled_path(points, active, wraps, wrap_frames, opensim_cache)
+    compiled = _compiled_path(points, active, wraps, wrap_frames, opensim_cache, details=False)
     if compiled is not None:
         return compiled[0]
     return compute_wrapped_path(points, active, wraps, wrap_frames, opensim_cache).length
@@ -167,17 +167,17 @@ def _frames(wrap_frames, P, W):
     return frames
 
 
-def _compiled_path(points, active, wraps, wrap_frames, opensim_cache):
+def _compiled_path(points, active, wraps, wrap_frames, opensim_cache, details=True):
     """The compiled path's arrays (_path_kernel.compute: the same results bit
     for bit) when the kernel policy allows it and every wrap's surface has a
-    compiled kernel; else None."""
+    compiled kernel; else None. details False: the lengths only."""
     kernel = kernel_module("_path_kernel")
     if kernel is None or not all(kernel.surface_code(wo) is not None for wo, _ in wraps):
         return None
     points = np.asarray(points, float)
     active = np.asarray(active, bool)
     frames = _frames(wrap_frames, active.shape[0], len(wraps))
-    return kernel.compute(points, active, wraps, frames, opensim_cache)
+    return kernel.compute(points, active, wraps, frames, opensim_cache, details)
 
 
 class _GroundCache:
