@@ -155,24 +155,31 @@ def bench_lengths(poses: int, reps: int) -> None:
           f"{slow / pairs * 1e6:5.2f} us/muscle-pose, compiled {fast / pairs * 1e6:5.2f} "
           f"({slow / fast:4.1f}x, same bits: {same})")
     # The wrapped-path part alone (wrapped_path_length on the muscles' points
-    # and wrap frames, computed beforehand), and what is left (placements, points).
-    placements = body_placements(skeleton, configurations(skeleton, coordinates))
-    inputs = []
-    for m in wrapped:
-        muscle = model.muscles[m]
-        points, active = path_points(skeleton, muscle, coordinates, placements)
-        wraps = [(model.wrap_objects[w.wrap_object], w) for w in muscle.wraps]
-        wraps = [(wrap, path_wrap) for wrap, path_wrap in wraps if wrap.active]
-        inputs.append((points, active, wraps, [wrap_frame(w, placements) for w, _ in wraps]))
+    # and wrap frames, computed beforehand), and the rest (placements, path
+    # points and wrap frames), each measured on its own.
+    def the_rest():
+        placements = body_placements(skeleton, configurations(skeleton, coordinates))
+        inputs = []
+        for m in wrapped:
+            muscle = model.muscles[m]
+            points, active = path_points(skeleton, muscle, coordinates, placements)
+            wraps = [(model.wrap_objects[w.wrap_object], w) for w in muscle.wraps]
+            wraps = [(wrap, path_wrap) for wrap, path_wrap in wraps if wrap.active]
+            inputs.append((points, active, wraps,
+                           [wrap_frame(w, placements) for w, _ in wraps]))
+        return inputs
+
+    inputs = the_rest()
 
     def wrap_part():
         for args in inputs:
             wrapped_path_length(*args)
 
-    for policy, total in (("numpy", slow), ("compiled", fast)):
+    rest = best_cpu("numpy", the_rest, (), reps)
+    print(f"  placements, path points, wrap frames {rest / pairs * 1e6:5.2f} us/muscle-pose")
+    for policy in ("numpy", "compiled"):
         part = best_cpu(policy, wrap_part, (), reps)
-        print(f"  {policy:8s} wrapped path {part / pairs * 1e6:5.2f} us/muscle-pose, "
-              f"the rest (placements, path points) {(total - part) / pairs * 1e6:5.2f}")
+        print(f"  wrapped path ({policy}) {part / pairs * 1e6:5.2f} us/muscle-pose")
 
 
 def main() -> None:
