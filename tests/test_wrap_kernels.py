@@ -157,6 +157,15 @@ def _rotations(rng, count, tilt):
     return np.eye(3) + s * k + (1.0 - c) * (k @ k)
 
 
+def _sphere(name, radius, quadrant, translation=(0.0, 0.0, 0.0)):
+    from muscleopt.model.description import Source, Transform, WrapObject
+    from muscleopt.paths.wrapping.sphere import SphereDimensions
+
+    return WrapObject(name, "WrapSphere", "ground",
+                      Transform(np.eye(3), np.array(translation, float)), True, quadrant,
+                      SphereDimensions(radius), Source("test"))
+
+
 _A = _cylinder("a", 0.015, "-x")
 _B = _cylinder("b", 0.02, "all", (0.0, 0.01, 0.02))
 _SMALL = _cylinder("small", 0.012, "+x")
@@ -171,6 +180,12 @@ PATH_CASES = {
     # (5, 6) often without an active point (the search ends for that pose).
     "three": [(_A, _path_wrap(_A, (1, 4))), (_B, _path_wrap(_B)), (_A, _path_wrap(_A, (5, 6)))],
 }
+_S = _sphere("s", 0.02, "all", (0.0, 0.01, 0.02))
+_BIG_S = _sphere("big s", 0.05, "-y", (0.03, 0.0, 0.0))
+PATH_CASES.update({
+    "cylinder and sphere": [(_A, _path_wrap(_A)), (_S, _path_wrap(_S))],
+    "sphere swap": [(_SMALL, _path_wrap(_SMALL)), (_BIG_S, _path_wrap(_BIG_S))],
+})
 
 
 @pytest.mark.parametrize("case", PATH_CASES)
@@ -211,7 +226,7 @@ def test_the_path_kernel_is_routed_only_with_compiled_surfaces(monkeypatch):
 
     monkeypatch.setenv(_compiled.POLICY_VARIABLE, "compiled")
     assert _path_kernel.surface_code(_A) == _path_kernel.CYLINDER
-    assert "WrapCylinder" in _path_kernel.COMPILED_SURFACES
+    assert {"WrapCylinder", "WrapSphere"} <= set(_path_kernel.COMPILED_SURFACES)
     points = np.zeros((2, 2, 3))
     points[:, 1] = 1.0
     frames = [(np.eye(3), np.zeros(3))]
@@ -255,3 +270,33 @@ def test_the_compiled_path_takes_the_first_of_equal_changes(monkeypatch):
     assert np.array_equal(theirs.length, ours.length)
     # Many poses wrap the first A->B (the tangent points right after point 0).
     assert (theirs.sequence[:, 1] == 4).mean() > 0.3
+
+
+@pytest.mark.parametrize("quadrant", ["all", "x", "-x", "y", "-y", "z", "-z"])
+def test_the_compiled_sphere_is_the_numpy_sphere_bit_for_bit(quadrant):
+    """_sphere_kernel.wrap_segment row by row against sphere.py, with lines
+    through the centre (NaN points), zero and negative-zero coordinates, and
+    equal end points."""
+    from muscleopt.paths.wrapping import sphere
+    from muscleopt.paths.wrapping._common import WrapResult, empty_result, parse_quadrant
+    from muscleopt.paths.wrapping._sphere_kernel import wrap_segment
+
+    axis, sign = parse_quadrant(quadrant)
+    for seed in (1, 2):
+        rng = np.random.default_rng(seed)
+        p1, p2 = cylinder_segments(seed)
+        p1[1000:1200] = -p2[1000:1200] * rng.uniform(0.5, 2.0, (200, 1))  # through the centre
+        theirs = sphere.wrap_sphere(p1, p2, 0.03, quadrant)
+        out = empty_result(p1.shape[0])
+        for i in range(p1.shape[0]):
+            status, r1, r2, length, has_path = wrap_segment(
+                tuple(p1[i]), tuple(p2[i]), np.array([0.03]), axis, sign, 0, False)
+            out["status"][i] = status
+            if has_path:
+                out["r1"][i], out["r2"][i], out["length"][i] = r1, r2, length
+                out["has_path"][i] = True
+        ours = WrapResult(**out)
+        assert same_results(theirs, ours) == [], seed
+        assert ours.wrapped.sum() > 300
+    if sign:
+        assert set(np.unique(theirs.status)) >= {0, 1, 2, 3}
