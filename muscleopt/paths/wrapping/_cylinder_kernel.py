@@ -2,6 +2,8 @@
 operations, in the same order, as cylinder.py's numpy arithmetic on each row,
 so the results are the same bit for bit (checked by
 tests/test_wrap_kernels.py). Imported only through ``_compiled``.
+``wrap_segment`` is the per-segment contract (``_compiled``'s docstring) that
+the path kernel calls; ``wrap_cylinder_rows`` (cylinder.py's route) loops it.
 
 Every vector is a tuple (x, y, z). The orders of addition are numpy's:
 ``_dot`` is einsum's (x + z) + y on (n, 3) rows (``_common.dot``), ``_sumsq``
