@@ -524,9 +524,10 @@ def _run_once():
     points = np.zeros((P, K, 3))
     points[0, 1] = 1.0
     one = np.zeros(W, np.int64)
-    wrapped_paths(points, np.ones((P, K), np.bool_), np.broadcast_to(np.eye(3), (W, P, 3, 3)).copy(),
-                  np.zeros((W, P, 3)), one.copy(), np.full((W, 2), 0.01), one.copy(),
-                  one.copy(), one.copy(), one.copy(), np.full(W, K - 1, np.int64),
+    rot = np.broadcast_to(np.eye(3), (W, P, 3, 3)).copy()
+    wrapped_paths(points, np.ones((P, K), np.bool_), rot, np.zeros((W, P, 3)), one.copy(),
+                  np.full((W, 2), 0.01), one.copy(), one.copy(), one.copy(), one.copy(),
+                  np.full(W, K - 1, np.int64),
                   np.ones(W, np.bool_), np.full(E, -1, np.int64), False,
                   np.empty((P, E), np.int64), np.empty((P, E, 3)), np.empty((P, E, 3)),
                   np.empty((P, E)), np.empty((P, W), np.bool_), np.empty(P, np.int64),
