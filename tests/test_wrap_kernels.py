@@ -122,3 +122,181 @@ def test_loading_the_kernels_makes_auto_use_them():
             "print(before, load_compiled_kernels(), "
             "_compiled.kernel_module('_cylinder_kernel') is not None)\n")
     assert run_python(code, MUSCLEOPT_WRAP_KERNELS="auto") == "True True True"
+
+
+# -- the compiled path (_path_kernel.py) ----------------------------------------------
+
+PATH_FIELDS = ("length", "wrapped", "r1", "r2", "wrap_length", "iterations", "sequence",
+               "positions", "ground_positions")
+
+
+def _cylinder(name, radius, quadrant, translation=(0.0, 0.0, 0.0)):
+    from muscleopt.model.description import Source, Transform, WrapObject
+    from muscleopt.paths.wrapping.cylinder import CylinderDimensions
+
+    return WrapObject(name, "WrapCylinder", "ground",
+                      Transform(np.eye(3), np.array(translation, float)), True, quadrant,
+                      CylinderDimensions(radius, 0.2), Source("test"))
+
+
+def _path_wrap(wrap_object, path_range=(-1, -1)):
+    from muscleopt.model.description import PathWrap, Source
+
+    return PathWrap(wrap_object.name, "hybrid", path_range, Source("test"))
+
+
+def _rotations(rng, count, tilt):
+    """Rotations (count, 3, 3) about random axes by up to ``tilt`` radians."""
+    axis = rng.normal(size=(count, 3))
+    axis /= np.linalg.norm(axis, axis=1)[:, None]
+    angle = rng.uniform(-tilt, tilt, count)
+    k = np.zeros((count, 3, 3))
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+    k -= k.transpose(0, 2, 1)
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+
+
+def _sphere(name, radius, quadrant, translation=(0.0, 0.0, 0.0)):
+    from muscleopt.model.description import Source, Transform, WrapObject
+    from muscleopt.paths.wrapping.sphere import SphereDimensions
+
+    return WrapObject(name, "WrapSphere", "ground",
+                      Transform(np.eye(3), np.array(translation, float)), True, quadrant,
+                      SphereDimensions(radius), Source("test"))
+
+
+_A = _cylinder("a", 0.015, "-x")
+_B = _cylinder("b", 0.02, "all", (0.0, 0.01, 0.02))
+_SMALL = _cylinder("small", 0.012, "+x")
+_BIG = _cylinder("big", 0.05, "all", (0.03, 0.0, 0.0))
+PATH_CASES = {
+    "one": [(_A, _path_wrap(_A))],
+    "one, range": [(_B, _path_wrap(_B, (2, 5)))],
+    "two": [(_A, _path_wrap(_A)), (_B, _path_wrap(_B))],
+    # The second often holds an end point (INSIDE_RADIUS): the first two swap.
+    "swap": [(_SMALL, _path_wrap(_SMALL)), (_BIG, _path_wrap(_BIG))],
+    # One object twice (no segment between its own points), and a range
+    # (5, 6) often without an active point (the search ends for that pose).
+    "three": [(_A, _path_wrap(_A, (1, 4))), (_B, _path_wrap(_B)), (_A, _path_wrap(_A, (5, 6)))],
+}
+_S = _sphere("s", 0.02, "all", (0.0, 0.01, 0.02))
+_BIG_S = _sphere("big s", 0.05, "-y", (0.03, 0.0, 0.0))
+PATH_CASES.update({
+    "cylinder and sphere": [(_A, _path_wrap(_A)), (_S, _path_wrap(_S))],
+    "sphere swap": [(_SMALL, _path_wrap(_SMALL)), (_BIG_S, _path_wrap(_BIG_S))],
+})
+
+
+@pytest.mark.parametrize("case", PATH_CASES)
+@pytest.mark.parametrize("opensim_cache", [True, False])
+def test_the_compiled_path_is_the_numpy_path_bit_for_bit(monkeypatch, case, opensim_cache):
+    """Every field of compute_wrapped_path, with tilted frames per pose:
+    passes, the swap, stale ground locations, ranges, inactive points."""
+    from muscleopt.paths.wrapping.path import compute_wrapped_path
+
+    rng = np.random.default_rng(29)
+    P, K = 3000, 6
+    side = np.where(np.arange(K) % 2, 1.0, -1.0)
+    points = rng.uniform(-0.03, 0.03, (P, K, 3))
+    points[..., 0] += side * 0.06
+    points[..., 2] = np.linspace(-0.04, 0.04, K) + rng.uniform(-0.01, 0.01, (P, K))
+    active = rng.uniform(size=(P, K)) > 0.2
+    wraps = PATH_CASES[case]
+    frames = [(_rotations(rng, P, 0.4), np.broadcast_to(w.placement.translation, (P, 3)))
+              for w, _ in wraps]
+    monkeypatch.setenv(_compiled.POLICY_VARIABLE, "numpy")
+    theirs = compute_wrapped_path(points, active, wraps, frames, opensim_cache)
+    monkeypatch.setenv(_compiled.POLICY_VARIABLE, "compiled")
+    ours = compute_wrapped_path(points, active, wraps, frames, opensim_cache)
+    for field in PATH_FIELDS:
+        a, b = getattr(theirs, field), getattr(ours, field)
+        assert a.dtype == b.dtype and a.shape == b.shape, field
+        assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), field
+        if a.dtype.kind == "f":
+            assert np.array_equal(np.signbit(a), np.signbit(b)), field
+    # Not trivial: many poses wrap; with several wraps, several passes.
+    assert theirs.wrapped.any(axis=1).mean() > 0.3
+    if len(wraps) > 1:
+        assert theirs.iterations.max() >= 3
+
+
+def test_the_path_kernel_is_routed_only_with_compiled_surfaces(monkeypatch):
+    from muscleopt.paths.wrapping import _path_kernel, path
+
+    monkeypatch.setenv(_compiled.POLICY_VARIABLE, "compiled")
+    assert _path_kernel.surface_code(_A) == _path_kernel.CYLINDER
+    assert {"WrapCylinder", "WrapSphere"} <= set(_path_kernel.COMPILED_SURFACES)
+    points = np.zeros((2, 2, 3))
+    points[:, 1] = 1.0
+    frames = [(np.eye(3), np.zeros(3))]
+    assert path._compiled_path(points, np.ones((2, 2), bool), PATH_CASES["one"], frames,
+                               True) is not None
+    monkeypatch.setitem(_path_kernel.COMPILED_SURFACES, "WrapCylinder", None)
+    assert path._compiled_path(points, np.ones((2, 2), bool), PATH_CASES["one"], frames,
+                               True) is None
+    monkeypatch.setenv(_compiled.POLICY_VARIABLE, "numpy")
+    assert _compiled.kernel_module("_path_kernel") is None
+
+
+def test_the_path_kernel_is_compiled_with_the_surface_kernels_here():
+    """numba's cache sees only the kernel's own file: the fingerprint of the
+    surface kernels compiled in must be today's."""
+    from muscleopt.paths.wrapping import _path_kernel
+
+    _path_kernel.warm_up()
+    assert _path_kernel.built_with() == _path_kernel._FINGERPRINT
+
+
+def test_the_compiled_path_takes_the_first_of_equal_changes(monkeypatch):
+    """OpenSim keeps the first segment among equal path-length changes
+    (strict <): the path A, B, A, B has two identical segments A->B, both a
+    potential wrap (WRAPPED) of a +x cylinder with A, B on its -x side."""
+    from muscleopt.paths.wrapping.path import compute_wrapped_path
+
+    rng = np.random.default_rng(5)
+    P = 500
+    a = np.array([-0.05, -0.05, -0.03]) + rng.uniform(-0.01, 0.01, (P, 3))
+    b = np.array([-0.05, 0.05, 0.03]) + rng.uniform(-0.01, 0.01, (P, 3))
+    points = np.stack([a, b, a, b], axis=1)
+    wrap = _cylinder("c", 0.02, "+x")
+    wraps = [(wrap, _path_wrap(wrap))]
+    frames = [(np.eye(3), np.zeros(3))]
+    monkeypatch.setenv(_compiled.POLICY_VARIABLE, "numpy")
+    theirs = compute_wrapped_path(points, np.ones((P, 4), bool), wraps, frames)
+    monkeypatch.setenv(_compiled.POLICY_VARIABLE, "compiled")
+    ours = compute_wrapped_path(points, np.ones((P, 4), bool), wraps, frames)
+    assert np.array_equal(theirs.sequence, ours.sequence)
+    assert np.array_equal(theirs.length, ours.length)
+    # Many poses wrap the first A->B (the tangent points right after point 0).
+    assert (theirs.sequence[:, 1] == 4).mean() > 0.3
+
+
+@pytest.mark.parametrize("quadrant", ["all", "x", "-x", "y", "-y", "z", "-z"])
+def test_the_compiled_sphere_is_the_numpy_sphere_bit_for_bit(quadrant):
+    """_sphere_kernel.wrap_segment row by row against sphere.py, with lines
+    through the centre (NaN points), zero and negative-zero coordinates, and
+    equal end points."""
+    from muscleopt.paths.wrapping import sphere
+    from muscleopt.paths.wrapping._common import WrapResult, empty_result, parse_quadrant
+    from muscleopt.paths.wrapping._sphere_kernel import wrap_segment
+
+    axis, sign = parse_quadrant(quadrant)
+    for seed in (1, 2):
+        rng = np.random.default_rng(seed)
+        p1, p2 = cylinder_segments(seed)
+        p1[1000:1200] = -p2[1000:1200] * rng.uniform(0.5, 2.0, (200, 1))  # through the centre
+        theirs = sphere.wrap_sphere(p1, p2, 0.03, quadrant)
+        out = empty_result(p1.shape[0])
+        for i in range(p1.shape[0]):
+            status, r1, r2, length, has_path = wrap_segment(
+                tuple(p1[i]), tuple(p2[i]), np.array([0.03]), axis, sign, 0, False)
+            out["status"][i] = status
+            if has_path:
+                out["r1"][i], out["r2"][i], out["length"][i] = r1, r2, length
+                out["has_path"][i] = True
+        ours = WrapResult(**out)
+        assert same_results(theirs, ours) == [], seed
+        assert ours.wrapped.sum() > 300
+    if sign:
+        assert set(np.unique(theirs.status)) >= {0, 1, 2, 3}
