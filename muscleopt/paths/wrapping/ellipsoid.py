@@ -21,6 +21,7 @@ import numpy as np
 from ._common import (EPS, INSIDE_RADIUS, MANDATORY_WRAP, ROUNDOFF_ERROR, WrapResult,
                       cross, dot, dsign, empty_result, norm, normalize_or_zero,
                       parse_quadrant, size_tag)
+from ._compiled import kernel_module
 
 _MU_BLEND_MIN = 0.7073      # below: 100% fan
 _MU_BLEND_MAX = 0.9         # above: 100% Frans
@@ -60,6 +61,12 @@ def wrap_ellipsoid(p1, p2, dimensions, quadrant: str = "all", method: str = "hyb
     p1 = np.asarray(p1, float)
     p2 = np.asarray(p2, float)
     out = empty_result(p1.shape[0])
+    compiled = kernel_module("_ellipsoid_kernel")
+    if compiled is not None:  # the same arithmetic segment by segment (_ellipsoid_kernel.py)
+        compiled.wrap_ellipsoid_rows(np.ascontiguousarray(p1), np.ascontiguousarray(p2), dims,
+                                     axis, sign, compiled.METHODS[method], True, out["status"],
+                                     out["r1"], out["r2"], out["length"], out["has_path"])
+        return WrapResult(**out)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         _compute(p1, p2, dims, axis, sign, method, out)
     return WrapResult(**out)
@@ -465,6 +472,8 @@ def _distance_on_ellipsoid(r1, r2, a, vs, vs4, far_side, factor):
     """WrapEllipsoid::CalcDistanceOnEllipsoid: length of the polyline of the
     plane's cut of the ellipsoid from r1 to r2 (rays from a point a0 of the
     plane at equal angle steps, N = int(|r1 r2| / 1 mm) pieces, at most 499).
+    The pieces are summed one after another, as OpenSim does (a row's sum
+    does not depend on the other rows of the call).
 
     Returns (length, second point, second-to-last point, number of points),
     all scaled as the inputs."""
@@ -477,12 +486,14 @@ def _distance_on_ellipsoid(r1, r2, a, vs, vs4, far_side, factor):
     long_ = np.flatnonzero(~(chord < _SEGMENT))
     for start in range(0, long_.size, _CHUNK):
         j = long_[start:start + _CHUNK]
+        m = j.size
+        rows = np.arange(m)
         segs = np.minimum((chord[j] / _SEGMENT).astype(np.int64), _MAX_SEGMENTS)
         # a0: where the plane meets the coordinate axis most normal to it.
         imax = np.argmax(np.abs(vs[j]), axis=1)
-        mu = -vs4[j] / np.take_along_axis(vs[j], imax[:, None], axis=1)[:, 0]
-        a0 = np.zeros((j.size, 3))
-        a0[np.arange(j.size), imax] = mu
+        mu = -vs4[j] / vs[j][rows, imax]
+        a0 = np.zeros((m, 3))
+        a0[rows, imax] = mu
         ar1, _ = normalize_or_zero(r1[j] - a0)
         ar2, _ = normalize_or_zero(r2[j] - a0)
         phi0 = np.arccos(dot(ar1, ar2))
@@ -490,27 +501,29 @@ def _distance_on_ellipsoid(r1, r2, a, vs, vs4, far_side, factor):
         vsz, _ = normalize_or_zero(cross(ar1, ar2))
         vsy = cross(vsz, ar1)
         top = int(segs.max())
-        steps = np.arange(1, top)                                 # interior points 1..N-1
-        phi = steps[None, :] * dphi[:, None]
-        ray = (np.cos(phi)[..., None] * ar1[:, None, :]
-               + np.sin(phi)[..., None] * vsy[:, None, :])         # (m, 498, 3)
-        f1 = ray / a
-        f2 = a0 / a
-        aa = np.sum(f1 * f1, axis=2)
-        bb = 2.0 * np.einsum("mki,mi->mk", f1, f2)
-        cc = np.sum(f2 * f2, axis=1)[:, None] - 1.0
+        # (point, row) arrays of each coordinate: interior points 1..N-1.
+        phi = np.arange(1, top)[:, None] * dphi
+        cos, sin = np.cos(phi), np.sin(phi)
+        ray = [cos * ar1[:, k] + sin * vsy[:, k] for k in range(3)]
+        f1 = [ray[k] / a[k] for k in range(3)]
+        aa = (f1[0] * f1[0] + f1[1] * f1[1]) + f1[2] * f1[2]
+        # a0 is zero but on axis imax: f1 . f2 and f2 . f2 have one term.
+        f2 = mu / a[imax]
+        bb = 2.0 * (np.take_along_axis(np.stack(f1), imax[None, None, :], axis=0)[0] * f2)
+        cc = f2 * f2 - 1.0
         mu3 = (-bb + np.sqrt(bb * bb - 4.0 * aa * cc)) / (2.0 * aa)
-        pts = np.empty((j.size, top + 1, 3))
-        pts[:, 0] = r1[j]
-        pts[:, 1:top] = a0[:, None, :] + mu3[..., None] * ray
-        rows = np.arange(j.size)
-        pts[rows, segs] = r2[j]                                   # last point at index N
-        pieces = norm(np.diff(pts, axis=1))                      # (m, top)
-        used = np.arange(top)[None, :] < segs[:, None]
-        length[j] = np.where(used, pieces, 0.0).sum(axis=1)
+        pts = np.empty((3, top + 1, m))
+        for k in range(3):
+            pts[k, 0] = r1[j, k]
+            pts[k, 1:top] = a0[:, k] + mu3 * ray[k]
+            pts[k, segs, rows] = r2[j, k]                        # last point at index N
+        d = np.diff(pts, axis=1)                                 # (3, top, m)
+        pieces = np.sqrt((d[0] * d[0] + d[2] * d[2]) + d[1] * d[1])
+        pieces[np.arange(top)[:, None] >= segs] = 0.0
+        length[j] = pieces.sum(axis=0)                           # in order, point by point
         npts[j] = segs + 1
-        w1[j] = pts[:, 1]
-        w2[j] = pts[rows, segs - 1]
+        w1[j] = pts[:, 1].T
+        w2[j] = pts[:, segs - 1, rows].T
     return length, w1, w2, npts
 
 
