@@ -212,34 +212,116 @@ def _closest_point(a, dsum, dims, p, special_axis):
 
 # -- the wrapping plane (wrapLine's "COMPUTE WRAPPING PLANE") --
 
+_FAN = _NUM_FAN_SAMPLES - 2      # samples k = 1 .. 298
+_SCALAR_TAIL = 8                 # Newton's last unconverged samples: one by one
+
+
 @_jit
-def _fan_blade_sum(r1, r1r2, a, dsum, dims, prev):
+def _newton_step(t, au, bv, cw, A2, B2, C2):
+    """One evaluation of _closest_general's Newton: (converged, next t)."""
+    P, Q, R = t + A2, t + B2, t + C2
+    P2, Q2, R2 = P * P, Q * Q, R * R
+    f = P2 * Q2 * R2 - au * Q2 * R2 - bv * P2 * R2 - cw * P2 * Q2
+    PQ, PR, QR = P * Q, P * R, Q * R
+    fp = PQ * R * ((QR + PR) + PQ)
+    fp = fp - au * QR * (Q + R)
+    fp = fp - bv * PR * (P + R)
+    fp = fp - cw * PQ * (P + Q)
+    fp = fp * 2.0
+    conv = abs(f) < 1e-09
+    return conv, (t if conv else t - f / fp)
+
+
+@_jit
+def _fan_blade_sum(r1, r1r2, a, dsum, dims, prev, work):
     """ellipsoid._fan_blade_sum for one segment; ``prev``: the Frans point of
-    the x plane (a failed closest-point search keeps the previous point)."""
-    sx = sy = sz = 0.0
-    for k in range(1, _NUM_FAN_SAMPLES - 1):
-        tt = k / _NUM_FAN_SAMPLES
-        q = (r1[0] + tt * r1r2[0], r1[1] + tt * r1r2[1], r1[2] + tt * r1r2[2])
-        c, ok = _closest_point(a, dsum, dims, q, -1)
-        if ok:
-            prev = c
-        else:
-            c = prev
-        dx, dy, dz = c[0] - q[0], c[1] - q[1], c[2] - q[2]
+    the x plane (a failed closest-point search keeps the previous point).
+    ``work``: a (15, 298) scratch array.
+
+    The samples' Newton iterations run side by side (passes over the samples
+    that the compiler vectorizes; a converged sample's t stays, being
+    re-evaluated to the same converged f), each sample's iterates exactly
+    those of _closest_general; the few that need more passes finish one by
+    one. Then the unit vectors are summed in sample order."""
+    A2, B2, C2 = a[0] * a[0], a[1] * a[1], a[2] * a[2]
+    amax = max(max(a[0], a[1]), a[2])
+    us, vs_, ws, ts, aus, bvs, cws, okf, spec = (work[0], work[1], work[2], work[3], work[4],
+                                                 work[5], work[6], work[7], work[8])
+    for i in range(_FAN):
+        tt = (i + 1) / _NUM_FAN_SAMPLES
+        u = r1[0] + tt * r1r2[0]
+        v = r1[1] + tt * r1r2[1]
+        w = r1[2] + tt * r1r2[2]
+        us[i], vs_[i], ws[i] = u, v, w
+        inside = (u / a[0]) ** 2 + (v / a[1]) ** 2 + (w / a[2]) ** 2 < 1.0
+        ts[i] = 0.0 if inside else amax * np.sqrt(u * u + v * v + w * w)
+        aus[i], bvs[i], cws[i] = A2 * u * u, B2 * v * v, C2 * w * w
+        spec[i] = 1.0 if ((abs(u) <= ROUNDOFF_ERROR) or (abs(v) <= ROUNDOFF_ERROR)
+                          or (abs(w) <= ROUNDOFF_ERROR)) else 0.0
+    passes = 0
+    while passes < 64:
+        passes += 1
+        left = 0
+        for i in range(_FAN):
+            conv, ts[i] = _newton_step(ts[i], aus[i], bvs[i], cws[i], A2, B2, C2)
+            okf[i] = 1.0 if conv else 0.0
+            left += 0 if conv else 1
+        if left <= _SCALAR_TAIL:
+            break
+    if left:
+        for i in range(_FAN):
+            if okf[i] == 0.0:
+                t = ts[i]
+                conv = False
+                for _ in range(passes, 64):
+                    conv, t = _newton_step(t, aus[i], bvs[i], cws[i], A2, B2, C2)
+                    if conv:
+                        break
+                ts[i] = t
+                okf[i] = 1.0 if conv else 0.0
+    # The closest points and unit vectors (vectorized), then the special
+    # samples (on a coordinate plane: 2-D cases; failed: the previous point).
+    cx, cy, cz, ex, ey, ez = work[9], work[10], work[11], work[12], work[13], work[14]
+    special = 0
+    for i in range(_FAN):
+        u, v, w, t = us[i], vs_[i], ws[i], ts[i]
+        x, y, z = A2 * u / (t + A2), B2 * v / (t + B2), C2 * w / (t + C2)
+        cx[i], cy[i], cz[i] = x, y, z
+        dx, dy, dz = x - u, y - v, z - w
         mag = np.sqrt((dx * dx + dz * dz) + dy * dy)
-        if mag >= EPS:
-            dx, dy, dz = dx / mag, dy / mag, dz / mag
-        else:
-            dx = dy = dz = 0.0
-        if k == 1:
-            sx, sy, sz = dx, dy, dz
-        else:
-            sx, sy, sz = sx + dx, sy + dy, sz + dz
+        good = mag >= EPS
+        ex[i] = dx / mag if good else 0.0
+        ey[i] = dy / mag if good else 0.0
+        ez[i] = dz / mag if good else 0.0
+        special += 1 if (spec[i] != 0.0 or okf[i] == 0.0) else 0
+    if special:
+        for i in range(_FAN):
+            u, v, w = us[i], vs_[i], ws[i]
+            if spec[i] != 0.0:
+                c, ok = _closest_point(a, dsum, dims, (u, v, w), -1)
+            else:
+                c, ok = (cx[i], cy[i], cz[i]), okf[i] != 0.0
+            if ok:
+                prev = c
+                if spec[i] == 0.0:
+                    continue
+            else:
+                c = prev
+            cx[i], cy[i], cz[i] = c
+            dx, dy, dz = c[0] - u, c[1] - v, c[2] - w
+            mag = np.sqrt((dx * dx + dz * dz) + dy * dy)
+            if mag >= EPS:
+                ex[i], ey[i], ez[i] = dx / mag, dy / mag, dz / mag
+            else:
+                ex[i] = ey[i] = ez[i] = 0.0
+    sx, sy, sz = ex[0], ey[0], ez[0]
+    for i in range(1, _FAN):
+        sx, sy, sz = sx + ex[i], sy + ey[i], sz + ez[i]
     return (sx, sy, sz)
 
 
 @_jit
-def _wrapping_plane_point(p1p2, r1, r2, a, dsum, dims, method):
+def _wrapping_plane_point(p1p2, r1, r2, a, dsum, dims, method, work):
     """ellipsoid._wrapping_plane_point (with _fan) for one segment:
     (c1, fan_weight, r1, r2)."""
     r1r2 = _sub(r2, r1)
@@ -289,7 +371,7 @@ def _wrapping_plane_point(p1p2, r1, r2, a, dsum, dims, method):
         if method == HYBRID and mu_b < _MU_BLEND_MAX:
             # _fan: the unit vectors from r1->r2 to their closest points.
             mid = _add(r1, _scale(0.5, r1r2))
-            v_sum, _ = _unit_or_zero(_fan_blade_sum(r1, r1r2, a, dsum, dims, t_c10))
+            v_sum, _ = _unit_or_zero(_fan_blade_sum(r1, r1r2, a, dsum, dims, t_c10, work))
             tip = _add(mid, v_sum)
             projected, ok = _closest_point(a, dsum, dims, tip, -1)
             if mu_b <= _MU_BLEND_MIN:
@@ -537,7 +619,8 @@ def wrap_segment(p1, p2, dims, axis, sign, method, single_wrap):
         return NO_WRAP, _NAN3, _NAN3, 0.0, False
     r1 = _add(p2, _scale(l1, p1p2))
     r2 = _add(p2, _scale(l2, p1p2))
-    c1, fan_weight, r1, r2 = _wrapping_plane_point(p1p2, r1, r2, a, dsum, dims, method)
+    work = np.empty((15, _FAN)) if method == HYBRID else np.empty((15, 0))
+    c1, fan_weight, r1, r2 = _wrapping_plane_point(p1p2, r1, r2, a, dsum, dims, method, work)
 
     if sign != 0:
         # Constrained: flip c1 to the active side, pulled towards the
