@@ -608,7 +608,41 @@ def _newton_block(t, done, au, bv, cw, A2, B2, C2):
     tt = t.copy()
     idx = None                     # rows of the block still in the arrays (None: all)
     conv = cbuf
-    for it in range(64):
+    start = 0
+    if not tt.any():
+        # Every point inside: the first evaluation, at t = 0, has scalar P, Q, R
+        # (the same operations on fewer arrays).
+        start = 1
+        f, tmp, fp = buf[:3]
+        P, Q, R = 0.0 + A2, 0.0 + B2, 0.0 + C2
+        P2, Q2, R2 = P * P, Q * Q, R * R
+        np.multiply(au, Q2, out=tmp)
+        np.multiply(tmp, R2, out=tmp)
+        np.subtract(P2 * Q2 * R2, tmp, out=f)
+        np.multiply(bv, P2, out=tmp)
+        np.multiply(tmp, R2, out=tmp)
+        np.subtract(f, tmp, out=f)
+        np.multiply(cw, P2, out=tmp)
+        np.multiply(tmp, Q2, out=tmp)
+        np.subtract(f, tmp, out=f)
+        np.abs(f, out=tmp)
+        np.less(tmp, 1e-09, out=cbuf)
+        if cbuf.all():
+            start = 64
+        PQ, PR, QR = P * Q, P * R, Q * R
+        np.multiply(au, QR, out=tmp)
+        np.multiply(tmp, Q + R, out=tmp)
+        np.subtract(PQ * R * ((QR + PR) + PQ), tmp, out=fp)
+        np.multiply(bv, PR, out=tmp)
+        np.multiply(tmp, P + R, out=tmp)
+        np.subtract(fp, tmp, out=fp)
+        np.multiply(cw, PQ, out=tmp)
+        np.multiply(tmp, P + Q, out=tmp)
+        np.subtract(fp, tmp, out=fp)
+        np.multiply(fp, 2.0, out=fp)
+        np.divide(f, fp, out=f)
+        np.subtract(tt, f, out=tt, where=np.logical_not(cbuf, out=nbuf))
+    for it in range(start, 64):
         k = tt.size
         P, Q, R, P2, Q2, R2, f, tmp, PQ, PR, QR, fp = buf[:, :k]
         conv = cbuf[:k]
