@@ -285,7 +285,10 @@ def _fan_blade_sum(r1, r1r2, a, dims, t_c1):
             d /= mag
             if bad is not None:
                 d[bad] = 0.0
-            acc.append(np.add.accumulate(d, axis=0)[-1])     # samples in order
+            # samples in order (a reduce over axis 0 adds rows in order, but a
+            # single column is summed pairwise)
+            acc.append(np.add.reduce(d, axis=0) if d.shape[1] > 1
+                       else np.add.accumulate(d, axis=0)[-1])
         total[s:e, 0], total[s:e, 1], total[s:e, 2] = acc
     return total
 
@@ -585,7 +588,10 @@ def _closest_general_xyz(a, u, v, w):
     converged points frozen rather than removed each step)."""
     A2, B2, C2 = a * a
     inside = (u / a[0]) ** 2 + (v / a[1]) ** 2 + (w / a[2]) ** 2 < 1.0
-    t = np.where(inside, 0.0, a.max() * np.sqrt(u * u + v * v + w * w))
+    if inside.all():  # the fan's samples: between the line's entry and exit
+        t = np.zeros(inside.shape)
+    else:
+        t = np.where(inside, 0.0, a.max() * np.sqrt(u * u + v * v + w * w))
     au, bv, cw = A2 * u * u, B2 * v * v, C2 * w * w
     flat_t = t.reshape(-1)
     done = np.zeros(flat_t.size, bool)
@@ -723,17 +729,21 @@ def _closest_point_on_ellipse(a, b, u, v):
     t = np.where(inside, 0.0, max(a, b) * np.sqrt(u * u + v * v))
     todo = np.flatnonzero(~near_x & ~near_y)
     t_used = t.copy()
+    # Compact copies of the points still iterating (rows leave when they converge).
+    tt, au, bv = t[todo], a2u2[todo], b2v2[todo]
     for _ in range(64):
         if todo.size == 0:
             break
-        tt = t[todo]
-        t_used[todo] = tt
         P, Q = tt + a2, tt + b2
-        f = P * P * Q * Q - a2u2[todo] * Q * Q - b2v2[todo] * P * P
+        f = P * P * Q * Q - au * Q * Q - bv * P * P
         go = ~(np.abs(f) < 1e-09)
-        fp = 2.0 * (P * Q * (P + Q) - a2u2[todo] * Q - b2v2[todo] * P)
-        t[todo[go]] = tt[go] - f[go] / fp[go]
-        todo = todo[go]
+        fp = 2.0 * (P * Q * (P + Q) - au * Q - bv * P)
+        if go.all():
+            t_used[todo] = tt
+            tt = tt - f / fp
+            continue
+        t_used[todo] = tt
+        todo, tt, au, bv = todo[go], tt[go] - f[go] / fp[go], au[go], bv[go]
     x[:] = a2 * u / (t_used + a2)
     y[:] = b2 * v / (t_used + b2)
     # Near the y axis (u = 0).
