@@ -285,12 +285,18 @@ def _fan_blade_sum(r1, r1r2, a, dims, t_c1):
             d /= mag
             if bad is not None:
                 d[bad] = 0.0
-            # samples in order (a reduce over axis 0 adds rows in order, but a
-            # single column is summed pairwise)
-            acc.append(np.add.reduce(d, axis=0) if d.shape[1] > 1
-                       else np.add.accumulate(d, axis=0)[-1])
+            acc.append(_sum_in_order(d))
         total[s:e, 0], total[s:e, 1], total[s:e, 2] = acc
     return total
+
+
+def _sum_in_order(x):
+    """x (k, m) summed over k one term after another, x[0] + x[1] + ...: a
+    reduce over the first axis does that for m > 1, but sums a single column
+    pairwise (another rounding); accumulate always adds in order."""
+    if x.shape[1] > 1:
+        return np.add.reduce(x, axis=0)
+    return np.add.accumulate(x, axis=0)[-1]
 
 
 def _tangent_point(pe, r, p, a, vs, vs4):
@@ -523,7 +529,7 @@ def _distance_on_ellipsoid(r1, r2, a, vs, vs4, far_side, factor):
         d = np.diff(pts, axis=1)                                 # (3, top, m)
         pieces = np.sqrt((d[0] * d[0] + d[2] * d[2]) + d[1] * d[1])
         pieces[np.arange(top)[:, None] >= segs] = 0.0
-        length[j] = pieces.sum(axis=0)                           # in order, point by point
+        length[j] = _sum_in_order(pieces)
         npts[j] = segs + 1
         w1[j] = pts[:, 1].T
         w2[j] = pts[:, segs - 1, rows].T
