@@ -10,6 +10,10 @@ segments and prints its time and the largest difference of r1, r2 and length.
 
     .venv/bin/python benchmarks/bench_wrapping.py [--n 1000] [--compare /tmp/old/wrapping]
 
+``--ellipsoid-compiled``: also the compiled kernel (numba, _ellipsoid_kernel)
+on the same segments, checked equal to the numpy code bit for bit (its
+start-up printed on its own).
+
 ``--cylinder``: the cylinder's µs per segment (one and several wraps in the
 path: the tangent-point sliding), numpy code and compiled kernel (numba,
 issue 29) on the same segments, checked equal bit for bit. ``--lengths``:
@@ -161,6 +165,7 @@ def main() -> None:
     parser.add_argument("--cylinder", action="store_true")
     parser.add_argument("--lengths", action="store_true")
     parser.add_argument("--poses", type=int, default=2000)
+    parser.add_argument("--ellipsoid-compiled", action="store_true")
     args = parser.parse_args()
     if args.cylinder or args.lengths:
         start_compiled()
@@ -170,13 +175,19 @@ def main() -> None:
             bench_lengths(args.poses, args.reps)
         return
     other = load_copy(args.compare) if args.compare else None
+    if args.ellipsoid_compiled:
+        start_compiled()
     p1, p2 = segments(args.n)
     for method in ("hybrid", "midpoint", "axial"):
         for quadrant in ("all", "+x"):
             call = (p1, p2, DIMS, quadrant, method)
-            result = wrap_ellipsoid(*call)
+            result = with_policy("numpy", wrap_ellipsoid, *call)
             line = (f"{method:9s} {quadrant:4s} N={args.n} wrapped={int(result.has_path.sum()):5d}"
-                    f"  {best_ms(wrap_ellipsoid, call, args.reps):8.1f} ms")
+                    f"  {best_cpu('numpy', wrap_ellipsoid, call, args.reps) * 1e3:8.1f} ms")
+            if args.ellipsoid_compiled:
+                fast = best_cpu("compiled", wrap_ellipsoid, call, args.reps) * 1e3
+                same = max_difference(result, with_policy("compiled", wrap_ellipsoid, *call)) == 0
+                line += f"  compiled {fast:7.1f} ms (same bits: {same})"
             if other is not None:
                 line += (f"  copy {best_ms(other, call, args.reps):8.1f} ms"
                          f"  max |diff| {max_difference(result, other(*call)):.1e} m")
