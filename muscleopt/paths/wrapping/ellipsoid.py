@@ -30,7 +30,7 @@ _SV_BOUNDARY_BLEND = 0.3
 _TINY = 1e-8                # ELLIPSOID_TINY, calcTangentPoint's ssq target
 _SEGMENT = 0.001            # CalcDistanceOnEllipsoid desiredSegLength (m)
 _MAX_SEGMENTS = 499
-_CHUNK = 1024               # rows per block of the surface polyline (memory)
+_CHUNK = 256                # rows per block of the surface polyline
 _NEWTON_BLOCK = 8192        # points per block of the closest-point Newton (cache)
 _FAN_BLOCK = 16384          # fan sample points per block (cache)
 _D4 = np.arange(4)
@@ -493,11 +493,16 @@ def _distance_on_ellipsoid(r1, r2, a, vs, vs4, far_side, factor):
     w2 = r1.copy()
     npts = np.full(n, 2)
     long_ = np.flatnonzero(~(chord < _SEGMENT))
+    count = np.minimum((chord[long_] / _SEGMENT).astype(np.int64), _MAX_SEGMENTS)
+    # Rows of similar piece counts together: a block computes its longest row's
+    # count for every row (a row's sum does not depend on its block).
+    order = np.argsort(count, kind="stable")
+    long_, count = long_[order], count[order]
     for start in range(0, long_.size, _CHUNK):
         j = long_[start:start + _CHUNK]
         m = j.size
         rows = np.arange(m)
-        segs = np.minimum((chord[j] / _SEGMENT).astype(np.int64), _MAX_SEGMENTS)
+        segs = count[start:start + _CHUNK]
         # a0: where the plane meets the coordinate axis most normal to it.
         imax = np.argmax(np.abs(vs[j]), axis=1)
         mu = -vs4[j] / vs[j][rows, imax]
