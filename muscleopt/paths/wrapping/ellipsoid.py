@@ -21,6 +21,7 @@ import numpy as np
 from ._common import (EPS, INSIDE_RADIUS, MANDATORY_WRAP, ROUNDOFF_ERROR, WrapResult,
                       cross, dot, dsign, empty_result, norm, normalize_or_zero,
                       parse_quadrant, size_tag)
+from ._compiled import kernel_module
 
 _MU_BLEND_MIN = 0.7073      # below: 100% fan
 _MU_BLEND_MAX = 0.9         # above: 100% Frans
@@ -29,7 +30,7 @@ _SV_BOUNDARY_BLEND = 0.3
 _TINY = 1e-8                # ELLIPSOID_TINY, calcTangentPoint's ssq target
 _SEGMENT = 0.001            # CalcDistanceOnEllipsoid desiredSegLength (m)
 _MAX_SEGMENTS = 499
-_CHUNK = 1024               # rows per block of the surface polyline (memory)
+_CHUNK = 256                # rows per block of the surface polyline
 _NEWTON_BLOCK = 8192        # points per block of the closest-point Newton (cache)
 _FAN_BLOCK = 16384          # fan sample points per block (cache)
 _D4 = np.arange(4)
@@ -60,6 +61,12 @@ def wrap_ellipsoid(p1, p2, dimensions, quadrant: str = "all", method: str = "hyb
     p1 = np.asarray(p1, float)
     p2 = np.asarray(p2, float)
     out = empty_result(p1.shape[0])
+    compiled = kernel_module("_ellipsoid_kernel")
+    if compiled is not None:  # the same arithmetic segment by segment (_ellipsoid_kernel.py)
+        compiled.wrap_ellipsoid_rows(np.ascontiguousarray(p1), np.ascontiguousarray(p2), dims,
+                                     axis, sign, compiled.METHODS[method], True, out["status"],
+                                     out["r1"], out["r2"], out["length"], out["has_path"])
+        return WrapResult(**out)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         _compute(p1, p2, dims, axis, sign, method, out)
     return WrapResult(**out)
@@ -278,9 +285,18 @@ def _fan_blade_sum(r1, r1r2, a, dims, t_c1):
             d /= mag
             if bad is not None:
                 d[bad] = 0.0
-            acc.append(np.add.accumulate(d, axis=0)[-1])     # samples in order
+            acc.append(_sum_in_order(d))
         total[s:e, 0], total[s:e, 1], total[s:e, 2] = acc
     return total
+
+
+def _sum_in_order(x):
+    """x (k, m) summed over k one term after another, x[0] + x[1] + ...: a
+    reduce over the first axis does that for m > 1, but sums a single column
+    pairwise (another rounding); accumulate always adds in order."""
+    if x.shape[1] > 1:
+        return np.add.reduce(x, axis=0)
+    return np.add.accumulate(x, axis=0)[-1]
 
 
 def _tangent_point(pe, r, p, a, vs, vs4):
@@ -465,6 +481,8 @@ def _distance_on_ellipsoid(r1, r2, a, vs, vs4, far_side, factor):
     """WrapEllipsoid::CalcDistanceOnEllipsoid: length of the polyline of the
     plane's cut of the ellipsoid from r1 to r2 (rays from a point a0 of the
     plane at equal angle steps, N = int(|r1 r2| / 1 mm) pieces, at most 499).
+    The pieces are summed one after another, as OpenSim does (a row's sum
+    does not depend on the other rows of the call).
 
     Returns (length, second point, second-to-last point, number of points),
     all scaled as the inputs."""
@@ -475,14 +493,21 @@ def _distance_on_ellipsoid(r1, r2, a, vs, vs4, far_side, factor):
     w2 = r1.copy()
     npts = np.full(n, 2)
     long_ = np.flatnonzero(~(chord < _SEGMENT))
+    count = np.minimum((chord[long_] / _SEGMENT).astype(np.int64), _MAX_SEGMENTS)
+    # Rows of similar piece counts together: a block computes its longest row's
+    # count for every row (a row's sum does not depend on its block).
+    order = np.argsort(count, kind="stable")
+    long_, count = long_[order], count[order]
     for start in range(0, long_.size, _CHUNK):
         j = long_[start:start + _CHUNK]
-        segs = np.minimum((chord[j] / _SEGMENT).astype(np.int64), _MAX_SEGMENTS)
+        m = j.size
+        rows = np.arange(m)
+        segs = count[start:start + _CHUNK]
         # a0: where the plane meets the coordinate axis most normal to it.
         imax = np.argmax(np.abs(vs[j]), axis=1)
-        mu = -vs4[j] / np.take_along_axis(vs[j], imax[:, None], axis=1)[:, 0]
-        a0 = np.zeros((j.size, 3))
-        a0[np.arange(j.size), imax] = mu
+        mu = -vs4[j] / vs[j][rows, imax]
+        a0 = np.zeros((m, 3))
+        a0[rows, imax] = mu
         ar1, _ = normalize_or_zero(r1[j] - a0)
         ar2, _ = normalize_or_zero(r2[j] - a0)
         phi0 = np.arccos(dot(ar1, ar2))
@@ -490,27 +515,29 @@ def _distance_on_ellipsoid(r1, r2, a, vs, vs4, far_side, factor):
         vsz, _ = normalize_or_zero(cross(ar1, ar2))
         vsy = cross(vsz, ar1)
         top = int(segs.max())
-        steps = np.arange(1, top)                                 # interior points 1..N-1
-        phi = steps[None, :] * dphi[:, None]
-        ray = (np.cos(phi)[..., None] * ar1[:, None, :]
-               + np.sin(phi)[..., None] * vsy[:, None, :])         # (m, 498, 3)
-        f1 = ray / a
-        f2 = a0 / a
-        aa = np.sum(f1 * f1, axis=2)
-        bb = 2.0 * np.einsum("mki,mi->mk", f1, f2)
-        cc = np.sum(f2 * f2, axis=1)[:, None] - 1.0
+        # (point, row) arrays of each coordinate: interior points 1..N-1.
+        phi = np.arange(1, top)[:, None] * dphi
+        cos, sin = np.cos(phi), np.sin(phi)
+        ray = [cos * ar1[:, k] + sin * vsy[:, k] for k in range(3)]
+        f1 = [ray[k] / a[k] for k in range(3)]
+        aa = (f1[0] * f1[0] + f1[1] * f1[1]) + f1[2] * f1[2]
+        # a0 is zero but on axis imax: f1 . f2 and f2 . f2 have one term.
+        f2 = mu / a[imax]
+        bb = 2.0 * (np.take_along_axis(np.stack(f1), imax[None, None, :], axis=0)[0] * f2)
+        cc = f2 * f2 - 1.0
         mu3 = (-bb + np.sqrt(bb * bb - 4.0 * aa * cc)) / (2.0 * aa)
-        pts = np.empty((j.size, top + 1, 3))
-        pts[:, 0] = r1[j]
-        pts[:, 1:top] = a0[:, None, :] + mu3[..., None] * ray
-        rows = np.arange(j.size)
-        pts[rows, segs] = r2[j]                                   # last point at index N
-        pieces = norm(np.diff(pts, axis=1))                      # (m, top)
-        used = np.arange(top)[None, :] < segs[:, None]
-        length[j] = np.where(used, pieces, 0.0).sum(axis=1)
+        pts = np.empty((3, top + 1, m))
+        for k in range(3):
+            pts[k, 0] = r1[j, k]
+            pts[k, 1:top] = a0[:, k] + mu3 * ray[k]
+            pts[k, segs, rows] = r2[j, k]                        # last point at index N
+        d = np.diff(pts, axis=1)                                 # (3, top, m)
+        pieces = np.sqrt((d[0] * d[0] + d[2] * d[2]) + d[1] * d[1])
+        pieces[np.arange(top)[:, None] >= segs] = 0.0
+        length[j] = _sum_in_order(pieces)
         npts[j] = segs + 1
-        w1[j] = pts[:, 1]
-        w2[j] = pts[rows, segs - 1]
+        w1[j] = pts[:, 1].T
+        w2[j] = pts[:, segs - 1, rows].T
     return length, w1, w2, npts
 
 
@@ -572,7 +599,10 @@ def _closest_general_xyz(a, u, v, w):
     converged points frozen rather than removed each step)."""
     A2, B2, C2 = a * a
     inside = (u / a[0]) ** 2 + (v / a[1]) ** 2 + (w / a[2]) ** 2 < 1.0
-    t = np.where(inside, 0.0, a.max() * np.sqrt(u * u + v * v + w * w))
+    if inside.all():  # the fan's samples: between the line's entry and exit
+        t = np.zeros(inside.shape)
+    else:
+        t = np.where(inside, 0.0, a.max() * np.sqrt(u * u + v * v + w * w))
     au, bv, cw = A2 * u * u, B2 * v * v, C2 * w * w
     flat_t = t.reshape(-1)
     done = np.zeros(flat_t.size, bool)
@@ -595,7 +625,41 @@ def _newton_block(t, done, au, bv, cw, A2, B2, C2):
     tt = t.copy()
     idx = None                     # rows of the block still in the arrays (None: all)
     conv = cbuf
-    for it in range(64):
+    start = 0
+    if not tt.any():
+        # Every point inside: the first evaluation, at t = 0, has scalar P, Q, R
+        # (the same operations on fewer arrays).
+        start = 1
+        f, tmp, fp = buf[:3]
+        P, Q, R = 0.0 + A2, 0.0 + B2, 0.0 + C2
+        P2, Q2, R2 = P * P, Q * Q, R * R
+        np.multiply(au, Q2, out=tmp)
+        np.multiply(tmp, R2, out=tmp)
+        np.subtract(P2 * Q2 * R2, tmp, out=f)
+        np.multiply(bv, P2, out=tmp)
+        np.multiply(tmp, R2, out=tmp)
+        np.subtract(f, tmp, out=f)
+        np.multiply(cw, P2, out=tmp)
+        np.multiply(tmp, Q2, out=tmp)
+        np.subtract(f, tmp, out=f)
+        np.abs(f, out=tmp)
+        np.less(tmp, 1e-09, out=cbuf)
+        if cbuf.all():
+            start = 64
+        PQ, PR, QR = P * Q, P * R, Q * R
+        np.multiply(au, QR, out=tmp)
+        np.multiply(tmp, Q + R, out=tmp)
+        np.subtract(PQ * R * ((QR + PR) + PQ), tmp, out=fp)
+        np.multiply(bv, PR, out=tmp)
+        np.multiply(tmp, P + R, out=tmp)
+        np.subtract(fp, tmp, out=fp)
+        np.multiply(cw, PQ, out=tmp)
+        np.multiply(tmp, P + Q, out=tmp)
+        np.subtract(fp, tmp, out=fp)
+        np.multiply(fp, 2.0, out=fp)
+        np.divide(f, fp, out=f)
+        np.subtract(tt, f, out=tt, where=np.logical_not(cbuf, out=nbuf))
+    for it in range(start, 64):
         k = tt.size
         P, Q, R, P2, Q2, R2, f, tmp, PQ, PR, QR, fp = buf[:, :k]
         conv = cbuf[:k]
@@ -676,17 +740,21 @@ def _closest_point_on_ellipse(a, b, u, v):
     t = np.where(inside, 0.0, max(a, b) * np.sqrt(u * u + v * v))
     todo = np.flatnonzero(~near_x & ~near_y)
     t_used = t.copy()
+    # Compact copies of the points still iterating (rows leave when they converge).
+    tt, au, bv = t[todo], a2u2[todo], b2v2[todo]
     for _ in range(64):
         if todo.size == 0:
             break
-        tt = t[todo]
-        t_used[todo] = tt
         P, Q = tt + a2, tt + b2
-        f = P * P * Q * Q - a2u2[todo] * Q * Q - b2v2[todo] * P * P
+        f = P * P * Q * Q - au * Q * Q - bv * P * P
         go = ~(np.abs(f) < 1e-09)
-        fp = 2.0 * (P * Q * (P + Q) - a2u2[todo] * Q - b2v2[todo] * P)
-        t[todo[go]] = tt[go] - f[go] / fp[go]
-        todo = todo[go]
+        fp = 2.0 * (P * Q * (P + Q) - au * Q - bv * P)
+        if go.all():
+            t_used[todo] = tt
+            tt = tt - f / fp
+            continue
+        t_used[todo] = tt
+        todo, tt, au, bv = todo[go], tt[go] - f[go] / fp[go], au[go], bv[go]
     x[:] = a2 * u / (t_used + a2)
     y[:] = b2 * v / (t_used + b2)
     # Near the y axis (u = 0).
