@@ -78,7 +78,7 @@ def kernel_module(name: str):
     return _module(name)
 
 
-KERNELS = ("_cylinder_kernel", "_path_kernel")
+KERNELS = ("_cylinder_kernel", "_ellipsoid_kernel", "_path_kernel")
 
 
 def load_compiled_kernels() -> bool:

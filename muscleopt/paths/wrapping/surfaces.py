@@ -11,8 +11,10 @@ dimensions, its quadrant, the PathWrap's method ("hybrid", "midpoint",
 "axial") and whether it is the path's only wrap; it returns a WrapResult.
 ``independent_rows``: each segment's result is the same bit for bit whatever
 other segments share the call, so the path may wrap all the segments of a
-pass in one call (the ellipsoid's polyline sums its pieces over the call's
-longest row: not independent; the torus is not checked).
+pass in one call. The ellipsoid's rows are independent too since it sums
+its polyline in order (session 6), but it is left False: one call a segment
+skips the segments after a MANDATORY_WRAP, and its segments are costly (test2
+0.84 -> 0.88 s with True). The torus is not checked.
 
 Units: metres.
 """
