@@ -153,7 +153,12 @@ def _adjust_tangent_point(pt, r, w):
     """cylinder._adjust_tangent_point on one segment: (r, adjusted)."""
     pr, _ = _unit_or_zero(_sub(r, pt))
     rw, _ = _unit_or_zero(_sub(w, r))
-    if not (abs(np.arccos(pr[2]) - np.arccos(rw[2])) > _TANGENCY_THRESHOLD):
+    # |acos x - acos y| >= |x - y| on [-1, 1] (|acos'| >= 1): a difference of the
+    # cosines clear of the threshold (by far more than acos' rounding) decides
+    # as the angles would, without the two arccos (most of the sliding's steps).
+    x, y = pr[2], rw[2]
+    clear = abs(x) <= 1.0 and abs(y) <= 1.0 and abs(x - y) > _TANGENCY_THRESHOLD + 1e-9
+    if not clear and not (abs(np.arccos(x) - np.arccos(y)) > _TANGENCY_THRESHOLD):
         return r, False
     unit, mag = _unit_or_zero(_sub(pt, r))
     p1a = (r[0], r[1], r[2] + unit[2] * mag)
