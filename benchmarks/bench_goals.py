@@ -27,7 +27,6 @@ import os
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -43,39 +42,22 @@ GOALS = {"lengths": (5.0, 0.5, "µs/muscle-pose", False),
          "test2": (0.67, 0.45, "s", False)}
 
 
-def _best_cpu(function, reps: int) -> float:
-    best = float("inf")
-    for _ in range(reps):
-        started = time.process_time()
-        function()
-        best = min(best, time.process_time() - started)
-    return best
-
-
 def measure_lengths(reps: int) -> dict:
-    import numpy as np
-
-    from muscleopt.io import read_osim
-    from muscleopt.kinematics.skeleton import build_skeleton, coordinate_values
+    from bench_lengths import best_cpu
+    from bench_wrapping import rajagopal_wrapped_case
     from muscleopt.paths.length import musculotendon_lengths
-    from muscleopt.paths.moment_arms import independent_coordinates
     from muscleopt.paths.wrapping import load_compiled_kernels
 
     compiled = load_compiled_kernels()
-    model = read_osim(RAJAGOPAL)
-    skeleton = build_skeleton(model)
-    rng = np.random.default_rng(29)
-    given = {c: rng.uniform(*model.coordinates[c].range, POSES)
-             for c in independent_coordinates(skeleton)}
-    coordinates = coordinate_values(skeleton, given, POSES)
-    wrapped = [name for name, muscle in model.muscles.items() if muscle.wraps]
+    skeleton, coordinates, wrapped = rajagopal_wrapped_case(POSES)
     musculotendon_lengths(skeleton, coordinates, wrapped)  # first calls load the kernels' code
-    seconds = _best_cpu(lambda: musculotendon_lengths(skeleton, coordinates, wrapped), reps)
+    seconds = best_cpu(lambda: musculotendon_lengths(skeleton, coordinates, wrapped), reps)
     return {"value": seconds / (len(wrapped) * POSES) * 1e6, "compiled": compiled,
             "detail": f"{len(wrapped)} muscles x {POSES} poses"}
 
 
 def measure_map_onto(reps: int) -> dict:
+    from bench_lengths import best_cpu
     from muscleopt.cohort.cache import cached_plan
     from muscleopt.mapping.scale import map_onto
     from muscleopt.mapping.settings import ScaleSettings
@@ -86,7 +68,7 @@ def measure_map_onto(reps: int) -> dict:
     with tempfile.TemporaryDirectory() as cache:
         plan = cached_plan(RAJAGOPAL, ScaleSettings(n_eval=10), cache_dir=cache)
         map_onto(plan, targets[0])
-        seconds = _best_cpu(lambda: map_onto(plan, targets[0]), reps)
+        seconds = best_cpu(lambda: map_onto(plan, targets[0]), reps)
     return {"value": seconds, "compiled": compiled, "detail": targets[0].name}
 
 

@@ -52,18 +52,10 @@ def stubbed_wrap_engine():
 
 
 def bench_wrapped(poses: int, reps: int) -> None:
-    from muscleopt.io import read_osim
-    from muscleopt.kinematics.skeleton import build_skeleton, coordinate_values
     import muscleopt.paths.length as length
-    from muscleopt.paths.moment_arms import independent_coordinates
+    from bench_wrapping import rajagopal_wrapped_case
 
-    model = read_osim(SHARED / "opensim-models" / "Rajagopal2016.osim")
-    skeleton = build_skeleton(model)
-    rng = np.random.default_rng(29)
-    given = {c: rng.uniform(*model.coordinates[c].range, poses)
-             for c in independent_coordinates(skeleton)}
-    coordinates = coordinate_values(skeleton, given, poses)
-    wrapped = [m for m, muscle in model.muscles.items() if muscle.wraps]
+    skeleton, coordinates, wrapped = rajagopal_wrapped_case(poses)
     with stubbed_wrap_engine():
         seconds = best_cpu(lambda: length.musculotendon_lengths(skeleton, coordinates, wrapped),
                            reps)

@@ -131,13 +131,13 @@ def bench_cylinder(n: int, reps: int) -> None:
               f"{fast / n * 1e6:6.3f} us/segment  ({slow / fast:5.1f}x, same bits: {same})")
 
 
-def bench_lengths(poses: int, reps: int) -> None:
+def rajagopal_wrapped_case(poses: int):
+    """Rajagopal2016's skeleton, ``poses`` random poses (fixed seed) and its
+    muscles with wrap objects: the lengths case of issue 29 (also used by
+    bench_lengths.py and bench_goals.py)."""
     from muscleopt.io import read_osim
-    from muscleopt.kinematics.skeleton import (body_placements, build_skeleton, configurations,
-                                               coordinate_values)
-    from muscleopt.paths.length import musculotendon_lengths, path_points, wrap_frame
+    from muscleopt.kinematics.skeleton import build_skeleton, coordinate_values
     from muscleopt.paths.moment_arms import independent_coordinates
-    from muscleopt.paths.wrapping import wrapped_path_length
 
     path = SHARED / "opensim-models" / "Rajagopal2016.osim"
     if not path.exists():
@@ -149,6 +149,16 @@ def bench_lengths(poses: int, reps: int) -> None:
              for c in independent_coordinates(skeleton)}
     coordinates = coordinate_values(skeleton, given, poses)
     wrapped = [m for m, muscle in model.muscles.items() if muscle.wraps]
+    return skeleton, coordinates, wrapped
+
+
+def bench_lengths(poses: int, reps: int) -> None:
+    from muscleopt.kinematics.skeleton import body_placements, configurations
+    from muscleopt.paths.length import musculotendon_lengths, path_points, wrap_frame
+    from muscleopt.paths.wrapping import wrapped_path_length
+
+    skeleton, coordinates, wrapped = rajagopal_wrapped_case(poses)
+    model = skeleton.model
     call = (skeleton, coordinates, wrapped)
     a = with_policy("numpy", musculotendon_lengths, *call)
     b = with_policy("compiled", musculotendon_lengths, *call)

@@ -340,12 +340,12 @@ def assess_models(reference, models: Iterable, settings: ScaleSettings | None = 
     ``muscle_map``: the models' names of reference muscles named differently
     (as scale's; not with the baseline, whose rule pairs muscles by name)."""
     started = time.perf_counter()
-    half = (lambda offset: None) if progress is None else (
-        lambda offset: progress_half(progress, offset))
+    report = progress if progress is not None else (lambda done, total: None)
     if isinstance(reference, ReferencePlan):
         plan = reference
     else:
-        plan = assessment_plan(reference, settings, n_error=n_error, progress=half(0), **options)
+        plan = assessment_plan(reference, settings, n_error=n_error,
+                               progress=progress_half(report, 0), **options)
     loaded = [_load(m) for m in models]
     if not loaded:
         raise UserError("assess needs at least one model")
@@ -357,7 +357,7 @@ def assess_models(reference, models: Iterable, settings: ScaleSettings | None = 
     if names is not None and len(names) != len(loaded):
         raise UserError(f"{len(names)} names for {len(loaded)} models")
     names = list(names) if names is not None else model_names([m.file for m in loaded])
-    assessing = half(1) or (lambda done, total: None)
+    assessing = progress_half(report, 1)
     total = len(loaded) + (baseline == SCALETOOL)
     assessing(0, total)
     assessed = []
