@@ -194,6 +194,53 @@ def bench_lengths(poses: int, reps: int) -> None:
     for policy in ("numpy", "compiled"):
         part = best_cpu(policy, wrap_part, (), reps)
         print(f"  wrapped path ({policy}) {part / pairs * 1e6:5.2f} us/muscle-pose")
+    bench_sliding(call, poses, pairs, reps)
+
+
+def bench_sliding(call, poses: int, pairs: int, reps: int) -> None:
+    """The cylinders' tangent-point sliding (WrapCylinder's restart loop,
+    paths of two or more wraps) alone: its segments (caught from the numpy
+    path, each distinct one once, as the compiled path's memo does), its
+    iterations, and the compiled _slide over them. Each iteration is one
+    arctan2, two sine-cosine pairs and a chain of roots and quotients that
+    depend on each other: a floor for the lengths case as long as the
+    results are OpenSim's."""
+    from numba import njit
+
+    from muscleopt.paths.length import musculotendon_lengths
+    from muscleopt.paths.wrapping import _cylinder_kernel, cylinder
+
+    caught = []
+    spiral = cylinder._spiral
+
+    def catching(p1, p2, r1, r2, long_wrap, radius, single_wrap):
+        if not single_wrap:
+            caught.append(np.column_stack([p1, p2, r1, r2, long_wrap, np.full(len(p1), radius)]))
+        return spiral(p1, p2, r1, r2, long_wrap, radius, single_wrap)
+
+    cylinder._spiral = catching
+    try:
+        with_policy("numpy", musculotendon_lengths, *call)
+    finally:
+        cylinder._spiral = spiral
+    rows = np.unique(np.concatenate(caught), axis=0)
+    slide = _cylinder_kernel._slide
+
+    @njit
+    def run(rows):
+        total = 0
+        for i in range(rows.shape[0]):
+            r = rows[i]
+            total += slide((r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8]),
+                           (r[9], r[10], r[11]), r[12] != 0.0, r[13])[3]
+        return total
+
+    iterations = run(rows)
+    seconds = min(_cpu(run, (rows,)) for _ in range(reps))
+    print(f"  cylinder sliding: {rows.shape[0] / poses:.1f} segments and {iterations / poses:.0f} "
+          f"iterations a pose, {seconds / iterations * 1e9:.0f} ns an iteration, "
+          f"{seconds / poses * 1e6:.1f} us a pose = {seconds / pairs * 1e6:.2f} us/muscle-pose "
+          f"by itself")
 
 
 def main() -> None:

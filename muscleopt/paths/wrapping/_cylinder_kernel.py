@@ -143,27 +143,32 @@ def _helix(a, b, long_wrap, radius):
 
 
 @_jit
-def _rotate_up(r, angle, rise):
-    c, s = np.cos(angle), np.sin(angle)
+def _rotate_up(r, c, s, rise):
+    """r turned by the angle of cosine c and sine s about z, raised by rise."""
     return (c * r[0] - s * r[1], s * r[0] + c * r[1], r[2] + rise)
 
 
 @_jit
 def _adjust_tangent_point(pt, r, w):
-    """cylinder._adjust_tangent_point on one segment: (r, adjusted)."""
-    pr, _ = _unit_or_zero(_sub(r, pt))
-    rw, _ = _unit_or_zero(_sub(w, r))
+    """cylinder._adjust_tangent_point on one segment: (r, adjusted).
+
+    Each normalization is made once: unit(pt - r) is -unit(r - pt) with the
+    same magnitude (the squares are the same bits), and of it only z is used;
+    unit(w - r) is rw. The same bits as the numpy code's six."""
+    d = _sub(r, pt)
+    mag_pr = np.sqrt(_dot(d, d))
+    rw, mag_rw = _unit_or_zero(_sub(w, r))
     # |acos x - acos y| >= |x - y| on [-1, 1] (|acos'| >= 1): a difference of the
     # cosines clear of the threshold (by far more than acos' rounding) decides
     # as the angles would, without the two arccos (most of the sliding's steps).
-    x, y = pr[2], rw[2]
+    x = d[2] / mag_pr if mag_pr >= EPS else 0.0
+    y = rw[2]
     clear = abs(x) <= 1.0 and abs(y) <= 1.0 and abs(x - y) > _TANGENCY_THRESHOLD + 1e-9
     if not clear and not (abs(np.arccos(x) - np.arccos(y)) > _TANGENCY_THRESHOLD):
         return r, False
-    unit, mag = _unit_or_zero(_sub(pt, r))
-    p1a = (r[0], r[1], r[2] + unit[2] * mag)
-    unit, mag = _unit_or_zero(_sub(w, r))
-    w1a = (r[0], r[1], r[2] + unit[2] * mag)
+    down = (pt[2] - r[2]) / mag_pr if mag_pr >= EPS else 0.0
+    p1a = (r[0], r[1], r[2] + down * mag_pr)
+    w1a = (r[0], r[1], r[2] + rw[2] * mag_rw)
     vec1, _ = _unit_or_zero(_sub(w, pt))
     vec2, _ = _unit_or_zero(_sub(w1a, p1a))
     normal = _cross(vec1, vec2)
@@ -186,22 +191,33 @@ def _segment_count(length):
 
 @_jit
 def _slide(p1, p2, a, b, long_wrap, radius):
-    """cylinder._spiral's restart loop for one segment."""
+    """cylinder._spiral's restart loop for one segment. Both turns' cosines
+    and sines are taken before the first adjustment (the angles do not depend
+    on it: the processor overlaps them with it); 1 / segments is kept while
+    the count stays. (a, b, length, the iterations made)."""
     th, axial, length = _helix(a, b, long_wrap, radius)
+    sense = -1.0 if long_wrap else 1.0
+    counted = -1
+    t = 0.0
+    iterations = 0
     for _ in range(_MAX_ITERATIONS):
         segments = _segment_count(length)
         if segments < 2:
             break
-        t = 1.0 / segments
-        sense_th = (-1.0 if long_wrap else 1.0) * th
-        w1 = _rotate_up(a, sense_th * t, t * axial)
-        a, adj1 = _adjust_tangent_point(p1, a, w1)
-        w2 = _rotate_up(a, sense_th * (1.0 - t), (1.0 - t) * axial)
-        b, adj2 = _adjust_tangent_point(p2, b, w2)
+        if segments != counted:
+            counted = segments
+            t = 1.0 / segments
+        sense_th = sense * th
+        angle1, angle2 = sense_th * t, sense_th * (1.0 - t)
+        c1, s1 = np.cos(angle1), np.sin(angle1)
+        c2, s2 = np.cos(angle2), np.sin(angle2)
+        a, adj1 = _adjust_tangent_point(p1, a, _rotate_up(a, c1, s1, t * axial))
+        b, adj2 = _adjust_tangent_point(p2, b, _rotate_up(a, c2, s2, (1.0 - t) * axial))
+        iterations += 1
         if not (adj1 or adj2):
             break
         th, axial, length = _helix(a, b, long_wrap, radius)
-    return a, b, length
+    return a, b, length, iterations
 
 
 _NAN3 = (np.nan, np.nan, np.nan)
@@ -328,7 +344,7 @@ def wrap_segment(p1, p2, dims, axis, sign, method, single_wrap):
     if single_wrap:
         wrap_length = _helix(r1, r2, long_wrap, radius)[2]
     else:
-        r1, r2, wrap_length = _slide(p1, p2, r1, r2, long_wrap, radius)
+        r1, r2, wrap_length, _ = _slide(p1, p2, r1, r2, long_wrap, radius)
     return status, r1, r2, wrap_length, True
 
 
