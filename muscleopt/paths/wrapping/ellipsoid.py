@@ -31,7 +31,7 @@ _TINY = 1e-8                # ELLIPSOID_TINY, calcTangentPoint's ssq target
 _SEGMENT = 0.001            # CalcDistanceOnEllipsoid desiredSegLength (m)
 _MAX_SEGMENTS = 499
 _CHUNK = 256                # rows per block of the surface polyline
-_NEWTON_BLOCK = 8192        # points per block of the closest-point Newton (cache)
+_NEWTON_BLOCK = 16384        # points per block of the closest-point Newton (cache)
 _FAN_BLOCK = 16384          # fan sample points per block (cache)
 _D4 = np.arange(4)
 
