@@ -1,4 +1,4 @@
-"""A plain `muscleopt scale` run imports neither pandas (~0.35 s) nor
+"""A plain `muscleopt scale` run imports neither pandas (~0.35 s) nor numba (~0.5 s) nor
 scipy.optimize (~0.5 s) nor Pinocchio (~0.05 s; the inverse dynamics' RNEA
 only): start-up is most of a small job's time."""
 from __future__ import annotations
@@ -11,7 +11,7 @@ from pathlib import Path
 from conftest import shared_model
 
 ROOT = Path(__file__).resolve().parents[1]
-HEAVY = ("pandas", "scipy.optimize", "pinocchio")
+HEAVY = ("pandas", "scipy.optimize", "pinocchio", "numba")
 
 
 def imported_by_scale(reference, target, output, *options):

@@ -96,10 +96,18 @@ def test_rajagopal_lengths_are_the_same_with_the_compiled_kernels(monkeypatch):
 
 
 def run_python(code: str, **env) -> str:
+    return _run([sys.executable, "-c", code], env)
+
+
+def run_script(script: Path, *arguments: str, **env) -> str:
+    return _run([sys.executable, str(script), *arguments], env)
+
+
+def _run(command: list[str], env) -> str:
     import os
 
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT), **env})
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "PYTHONPATH": str(ROOT), **env})
     assert done.returncode == 0, done.stderr
     return done.stdout.strip()
 
@@ -122,6 +130,80 @@ def test_loading_the_kernels_makes_auto_use_them():
             "print(before, load_compiled_kernels(), "
             "_compiled.kernel_module('_cylinder_kernel') is not None)\n")
     assert run_python(code, MUSCLEOPT_WRAP_KERNELS="auto") == "True True True"
+
+
+def test_a_job_loads_the_kernels_when_its_wraps_pay_their_start_up(tmp_path):
+    """A scale whose predicted wrap savings exceed twice the start-up loads
+    numba (here: the start-up made tiny); the parameters are the numpy
+    code's, bit for bit; with the real start-up the sample models stay numpy."""
+    sample = ROOT / "sample_models"
+    code = ("import sys\nfrom muscleopt.paths.wrapping import _compiled\n"
+            "from muscleopt.mapping.scale import scale\n"
+            "if sys.argv[1] == 'tiny':\n"
+            "    _compiled.START_UP_SECONDS = _compiled.FIRST_COMPILE_SECONDS = 1e-9\n"
+            f"result = scale({str(sample / 'leg_reference.osim')!r}, "
+            f"{str(sample / 'leg_target.osim')!r}, n_eval=4)\n"
+            "values = [(m.muscle, m.optimal_fiber_length.hex(), m.tendon_slack_length.hex())\n"
+            "          for m in result.optimized]\n"
+            "print('numba' in sys.modules, values)\n")
+    script = tmp_path / "job.py"
+    script.write_text(code)
+    runs = {how: run_script(script, how, MUSCLEOPT_WRAP_KERNELS=policy)
+            for how, policy in (("tiny", "auto"), ("real", "auto"), ("numpy", "numpy"))}
+    assert runs["tiny"].startswith("True [('")
+    assert runs["real"].startswith("False [('") and runs["numpy"].startswith("False [('")
+    assert runs["tiny"][4:] == runs["real"][5:] == runs["numpy"][5:]
+
+
+def test_the_kernels_pay_at_twice_their_start_up_and_a_first_compile_too():
+    code = ("import sys\nfrom muscleopt.paths.wrapping import _compiled as c\n"
+            "c._cached = lambda: True\n"
+            "warm = [c.kernels_would_pay(x * c.START_UP_SECONDS) for x in (1.9, 2.1)]\n"
+            "c._cached = lambda: False\n"
+            "cost = c.START_UP_SECONDS + c.FIRST_COMPILE_SECONDS\n"
+            "cold = [c.kernels_would_pay(x * cost) for x in (1.9, 2.1)]\n"
+            "print(warm, cold, 'numba' in sys.modules)\n")
+    assert run_python(code, MUSCLEOPT_WRAP_KERNELS="auto") == "[False, True] [False, True] False"
+    assert run_python(code, MUSCLEOPT_WRAP_KERNELS="numpy") == (
+        "[False, False] [False, False] False")
+
+
+def test_the_cache_is_predicted_warm_only_when_every_index_is_newer_than_its_sources(tmp_path):
+    import os
+
+    cache = tmp_path / "__pycache__"
+    cache.mkdir()
+    tag = f"py{sys.version_info.major}{sys.version_info.minor}"
+    for name in ("_cylinder_kernel", "_ellipsoid_kernel", "_sphere_kernel", "_path_kernel"):
+        (tmp_path / f"{name}.py").write_text("")
+        os.utime(tmp_path / f"{name}.py", (100.0, 100.0))
+    indexes = {name: cache / f"{name}.entry-10.{tag}.nbi" for name in _compiled.KERNELS}
+    for index in indexes.values():
+        index.write_text("")
+        os.utime(index, (200.0, 200.0))
+    assert _compiled._cached(tmp_path)
+    os.utime(tmp_path / "_sphere_kernel.py", (300.0, 300.0))  # compiled into the path kernel
+    assert not _compiled._cached(tmp_path)
+    os.utime(indexes["_path_kernel"], (400.0, 400.0))
+    assert _compiled._cached(tmp_path)
+    indexes["_ellipsoid_kernel"].unlink()
+    assert not _compiled._cached(tmp_path)
+
+
+def test_loading_the_kernels_leaves_scipy_linalg_out_and_numbas_dot_on_blas():
+    """numba's BLAS probe would import scipy.linalg (0.2 s); after the load it
+    is not in, numba's flag says BLAS, and a numba np.dot still computes
+    numpy's dot (numba imports scipy.linalg for it then)."""
+    code = ("import sys\nimport numpy as np\n"
+            "from muscleopt.paths.wrapping import load_compiled_kernels\n"
+            "loaded = load_compiled_kernels()\n"
+            "import numba, numba.np.arraymath as arraymath\n"
+            "state = ['scipy.linalg' in sys.modules, 'scipy.linalg.cython_blas' in sys.modules,\n"
+            "         arraymath._HAVE_BLAS]\n"
+            "dot = numba.njit(lambda a, b: np.dot(a, b))\n"
+            "a, b = np.linspace(0.1, 2.0, 37), np.linspace(-1.0, 3.0, 37)\n"
+            "print(loaded, state, dot(a, b) == np.dot(a, b), 'scipy.linalg' in sys.modules)\n")
+    assert run_python(code, MUSCLEOPT_WRAP_KERNELS="auto") == "True [False, False, True] True True"
 
 
 # -- the compiled path (_path_kernel.py) ----------------------------------------------

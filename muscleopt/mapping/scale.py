@@ -31,6 +31,8 @@ from muscleopt.mechanics.muscles import (equilibrate, equilibrium_fiber_length, 
                                          mechanics_of, muscle_type, signed_tendon_length)
 from muscleopt.mapping.settings import PoseBudgetError, ScaleSettings, resolve_settings
 from muscleopt.model.description import Model
+from muscleopt.paths.length import compiled_wrap_savings
+from muscleopt.paths.wrapping import load_compiled_kernels_if_they_pay
 
 if TYPE_CHECKING:  # only named here: a plain scale reads no muscle map (csv, io.files)
     from muscleopt.mapping.names import MirrorPattern, MuscleMap
@@ -64,13 +66,16 @@ class ReferencePlan:
 def plan_reference(reference, settings: ScaleSettings | None = None, *,
                    progress: Callable[[int, int], None] | None = None,
                    designs_known: Callable[[Mapping[tuple[str, ...], PoseDesign]], None]
-                   | None = None, **options) -> ReferencePlan:
+                   | None = None, targets: int = 0, **options) -> ReferencePlan:
     """Sample and equilibrate the reference's muscles. ``settings`` (or
     keyword ``options``, ScaleSettings fields, applied over it) as for
     ``scale``; ``progress(done, total)`` counts the muscles whose spanned
     coordinates are known, then those sampled (so a long first step shows too);
     ``designs_known(designs)`` is called once the pose designs are chosen,
-    before any sampling (the CLI names its default output by them)."""
+    before any sampling (the CLI names its default output by them).
+    ``targets``: how many targets this process will map the plan onto (their
+    wraps taken as the reference's), for deciding whether the compiled wrap
+    kernels pay their start-up (muscleopt.paths.wrapping.kernels_would_pay)."""
     started = time.perf_counter()
     settings = resolve_settings(settings, options)
     model = _load(reference)
@@ -79,6 +84,9 @@ def plan_reference(reference, settings: ScaleSettings | None = None, *,
                                                 layout.groups, layout.designs)
     if designs_known is not None:
         designs_known(designs)
+    poses = {name: designs[coordinates].size for coordinates, names in groups.items()
+             for name in names}
+    load_compiled_kernels_if_they_pay(compiled_wrap_savings(model, poses) * (1 + targets))
     samples = {}
     for coordinate_names, names in groups.items():
         samples.update(sample_reference(skeleton, designs[coordinate_names], names,
@@ -292,14 +300,15 @@ def scale(reference, target, settings: ScaleSettings | None = None, *,
     def halves(offset):
         return None if progress is None else progress_half(progress, offset)
 
-    plan = plan_reference(reference, resolve_settings(settings, options), progress=halves(0))
+    plan = plan_reference(reference, resolve_settings(settings, options), progress=halves(0),
+                          targets=1)
     return map_onto(plan, target, halves(1))
 
 
 def scale_many(reference, targets: Iterable, settings: ScaleSettings | None = None,
                **options) -> Iterator[ScaleResult]:
     """Scale many targets from one reference, sampling the reference once."""
-    plan = plan_reference(reference, settings, **options)
+    plan = plan_reference(reference, settings, targets=1, **options)
     for target in targets:
         yield map_onto(plan, target)
 

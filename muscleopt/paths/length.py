@@ -25,7 +25,7 @@ import numpy as np
 from muscleopt.kinematics.skeleton import (Skeleton, body_frames, configurations, poses_last,
                                            walk)
 from muscleopt.model.description import Muscle, WrapObject
-from muscleopt.paths.wrapping import wrapped_path_length
+from muscleopt.paths.wrapping import SAVED_SECONDS, wrapped_path_length
 
 # OpenSim/Simulation/Model/ConditionalPathPoint.cpp isActive(): range +- 1e-5.
 _CONDITIONAL_TOLERANCE = 1e-5
@@ -304,3 +304,17 @@ def muscle_length(skeleton: Skeleton, muscle: Muscle, coordinates: np.ndarray,
         return straight_path_length(points, active)
     frames = [wrap_frame(wrap, placements) for wrap, _ in wraps]
     return wrapped_path_length(points, active, wraps, frames)
+
+
+def compiled_wrap_savings(model, poses: Mapping[str, int]) -> float:
+    """CPU seconds the compiled wrap kernels would save over the numpy code
+    on the lengths of the muscles of ``poses`` (muscle -> pose count): each
+    wrapped muscle-pose at its dearest active surface's rate
+    (muscleopt.paths.wrapping.SAVED_SECONDS). An estimate, for deciding
+    whether numba's start-up pays."""
+    seconds = 0.0
+    for name, count in poses.items():
+        types = [model.wrap_objects[w.wrap_object].type for w in model.muscles[name].wraps
+                 if model.wrap_objects[w.wrap_object].active]
+        seconds += count * max((SAVED_SECONDS.get(t, 0.0) for t in types), default=0.0)
+    return seconds

@@ -11,7 +11,8 @@ Units: metres, radians.
 """
 from ._common import (INSIDE_RADIUS, MANDATORY_WRAP, NO_WRAP, WRAPPED, WrapResult,
                       parse_quadrant)
-from ._compiled import load_compiled_kernels
+from ._compiled import (SAVED_SECONDS, kernels_would_pay, load_compiled_kernels,
+                        load_compiled_kernels_if_they_pay)
 from .cylinder import wrap_cylinder
 from .ellipsoid import closest_point_on_ellipsoid, wrap_ellipsoid
 from .path import WrappedPath, compute_wrapped_path, wrap_segment, wrapped_path_length
@@ -24,6 +25,7 @@ __all__ = [
     "NO_WRAP", "INSIDE_RADIUS", "WRAPPED", "MANDATORY_WRAP", "WrapResult", "WrappedPath",
     "parse_quadrant", "wrap_cylinder", "wrap_sphere", "wrap_ellipsoid", "wrap_torus",
     "closest_point_on_ellipsoid", "wrap_segment", "wrapped_path_length", "compute_wrapped_path",
-    "load_compiled_kernels",
+    "load_compiled_kernels", "load_compiled_kernels_if_they_pay", "kernels_would_pay",
+    "SAVED_SECONDS",
     "WrapSurface", "WRAP_SURFACE_REGISTRY", "WRAP_TYPES", "wrap_surface", "dimensions_from_tags",
 ]

@@ -29,11 +29,22 @@ kernel reuses a segment's result in a later pass of the same pose).
 
 Choice (environment variable MUSCLEOPT_WRAP_KERNELS):
 - ``auto`` (default): the compiled kernels once numba is imported (e.g. by
-  ``load_compiled_kernels``, which a cohort calls before forking its workers),
-  numpy otherwise. A process pays ~1 s of CPU to start numba and load a kernel
-  from the cache (numba 0.68: import 0.35 s, LLVM and the cached code 0.5 s):
-  a single `scale` would not win it back.
+  ``load_compiled_kernels``, which a cohort calls before forking its workers,
+  or ``load_compiled_kernels_if_they_pay``, which a plan calls when its wraps
+  would keep the numpy code busy long enough), numpy otherwise. A process
+  pays ~0.5 s of CPU to start numba and load the kernels from its cache
+  (numba 0.68: import 0.25 s, the kernel modules 0.07 s, its typing and
+  target registries and the cached code 0.22 s): a small `scale` would not
+  win it back.
 - ``numpy``: never compiled. ``compiled``: always when numba is installed.
+
+numba's first compile or cache load of a process imports numba.np.arraymath,
+whose ``_check_blas`` imports scipy.linalg (0.2 s: scipy's array-API shims)
+only to learn whether np.dot may call BLAS. The kernels are scalar code
+without BLAS: while they load, that import fails at once, and numba's flag is
+then set as its check would have set it (``_without_scipy_linalg``), so other
+numba code of the process keeps np.dot on BLAS (numba's dot imports
+scipy.linalg itself when it compiles one).
 
 numba's on-disk cache (``cache=True``) keeps the machine code next to the
 sources (``__pycache__``), or in the user's cache folder when that is read-only;
@@ -42,10 +53,14 @@ NUMBA_CACHE_DIR moves it. The first process that needs a kernel compiles it
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import importlib
+import importlib.util
 import os
 import sys
+import threading
+from pathlib import Path
 
 POLICY_VARIABLE = "MUSCLEOPT_WRAP_KERNELS"
 POLICIES = ("auto", "numpy", "compiled")
@@ -58,14 +73,44 @@ def policy() -> str:
 
 @functools.cache
 def _module(name: str):
+    """The kernel module ``name`` with its machine code loaded (numba loads
+    or compiles it at a first call: its warm_up makes that call), or None."""
     try:
-        return importlib.import_module(f"{__package__}.{name}")
+        with _without_scipy_linalg():
+            module = importlib.import_module(f"{__package__}.{name}")
+            module.warm_up()
+        return module
     except ImportError:  # numba not installed (or not for this platform)
         return None
     except RuntimeError:  # numba finds no writable cache folder ("no locator available")
         return None
-    # (numba loads a kernel's machine code at its first call: load_compiled_kernels
-    # calls each module's warm_up.)
+
+
+_BLAS_PROBE = "scipy.linalg.cython_blas"  # what numba.np.arraymath._check_blas imports
+
+
+@contextlib.contextmanager
+def _without_scipy_linalg():
+    """numba's BLAS probe, made to fail at once while the kernels load (a
+    None in sys.modules stops an import before its parent packages run),
+    then numba's answer set to what the probe finds when scipy is installed:
+    BLAS there. Nothing is done when numba or scipy.linalg is already in, nor
+    while other threads run (one of them could be importing scipy.linalg)."""
+    if (threading.active_count() > 1
+            or any(name in sys.modules
+                   for name in ("numba.np.arraymath", "scipy.linalg", _BLAS_PROBE))):
+        yield
+        return
+    sys.modules[_BLAS_PROBE] = None
+    try:
+        yield
+    finally:
+        if _BLAS_PROBE in sys.modules and sys.modules[_BLAS_PROBE] is None:
+            del sys.modules[_BLAS_PROBE]
+        arraymath = sys.modules.get("numba.np.arraymath")
+        if (getattr(arraymath, "_HAVE_BLAS", None) is False
+                and importlib.util.find_spec("scipy") is not None):
+            arraymath._HAVE_BLAS = True
 
 
 def kernel_module(name: str):
@@ -88,9 +133,58 @@ def load_compiled_kernels() -> bool:
     forked. False when numba is not installed or the policy is ``numpy``."""
     if policy() == "numpy":
         return False
-    modules = [_module(name) for name in KERNELS]
-    if any(module is None for module in modules):
+    return all(_module(name) is not None for name in KERNELS)
+
+
+# What the compiled path saves a wrapped muscle-pose against the numpy code,
+# CPU seconds, by surface, measured on whole scales in one process under both
+# policies: Rajagopal2016 onto itself at N = 10, 1.82 -> 0.83 s over 2 x
+# 102,500 wrapped muscle-poses (cylinders); test2 at N = 10, 0.70 -> 0.22 s
+# over 15,200 (ellipsoids; its target has no wraps). Spheres taken as
+# cylinders; no torus kernel.
+SAVED_SECONDS = {"WrapCylinder": 5e-6, "WrapSphere": 5e-6, "WrapEllipsoid": 32e-6}
+START_UP_SECONDS = 0.5  # numba's import and cache load, in a process (above)
+# A first compile (no machine code cached for these sources yet) is ~16 s of CPU.
+FIRST_COMPILE_SECONDS = 16.0
+
+
+def kernels_would_pay(numpy_seconds_saved: float) -> bool:
+    """Whether loading the compiled kernels now (policy ``auto``) pays within
+    a job whose wraps the compiled code would do ``numpy_seconds_saved``
+    faster (``SAVED_SECONDS``): twice numba's start-up when the kernels' machine
+    code is cached for these sources (``_cached``), the first compile too
+    otherwise. Cheap: nothing is imported."""
+    if policy() != "auto" or "numba" in sys.modules:
+        return False  # numpy only, or already decided (compiled, or numba is in)
+    if importlib.util.find_spec("numba") is None:
         return False
-    for module in modules:
-        module.warm_up()
+    cost = START_UP_SECONDS + (0.0 if _cached() else FIRST_COMPILE_SECONDS)
+    return numpy_seconds_saved > 2.0 * cost
+
+
+def load_compiled_kernels_if_they_pay(numpy_seconds_saved: float) -> bool:
+    """``load_compiled_kernels`` when ``kernels_would_pay``; whether it did."""
+    return kernels_would_pay(numpy_seconds_saved) and load_compiled_kernels()
+
+
+def _cached(here: Path = Path(__file__).parent) -> bool:
+    """Whether numba's cache beside the sources in ``here`` (its in-tree
+    cache: ``__pycache__``, where a writable checkout or install keeps it)
+    holds an index of every kernel module newer than the module's source (the
+    path kernel's newer than every surface kernel's too: it compiles them in).
+    numba checks the index itself; this only predicts its answer (a cache
+    elsewhere, e.g. for a read-only install, counts as none)."""
+    cache = here / "__pycache__"
+    tag = f"py{sys.version_info.major}{sys.version_info.minor}"
+    sources = {name: here / f"{name}.py" for name in KERNELS}
+    surfaces = [path for path in here.glob("_*_kernel.py") if path.name != "_path_kernel.py"]
+    try:
+        for name, source in sources.items():
+            newest = max((index.stat().st_mtime for index in cache.glob(f"{name}.*.{tag}.nbi")),
+                         default=None)
+            needed = [source] + (surfaces if name == "_path_kernel" else [])
+            if newest is None or newest < max(path.stat().st_mtime for path in needed):
+                return False
+    except OSError:
+        return False
     return True
