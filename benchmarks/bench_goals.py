@@ -15,7 +15,7 @@ children run with muscleopt's bytecode compiled first, as an installed
 package has it (PYTHONDONTWRITEBYTECODE=1, set on some machines, would make
 every process compile ~50 modules again: ~0.1 s of a test2 run). Run:
 
-    .venv/bin/python benchmarks/bench_goals.py [--reps 3] [--skip batch]
+    .venv/bin/python benchmarks/bench_goals.py [--reps 3] [--skip batch] [--baseline DIR]
 
 Goals (issue 29): ≤ 0.5 µs, ≤ 0.3 s, ≥ 250 targets/min, ≤ 0.45 s.
 """
@@ -44,7 +44,7 @@ GOALS = {"lengths": (5.0, 0.5, "µs/muscle-pose", False),
 
 def measure_lengths(reps: int) -> dict:
     from bench_lengths import best_cpu
-    from bench_wrapping import rajagopal_wrapped_case
+    from bench_wrapping import measure_sliding, rajagopal_wrapped_case
     from muscleopt.paths.length import musculotendon_lengths
     from muscleopt.paths.wrapping import load_compiled_kernels
 
@@ -52,8 +52,11 @@ def measure_lengths(reps: int) -> dict:
     skeleton, coordinates, wrapped = rajagopal_wrapped_case(POSES)
     musculotendon_lengths(skeleton, coordinates, wrapped)  # first calls load the kernels' code
     seconds = best_cpu(lambda: musculotendon_lengths(skeleton, coordinates, wrapped), reps)
+    sliding = measure_sliding((skeleton, coordinates, wrapped), POSES, reps)
     return {"value": seconds / (len(wrapped) * POSES) * 1e6, "compiled": compiled,
-            "detail": f"{len(wrapped)} muscles x {POSES} poses"}
+            "detail": f"{len(wrapped)} muscles x {POSES} poses; the cylinders' sliding alone "
+                      f"{sliding['us_a_pose'] / len(wrapped):.2f} ({sliding['iterations']:.0f} "
+                      f"iterations a pose, {sliding['ns']:.0f} ns each)"}
 
 
 def measure_map_onto(reps: int) -> dict:
@@ -79,17 +82,19 @@ def _cohort(count: int) -> list[Path]:
     return generate(WORK, max(count, 40))[:count]
 
 
-def _child(args: list[str]) -> dict:
+def _child(args: list[str], repo: Path = REPO) -> dict:
     environment = {key: value for key, value in os.environ.items()
                    if key != "PYTHONDONTWRITEBYTECODE"}
-    environment["PYTHONPATH"] = str(REPO)
+    environment["PYTHONPATH"] = str(repo)
     output = subprocess.run([sys.executable, *args], check=True, capture_output=True,
                             text=True, env=environment).stdout
     return json.loads(output.strip().splitlines()[-1])
 
 
-def measure(case: str, reps: int) -> dict:
-    """One case in a new process (or several, best of)."""
+def measure(case: str, reps: int, baseline: Path | None = None) -> dict:
+    """One case in a new process (or several, best of). test2 with a
+    ``baseline`` checkout: its runs alternate with the baseline's (the same
+    job, the same machine state), and the detail gives the ratio."""
     if case == "batch":
         _cohort(40)
         runs = [_child([str(REPO / "benchmarks" / "bench_batch.py"), "--inner", "local2",
@@ -99,10 +104,20 @@ def measure(case: str, reps: int) -> dict:
                 "detail": f"from CPU {max(r['cpu_targets_per_minute'] for r in runs):.0f}/min, "
                           f"{min(r['cpu_per_target'] for r in runs):.3f} s CPU a target"}
     if case == "test2":
-        runs = [_child([str(REPO / "benchmarks" / "bench_scale.py"), "--inner", "test2-N10"])
-                for _ in range(reps)]
-        return {"value": min(r["seconds"] for r in runs),
-                "detail": f"CPU {min(r['cpu'] for r in runs):.2f} s"}
+        runs, theirs = [], []
+        for _ in range(reps):
+            runs.append(_child([str(REPO / "benchmarks" / "bench_scale.py"), "--inner",
+                                "test2-N10"]))
+            if baseline is not None:
+                theirs.append(_child([str(baseline / "benchmarks" / "bench_scale.py"),
+                                      "--inner", "test2-N10"], baseline))
+        seconds = min(r["seconds"] for r in runs)
+        detail = f"CPU {min(r['cpu'] for r in runs):.2f} s"
+        if theirs:
+            before = min(r["seconds"] for r in theirs)
+            detail += (f"; {baseline.name} {before:.3f} s here, {before / seconds:.2f}x "
+                       f"(the goal's {GOALS['test2'][0] / GOALS['test2'][1]:.2f}x)")
+        return {"value": seconds, "detail": detail}
     return _child([__file__, "--inner", case, "--reps", str(reps)])
 
 
@@ -110,6 +125,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--reps", type=int, default=3)
     parser.add_argument("--skip", choices=sorted(GOALS), action="append", default=[])
+    parser.add_argument("--baseline", type=Path, metavar="DIR",
+                        help="a checkout of an earlier commit (e.g. the issue's, "
+                             "git worktree add ../base 8f7d35a): test2 there too, alternating")
     parser.add_argument("--inner", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.inner:
@@ -120,13 +138,14 @@ def main() -> None:
         sys.exit(f"{RAJAGOPAL} is not here: the benchmark needs the shared real models")
     import compileall
 
-    compileall.compile_dir(REPO / "muscleopt", quiet=1)  # as pip install does
+    for repo in (REPO, args.baseline) if args.baseline else (REPO,):
+        compileall.compile_dir(repo / "muscleopt", quiet=1)  # as pip install does
     print(f"{'case':<10} {'issue':>8} {'now':>9} {'goal':>8}  {'unit':<15} {'met':<4} "
           f"{'load':>5}  detail")
     for case, (before, goal, unit, larger) in GOALS.items():
         if case in args.skip:
             continue
-        r = measure(case, args.reps)
+        r = measure(case, args.reps, args.baseline)
         met = r["value"] >= goal if larger else r["value"] <= goal
         detail = r["detail"] + ("" if r.get("compiled", True) else ", numpy (no numba)")
         print(f"{case:<10} {before:>8.3g} {r['value']:>9.3g} {goal:>8.3g}  {unit:<15} "

@@ -194,17 +194,21 @@ def bench_lengths(poses: int, reps: int) -> None:
     for policy in ("numpy", "compiled"):
         part = best_cpu(policy, wrap_part, (), reps)
         print(f"  wrapped path ({policy}) {part / pairs * 1e6:5.2f} us/muscle-pose")
-    bench_sliding(call, poses, pairs, reps)
+    sliding = measure_sliding(call, poses, reps)
+    print(f"  cylinder sliding: {sliding['segments']:.1f} segments and "
+          f"{sliding['iterations']:.0f} iterations a pose, {sliding['ns']:.0f} ns an iteration, "
+          f"{sliding['us_a_pose']:.1f} us a pose = {sliding['us_a_pose'] / len(wrapped):.2f} "
+          f"us/muscle-pose by itself")
 
 
-def bench_sliding(call, poses: int, pairs: int, reps: int) -> None:
+def measure_sliding(call, poses: int, reps: int) -> dict:
     """The cylinders' tangent-point sliding (WrapCylinder's restart loop,
     paths of two or more wraps) alone: its segments (caught from the numpy
     path, each distinct one once, as the compiled path's memo does), its
-    iterations, and the compiled _slide over them. Each iteration is one
-    arctan2, two sine-cosine pairs and a chain of roots and quotients that
-    depend on each other: a floor for the lengths case as long as the
-    results are OpenSim's."""
+    iterations, and the compiled _slide over them (a pose: segments,
+    iterations, µs; ns an iteration). Each iteration is one arctan2, two
+    sine-cosine pairs and a chain of roots and quotients that depend on each
+    other: a floor for the lengths case as long as the results are OpenSim's."""
     from numba import njit
 
     from muscleopt.paths.length import musculotendon_lengths
@@ -237,10 +241,8 @@ def bench_sliding(call, poses: int, pairs: int, reps: int) -> None:
 
     iterations = run(rows)
     seconds = min(_cpu(run, (rows,)) for _ in range(reps))
-    print(f"  cylinder sliding: {rows.shape[0] / poses:.1f} segments and {iterations / poses:.0f} "
-          f"iterations a pose, {seconds / iterations * 1e9:.0f} ns an iteration, "
-          f"{seconds / poses * 1e6:.1f} us a pose = {seconds / pairs * 1e6:.2f} us/muscle-pose "
-          f"by itself")
+    return {"segments": rows.shape[0] / poses, "iterations": iterations / poses,
+            "ns": seconds / iterations * 1e9, "us_a_pose": seconds / poses * 1e6}
 
 
 def main() -> None:
