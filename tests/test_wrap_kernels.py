@@ -155,6 +155,58 @@ def test_a_job_loads_the_kernels_when_its_wraps_pay_their_start_up(tmp_path):
     assert runs["tiny"][4:] == runs["real"][5:] == runs["numpy"][5:]
 
 
+def test_the_cli_scale_counts_its_target_and_map_onto_a_cached_plans(tmp_path):
+    """`muscleopt scale` counts the target's wraps with the reference's (its
+    plan through the cache's cached_plan, targets=1): with the start-up set
+    between one and two models' savings, it loads numba where a plan for no
+    target does not; map_onto counts its target's wraps by itself (a plan
+    from the cache counted none). The real start-up loads nothing here."""
+    sample = ROOT / "sample_models"
+    reference, target = sample / "leg_reference.osim", sample / "leg_target.osim"
+    setup = ("import sys\nfrom muscleopt.paths.wrapping import _compiled\n"
+             "from muscleopt.io import read_osim\n"
+             "from muscleopt.mapping.scale import map_onto, plan_layout, plan_reference\n"
+             "from muscleopt.mapping.settings import ScaleSettings\n"
+             "from muscleopt.paths.length import compiled_wrap_savings\n"
+             f"model = read_osim({str(reference)!r})\n"
+             "layout = plan_layout(model, ScaleSettings(n_eval=4))\n"
+             "saving = compiled_wrap_savings(model, {n: layout.designs[c].size\n"
+             "                                       for c, names in layout.groups.items()\n"
+             "                                       for n in names})\n"
+             "assert saving > 0.0, saving\n"
+             "_compiled._cached = lambda: True\n"
+             "start_up = {'between': 0.75, 'quarter': 0.25, 'real': None}[sys.argv[1]]\n"
+             "if start_up is not None:\n"
+             "    _compiled.START_UP_SECONDS = start_up * saving\n")
+    cli = setup + (
+        "from muscleopt.cli import console\n"
+        f"sys.argv = ['muscleopt', '-q', 'scale', {str(reference)!r}, {str(target)!r}, "
+        f"'-o', {str(tmp_path / 'out.osim')!r}, '--force', '--n-eval', '4']\n"
+        "try:\n    console()\nexcept SystemExit as stop:\n    assert not stop.code, stop.code\n"
+        "print('numba' in sys.modules)\n")
+    planning = setup + (f"plan_reference({str(reference)!r}, n_eval=4)\n"
+                        "print('numba' in sys.modules)\n")
+    mapping = setup + ("real = _compiled.START_UP_SECONDS\n"
+                       "_compiled.START_UP_SECONDS = 1e9\n"
+                       f"plan = plan_reference({str(reference)!r}, n_eval=4, targets=1)\n"
+                       "planned = 'numba' in sys.modules\n"
+                       "_compiled.START_UP_SECONDS = real\n"
+                       f"map_onto(plan, {str(target)!r})\n"
+                       "print(planned, 'numba' in sys.modules)\n")
+    runs = {}
+    for name, code in (("cli", cli), ("planning", planning), ("mapping", mapping)):
+        (tmp_path / f"{name}.py").write_text(code)
+        for how in ("between", "quarter", "real"):
+            runs[name, how] = run_script(tmp_path / f"{name}.py", how,
+                                         MUSCLEOPT_WRAP_KERNELS="auto")
+    assert runs == {("cli", "between"): "True", ("cli", "quarter"): "True",
+                    ("cli", "real"): "False",
+                    ("planning", "between"): "False", ("planning", "quarter"): "True",
+                    ("planning", "real"): "False",
+                    ("mapping", "between"): "False False", ("mapping", "quarter"): "False True",
+                    ("mapping", "real"): "False False"}
+
+
 def test_the_kernels_pay_at_twice_their_start_up_and_a_first_compile_too():
     code = ("import sys\nfrom muscleopt.paths.wrapping import _compiled as c\n"
             "c._cached = lambda: True\n"

@@ -73,7 +73,8 @@ def run_scale(obj, reference, target, settings, *, output, report, force, output
                            cache_dir=cache_dir, progress=halves(0),
                            warn=lambda message: click.echo(f"warning: {message}", err=True),
                            note=obj.info if obj.verbose else None,
-                           designs_known=name_by_designs if output is None else None)
+                           designs_known=name_by_designs if output is None else None,
+                           targets=1)
         result = map_onto(plan, target_model, halves(1), muscle_map=pairs, symmetric=mirror)
     finally:
         progress.close()

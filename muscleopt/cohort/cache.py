@@ -376,14 +376,15 @@ def cached_plan(reference, settings: ScaleSettings, *, muscles_file=None, cache_
                 progress: Callable[[int, int], None] | None = None,
                 warn: Callable[[str], None] | None = None,
                 note: Callable[[str], None] | None = None,
-                designs_known: Callable[[Mapping], None] | None = None) -> ReferencePlan:
+                designs_known: Callable[[Mapping], None] | None = None,
+                targets: int = 0) -> ReferencePlan:
     """The reference plan for ``settings``: loaded from ``cache_dir`` when a
     valid entry exists, else computed (and stored there). ``cache_dir=None``
     computes without a cache. ``warn`` receives problems with the cache (a
     corrupt entry, a folder that cannot be written), which never fail the
     run; ``note`` says whether the plan was loaded or computed;
-    ``designs_known(designs)`` as for ``plan_reference`` (called once, for a
-    loaded plan too)."""
+    ``designs_known(designs)`` and ``targets`` as for ``plan_reference``
+    (designs_known called once, for a loaded plan too)."""
     from muscleopt.io.models import read_model
 
     warn = warn or (lambda message: warnings.warn(message, stacklevel=3))
@@ -392,7 +393,8 @@ def cached_plan(reference, settings: ScaleSettings, *, muscles_file=None, cache_
     if not model.muscles:  # refused before any work (a cohort would fail every target)
         raise UserError(f"{model.file}: the reference has no muscles to map")
     if cache_dir is None:
-        return plan_reference(model, settings, progress=progress, designs_known=designs_known)
+        return plan_reference(model, settings, progress=progress, designs_known=designs_known,
+                              targets=targets)
     key = plan_key(reference, settings, muscles_file)
     path = entry_path(cache_dir, key)
     foreign = _not_an_entry(path)
@@ -400,7 +402,8 @@ def cached_plan(reference, settings: ScaleSettings, *, muscles_file=None, cache_
         # Not a file muscleopt wrote (a FIFO, a folder, a link): never opened nor replaced.
         warn(f"cache entry {path} is {foreign}, not a regular file: computing the reference "
              "plan without the cache")
-        plan = plan_reference(model, settings, progress=progress, designs_known=designs_known)
+        plan = plan_reference(model, settings, progress=progress, designs_known=designs_known,
+                          targets=targets)
         return dataclasses.replace(plan, seconds=time.perf_counter() - started)
     if os.path.lexists(path):
         try:
@@ -414,7 +417,8 @@ def cached_plan(reference, settings: ScaleSettings, *, muscles_file=None, cache_
             if designs_known is not None:
                 designs_known(plan.designs)
             return plan
-    plan = plan_reference(model, settings, progress=progress, designs_known=designs_known)
+    plan = plan_reference(model, settings, progress=progress, designs_known=designs_known,
+                          targets=targets)
     try:
         meta, arrays = plan_to_data(plan)
         meta["reference"] = str(reference)

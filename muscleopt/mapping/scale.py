@@ -223,6 +223,11 @@ def map_onto(plan: ReferencePlan, target,
                                          **known)
         elif fixed := immovable_coordinates(target_model, span.coordinates, "the target"):
             results[name] = MuscleResult(name, own.type, SKIPPED, f"spans {fixed}", **known)
+    # The target's wraps may pay the compiled kernels by themselves (a plan
+    # from the cache did not count them).
+    load_compiled_kernels_if_they_pay(compiled_wrap_savings(
+        target_model, {target_of[n]: plan.designs[c].size for c, names in plan.groups.items()
+                       for n in names if n not in results}))
     done, evaluated = 0, 0
     total = sum(1 for names in plan.groups.values() for n in names if n not in results)
     mirrors = symmetric.pairs(plan.muscles) if symmetric is not None else {}
