@@ -207,6 +207,24 @@ def test_the_cli_scale_counts_its_target_and_map_onto_a_cached_plans(tmp_path):
                     ("mapping", "real"): "False False"}
 
 
+def test_a_broken_numba_leaves_a_job_on_numpy(tmp_path):
+    """A numba that fails to start (here: its import raises SystemError) costs
+    a job that would load the kernels nothing but the try: it runs on numpy."""
+    broken = tmp_path / "site" / "numba"
+    broken.mkdir(parents=True)
+    (broken / "__init__.py").write_text("raise SystemError('a broken numba')\n")
+    sample = ROOT / "sample_models"
+    code = ("import os, sys\nsys.path.insert(0, os.environ['BROKEN'])\n"
+            "from muscleopt.paths.wrapping import _compiled\n"
+            "_compiled.START_UP_SECONDS = _compiled.FIRST_COMPILE_SECONDS = 1e-9\n"
+            "from muscleopt.mapping.scale import scale\n"
+            f"result = scale({str(sample / 'leg_reference.osim')!r}, "
+            f"{str(sample / 'leg_target.osim')!r}, n_eval=4)\n"
+            "print(len(result.optimized) > 0, _compiled.kernel_module('_path_kernel'))\n")
+    assert run_python(code, MUSCLEOPT_WRAP_KERNELS="auto",
+                      BROKEN=str(tmp_path / "site")) == "True None"
+
+
 def test_the_kernels_pay_at_twice_their_start_up_and_a_first_compile_too():
     code = ("import sys\nfrom muscleopt.paths.wrapping import _compiled as c\n"
             "c._cached = lambda: True\n"

@@ -80,9 +80,10 @@ def _module(name: str):
             module = importlib.import_module(f"{__package__}.{name}")
             module.warm_up()
         return module
-    except ImportError:  # numba not installed (or not for this platform)
-        return None
-    except RuntimeError:  # numba finds no writable cache folder ("no locator available")
+    except Exception:
+        # numba not installed (ImportError), without a writable cache folder ("no
+        # locator available": RuntimeError) or broken otherwise: the numpy code, the
+        # same results (a job that loads the kernels by itself must not fail by them).
         return None
 
 
