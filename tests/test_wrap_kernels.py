@@ -155,12 +155,13 @@ def test_a_job_loads_the_kernels_when_its_wraps_pay_their_start_up(tmp_path):
     assert runs["tiny"][4:] == runs["real"][5:] == runs["numpy"][5:]
 
 
-def test_the_cli_scale_counts_its_target_and_map_onto_a_cached_plans(tmp_path):
+def test_scale_and_assess_count_their_targets_and_map_onto_a_cached_plans(tmp_path):
     """`muscleopt scale` counts the target's wraps with the reference's (its
-    plan through the cache's cached_plan, targets=1): with the start-up set
-    between one and two models' savings, it loads numba where a plan for no
-    target does not; map_onto counts its target's wraps by itself (a plan
-    from the cache counted none). The real start-up loads nothing here."""
+    plan through the cache's cached_plan, targets=1), and assess_models its
+    models: with the start-up set between one and two models' savings, they
+    load numba where a plan for no target does not; map_onto counts its
+    target's wraps by itself (a plan from the cache counted none). The real
+    start-up loads nothing here."""
     sample = ROOT / "sample_models"
     reference, target = sample / "leg_reference.osim", sample / "leg_target.osim"
     setup = ("import sys\nfrom muscleopt.paths.wrapping import _compiled\n"
@@ -193,8 +194,12 @@ def test_the_cli_scale_counts_its_target_and_map_onto_a_cached_plans(tmp_path):
                        "_compiled.START_UP_SECONDS = real\n"
                        f"map_onto(plan, {str(target)!r})\n"
                        "print(planned, 'numba' in sys.modules)\n")
+    assessing = setup + ("from muscleopt.assess.metrics import assess_models\n"
+                         f"assess_models({str(reference)!r}, [{str(target)!r}], n_error=4)\n"
+                         "print('numba' in sys.modules)\n")
     runs = {}
-    for name, code in (("cli", cli), ("planning", planning), ("mapping", mapping)):
+    for name, code in (("cli", cli), ("planning", planning), ("mapping", mapping),
+                       ("assessing", assessing)):
         (tmp_path / f"{name}.py").write_text(code)
         for how in ("between", "quarter", "real"):
             runs[name, how] = run_script(tmp_path / f"{name}.py", how,
@@ -204,7 +209,9 @@ def test_the_cli_scale_counts_its_target_and_map_onto_a_cached_plans(tmp_path):
                     ("planning", "between"): "False", ("planning", "quarter"): "True",
                     ("planning", "real"): "False",
                     ("mapping", "between"): "False False", ("mapping", "quarter"): "False True",
-                    ("mapping", "real"): "False False"}
+                    ("mapping", "real"): "False False",
+                    ("assessing", "between"): "True", ("assessing", "quarter"): "True",
+                    ("assessing", "real"): "False"}
 
 
 def test_a_broken_numba_leaves_a_job_on_numpy(tmp_path):

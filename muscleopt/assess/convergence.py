@@ -120,7 +120,8 @@ def convergence(reference, target, n_evals: Sequence[int], settings: ScaleSettin
         raise UserError(f"tolerance must be a positive percentage, got {tolerance!r}")
     settings = resolve_settings(settings, options)
     reference, target = _load(reference), _load(target)
-    assessing = assessment_plan(reference, settings, n_error=n_error)
+    # Each n_eval's optimized model is assessed on this plan's poses.
+    assessing = assessment_plan(reference, settings, n_error=n_error, targets=len(n_evals))
     muscles = assessing.muscles
     values = {q: np.full((len(muscles), len(n_evals)), math.nan) for q in QUANTITIES}
     for j, n_eval in enumerate(n_evals):

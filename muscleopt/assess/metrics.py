@@ -26,6 +26,7 @@ import time
 import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
+from collections.abc import Sized
 from typing import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
@@ -205,13 +206,15 @@ class GateFailure:
 
 
 def assessment_plan(reference, settings: ScaleSettings | None = None, *, n_error: int = 10,
-                    progress: Callable[[int, int], None] | None = None,
+                    progress: Callable[[int, int], None] | None = None, targets: int = 0,
                     **options) -> ReferencePlan:
     """The reference's spans, grids and equilibria at ``n_error`` points per
     spanned coordinate: a ``ReferencePlan`` as ``scale`` makes it (``progress``
-    as plan_reference's). (The one place where assess builds its plan.)"""
+    and ``targets``, the models it will assess, as plan_reference's). (The one
+    place where assess builds its plan.)"""
     settings = resolve_settings(settings, options)
-    return plan_reference(reference, replace(settings, n_eval=n_error), progress=progress)
+    return plan_reference(reference, replace(settings, n_eval=n_error), progress=progress,
+                          targets=targets)
 
 
 def _load(model) -> Model:
@@ -344,8 +347,9 @@ def assess_models(reference, models: Iterable, settings: ScaleSettings | None = 
     if isinstance(reference, ReferencePlan):
         plan = reference
     else:
+        counted = len(models) if isinstance(models, Sized) else 0
         plan = assessment_plan(reference, settings, n_error=n_error,
-                               progress=progress_half(report, 0), **options)
+                               progress=progress_half(report, 0), targets=counted, **options)
     loaded = [_load(m) for m in models]
     if not loaded:
         raise UserError("assess needs at least one model")
