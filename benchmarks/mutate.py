@@ -78,6 +78,10 @@ class Mutation:
     tests: tuple[str, ...] = ()
 
 
+_KERNELS = "tests/test_wrap_kernels.py::"
+_KERNEL_JOBS = (f"{_KERNELS}test_a_job_loads_the_kernels_when_its_wraps_pay_their_start_up",
+                f"{_KERNELS}test_scale_and_assess_count_their_targets_and_map_onto_a_cached_plans")
+
 MUTATIONS = (
     # The behaviours issue 14 found unguarded.
     Mutation("fiber_range_ignored", "muscleopt/mapping/sampling.py",
@@ -241,6 +245,36 @@ MUTATIONS = (
              "    if not (math.isfinite(value) and value > 0):", "    if value <= 0:"),
     Mutation("motion_rows_unlimited", "muscleopt/io/limits.py",
              "    if rows > MAX_MOTION_ROWS:", "    if rows > 2 * MAX_MOTION_ROWS:"),
+    # The compiled kernels' choice for single jobs and their start-up (issue 29, session 7);
+    # the tests need numba (the test extra).
+    Mutation("kernels_pay_at_their_start_up", "muscleopt/paths/wrapping/_compiled.py",
+             "    return numpy_seconds_saved > 2.0 * cost", "    return numpy_seconds_saved > cost",
+             (f"{_KERNELS}test_the_kernels_pay_at_twice_their_start_up_and_a_first_compile_too",)),
+    Mutation("kernels_cache_ignores_the_surfaces", "muscleopt/paths/wrapping/_compiled.py",
+             '            needed = [source] + (surfaces if name == "_path_kernel" else [])',
+             "            needed = [source]",
+             (f"{_KERNELS}test_the_cache_is_predicted_warm_only_when_every_index_is_newer_than_"
+              "its_sources",)),
+    Mutation("kernels_load_with_scipy_linalg", "muscleopt/paths/wrapping/_compiled.py",
+             "    if (threading.active_count() > 1\n",
+             "    if (True or threading.active_count() > 1\n",
+             (f"{_KERNELS}test_loading_the_kernels_leaves_scipy_linalg_out_and_numbas_dot_on_blas",)),
+    Mutation("kernels_never_asked_by_a_plan", "muscleopt/mapping/scale.py",
+             "    load_compiled_kernels_if_they_pay(compiled_wrap_savings(model, poses) * (1 + targets))",
+             "    compiled_wrap_savings(model, poses) * (1 + targets)", _KERNEL_JOBS),
+    Mutation("kernels_target_uncounted_by_the_cli", "muscleopt/cli/scale.py",
+             "                           targets=1)", "                           targets=0)",
+             _KERNEL_JOBS),
+    Mutation("kernels_never_asked_by_map_onto", "muscleopt/mapping/scale.py",
+             "    load_compiled_kernels_if_they_pay(compiled_wrap_savings(\n        target_model,",
+             "    (compiled_wrap_savings(\n        target_model,", _KERNEL_JOBS),
+    Mutation("kernels_assessed_models_uncounted", "muscleopt/assess/metrics.py",
+             "        counted = len(models) if isinstance(models, Sized) else 0",
+             "        counted = 0", _KERNEL_JOBS),
+    Mutation("kernels_broken_numba_raises", "muscleopt/paths/wrapping/_compiled.py",
+             "    except Exception:\n        # numba not installed",
+             "    except (ImportError, RuntimeError):\n        # numba not installed",
+             (f"{_KERNELS}test_a_broken_numba_leaves_a_job_on_numpy",)),
 )
 
 # Issue 28: cohort gates, assess, force scaling, design, MJCF, dynamics, forces inputs.
