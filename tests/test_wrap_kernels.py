@@ -1,6 +1,6 @@
 """The compiled wrap kernels (numba, muscleopt/paths/wrapping/_compiled.py) give
 the numpy code's results bit for bit, and load only where they pay: a plain
-`scale` never imports numba."""
+`scale` of small models never imports numba, a big one does when it pays."""
 from __future__ import annotations
 
 import subprocess
@@ -114,7 +114,7 @@ def _run(command: list[str], env) -> str:
 
 def test_a_plain_scale_of_wrapped_models_imports_no_numba(tmp_path):
     """The sample models wrap over cylinders: the default policy keeps numpy
-    (numba's start-up is ~1 s of CPU)."""
+    (numba's start-up, ~0.5 s of CPU, would cost more than it saves)."""
     sample = ROOT / "sample_models"
     code = ("import sys\nfrom muscleopt.cli import console\n"
             f"sys.argv = ['muscleopt', '-q', 'scale', {str(sample / 'leg_reference.osim')!r}, "

@@ -283,7 +283,7 @@ def run_local(plan: ReferencePlan, jobs: Sequence[Job], workers: int | None = No
 
 
 def compiled_kernels_pay(jobs: int, workers: int) -> bool:
-    """Whether the compiled path kernels are worth numba's ~1 s start-up per
+    """Whether the compiled path kernels are worth numba's ~0.5 s start-up per
     process: at 4 targets or more a worker (a Rajagopal target's wraps: 0.4 s
     -> 0.05 s)."""
     return jobs >= 4 * max(1, workers)
