@@ -125,9 +125,8 @@ def convergence(reference, target, n_evals: Sequence[int], settings: ScaleSettin
     muscles = assessing.muscles
     values = {q: np.full((len(muscles), len(n_evals)), math.nan) for q in QUANTITIES}
     for j, n_eval in enumerate(n_evals):
-        result = map_onto(plan_reference(reference, replace(settings, n_eval=n_eval), targets=1),
-                          target,
-                          muscle_map=muscle_map)
+        plan = plan_reference(reference, replace(settings, n_eval=n_eval), targets=1)
+        result = map_onto(plan, target, muscle_map=muscle_map)
         assessed = assess_model(assessing, result.optimized_model(), muscle_map=muscle_map)
         optimized = {m.muscle for m in result.muscles if m.status == OPTIMIZED}
         for i, name in enumerate(muscles):

@@ -24,9 +24,9 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from collections.abc import Sized
 from dataclasses import dataclass, replace
 from pathlib import Path
-from collections.abc import Sized
 from typing import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
